@@ -1,0 +1,84 @@
+"""Ranked grasps: the value every planner returns and every consumer (NMS, evaluation, ROS
+messages) takes.
+
+Frames: all poses are in one parent frame named by ``frame`` (the object frame of DESIGN.md
+for planners: origin on the table under the object's centre, z up). Units metres, radians.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gpnet_ros.core.grasp_geometry import GraspPoses, pose_to_contacts, pose_to_matrix
+
+
+@dataclass(frozen=True, eq=False)
+class GraspSet:
+    """``N`` grasps with scores, best first when produced by a planner.
+
+    Attributes:
+        poses: centres ``(N, 3)``, rotations ``(N, 3, 3)`` (columns closing x, y, approach z),
+            widths ``(N,)``, in ``frame``.
+        scores: ``(N,)`` confidences, higher is better (planner-specific scale; GPNet in [0, 1]).
+        frame: name of the parent frame ("object", "world", or a ROS frame id).
+    """
+
+    poses: GraspPoses
+    scores: np.ndarray
+    frame: str = "object"
+
+    def __post_init__(self) -> None:
+        s = np.asarray(self.scores, dtype=float).reshape(-1)
+        if s.shape != (len(self.poses),):
+            raise ValueError(f"scores must have shape ({len(self.poses)},), got {np.shape(self.scores)}")
+        object.__setattr__(self, "scores", s)
+
+    @staticmethod
+    def empty(frame: str = "object") -> "GraspSet":
+        return GraspSet(GraspPoses(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0)), np.zeros(0), frame)
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+    @property
+    def centres(self) -> np.ndarray:
+        return self.poses.centres
+
+    @property
+    def rotations(self) -> np.ndarray:
+        return self.poses.rotations
+
+    @property
+    def widths(self) -> np.ndarray:
+        return self.poses.widths
+
+    def subset(self, idx) -> "GraspSet":
+        """Rows ``idx`` (index array, bool mask or slice), order as given."""
+        if np.ndim(idx) == 0 and not isinstance(idx, slice):
+            idx = [idx]
+        return GraspSet(self.poses.subset(idx), self.scores[idx], self.frame)
+
+    def sorted(self) -> "GraspSet":
+        """Best first (descending score; stable for ties)."""
+        return self.subset(np.argsort(-self.scores, kind="stable"))
+
+    def top(self, k: int) -> "GraspSet":
+        return self.subset(slice(0, max(int(k), 0)))
+
+    def contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(c1 (N,3), c2 (N,3), phi (N,))`` in ``frame`` (paper parameterisation)."""
+        if len(self) == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+        return pose_to_contacts(self.centres, self.rotations, self.widths)
+
+    def transformed(self, T_new_old: np.ndarray, frame: str) -> "GraspSet":
+        """The same grasps expressed in another frame: ``T_new_old`` (4, 4) maps old to new."""
+        T = np.asarray(T_new_old, dtype=float)
+        if T.shape != (4, 4):
+            raise ValueError(f"T_new_old must be (4, 4), got {T.shape}")
+        if len(self) == 0:
+            return GraspSet.empty(frame)
+        M = T[None] @ pose_to_matrix(self.centres, self.rotations).reshape(-1, 4, 4)
+        poses = GraspPoses(M[:, :3, 3], M[:, :3, :3], self.widths)
+        return GraspSet(poses, self.scores, frame)

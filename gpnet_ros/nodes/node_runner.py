@@ -1,0 +1,37 @@
+"""Shared ``main()`` body for every gpnet_ros node: init, spin, clean shutdown on Ctrl-C."""
+from __future__ import annotations
+
+from typing import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+
+def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threads: int = 2) -> int:
+    """Create the node after ``rclpy.init``, spin it on a multi-threaded executor until
+    SIGINT/SIGTERM or an external shutdown, then destroy it. Returns the process exit code
+    (0 on a clean shutdown, 1 when the node failed to start)."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = make_node()
+        executor = MultiThreadedExecutor(num_threads=threads)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StartupError as exc:
+        # a clear fatal error (bad parameter, missing model): logged, non-zero exit, no traceback
+        rclpy.logging.get_logger("gpnet_ros").fatal(str(exc))
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+class StartupError(RuntimeError):
+    """Raised by a node's constructor for a fatal, explained start-up problem."""

@@ -1,0 +1,57 @@
+"""Grasp non-maximum suppression as in the GPNet paper (Sec. 5).
+
+For a reference grasp of higher score, drop every lower-scored grasp whose centre is within
+``max_distance`` (default 40 mm) AND whose orientation is within ``max_angle`` (default 60 deg)
+of it. The jaw symmetry (180 deg about the approach axis) is respected by the distance.
+``rule='euler'`` is the paper's check (each of the 3 Euler angles within the threshold);
+``rule='geodesic'`` uses the rotation angle (the official code's quaternion distance).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from gpnet_ros.core.grasp_geometry import centre_distance, euler_max_difference, rotation_angle
+from gpnet_ros.core.grasp_set import GraspSet
+
+
+def nms_keep(grasps: GraspSet, max_distance: float = 0.04, max_angle: float = np.deg2rad(60.0),
+             rule: str = "euler", max_keep: int | None = None) -> np.ndarray:
+    """Indices (into ``grasps``) of the grasps that survive NMS, best first.
+
+    Greedy over descending score (stable for ties). O(N^2) memory in blocks of the
+    candidates near each kept grasp; fine for N up to ~20k.
+    """
+    if rule not in ("euler", "geodesic"):
+        raise ValueError(f"rule must be 'euler' or 'geodesic', got {rule!r}")
+    n = len(grasps)
+    if n == 0:
+        return np.zeros(0, dtype=int)
+    order = np.argsort(-grasps.scores, kind="stable")
+    centres = grasps.centres[order]
+    rotations = grasps.rotations[order]
+    alive = np.ones(n, dtype=bool)
+    keep: list[int] = []
+    for i in range(n):
+        if not alive[i]:
+            continue
+        keep.append(i)
+        if max_keep is not None and len(keep) >= max_keep:
+            break
+        rest = np.nonzero(alive[i + 1:])[0] + i + 1
+        if len(rest) == 0:
+            break
+        near = rest[np.atleast_1d(centre_distance(centres[i], centres[rest])) <= max_distance]
+        if len(near) == 0:
+            continue
+        if rule == "euler":
+            ang = np.atleast_1d(euler_max_difference(rotations[i], rotations[near]))
+        else:
+            ang = np.atleast_1d(rotation_angle(rotations[i], rotations[near]))
+        alive[near[ang <= max_angle]] = False
+    return order[np.array(keep, dtype=int)]
+
+
+def nms(grasps: GraspSet, max_distance: float = 0.04, max_angle: float = np.deg2rad(60.0),
+        rule: str = "euler", max_keep: int | None = None) -> GraspSet:
+    """The surviving grasps, best first (see :func:`nms_keep`)."""
+    return grasps.subset(nms_keep(grasps, max_distance, max_angle, rule, max_keep))

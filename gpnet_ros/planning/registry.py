@@ -1,0 +1,110 @@
+"""Planner interface, the shared request/response path, and the registry of planners by name.
+
+A planner sees an object cloud in the OBJECT FRAME (DESIGN.md: origin on the table under the
+object's centre, z up, metres) and returns scored grasps in that frame. ``plan_grasps`` does
+what every caller (grasp_server, evaluation harness, CLI) needs around it: input checks,
+bounded size, the move into the object frame and back, NMS, best-first order, ``max_grasps``.
+"""
+from __future__ import annotations
+
+import enum
+import logging
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from gpnet_ros.core.grasp_set import GraspSet
+from gpnet_ros.planning.nms import nms
+
+log = logging.getLogger(__name__)
+
+#: Clouds larger than this are randomly subsampled (seeded) before planning.
+MAX_POINTS = 20000
+#: Half-size of the region around the object frame origin planners work in, metres
+#: (GPNet's anchor cube: |x|, |y| < 0.11, 0 <= z < 0.22); farther clouds are rejected.
+WORKSPACE_HALF_EXTENT = 0.25
+
+
+class PlanStatus(enum.Enum):
+    OK = "ok"
+    EMPTY_INPUT = "empty input"
+    BAD_FORMAT = "bad format"
+    OUT_OF_WORKSPACE = "out of workspace"
+    NO_GRASPS = "no grasps"
+    INTERNAL_ERROR = "internal error"
+
+
+class Planner(Protocol):
+    """``plan(points (N,3) object frame, rng) -> GraspSet`` in the object frame (any order)."""
+
+    name: str
+
+    def plan(self, points: np.ndarray, rng: np.random.Generator) -> GraspSet: ...
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """points: (N, 3) in ``frame``, z up, the table at z = table_height (metres)."""
+
+    points: np.ndarray
+    table_height: float = 0.0
+    max_grasps: int = 20
+    frame: str = "world"
+    seed: int = 0
+    nms_distance: float = 0.04
+    nms_angle: float = float(np.deg2rad(60.0))
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    grasps: GraspSet  # best first, in the request's frame
+    status: PlanStatus
+    message: str = ""
+    T_frame_object: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+
+def object_frame(points: np.ndarray, table_height: float) -> np.ndarray:
+    """T_frame_object (4, 4): origin on the table plane under the cloud's centroid, axes kept."""
+    T = np.eye(4)
+    centre = points.mean(axis=0)
+    T[:3, 3] = (centre[0], centre[1], table_height)
+    return T
+
+
+def plan_grasps(planner: Planner, request: PlanRequest) -> PlanResult:
+    """Validate, move to the object frame, plan, NMS, move back. Never raises on bad input."""
+    empty = GraspSet.empty(request.frame)
+    pts = np.asarray(request.points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        return PlanResult(empty, PlanStatus.BAD_FORMAT, f"points must be (N, 3), got {pts.shape}")
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) == 0:
+        return PlanResult(empty, PlanStatus.EMPTY_INPUT, "cloud has no finite points")
+    rng = np.random.default_rng(request.seed)
+    if len(pts) > MAX_POINTS:
+        pts = pts[rng.choice(len(pts), MAX_POINTS, replace=False)]
+    T = object_frame(pts, request.table_height)
+    local = pts - T[:3, 3]
+    extent = np.abs(local).max()
+    if extent > WORKSPACE_HALF_EXTENT or local[:, 2].min() < -0.05:
+        return PlanResult(empty, PlanStatus.OUT_OF_WORKSPACE,
+                          f"cloud spans {extent:.2f} m from its base point (limit {WORKSPACE_HALF_EXTENT} m) "
+                          "or lies under the table: segment the object first", T)
+    try:
+        raw = planner.plan(local, rng)
+    except Exception as exc:  # a planner bug must not take the caller down
+        log.exception("planner %s failed", getattr(planner, "name", planner))
+        return PlanResult(empty, PlanStatus.INTERNAL_ERROR, f"planner failed: {exc}", T)
+    kept = nms(raw, request.nms_distance, request.nms_angle, max_keep=request.max_grasps)
+    if len(kept) == 0:
+        return PlanResult(empty, PlanStatus.NO_GRASPS, "no grasp survived the planner's filters", T)
+    return PlanResult(kept.transformed(T, request.frame), PlanStatus.OK, "", T)
+
+
+def available_planners() -> dict[str, Callable[[], Planner]]:
+    """Planner factories by name (imports are lazy so a missing optional dependency only
+    affects its own planner)."""
+    from gpnet_ros.planning.random_planner import RandomPlanner
+
+    return {"random": RandomPlanner}

@@ -1,0 +1,101 @@
+"""Conversions between core GraspSet values and ROS messages (the one boundary for grasps).
+
+PoseArray / GraspArray / MarkerArray are all in the header's frame; quaternions (x, y, z, w).
+"""
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import Point, Pose, PoseArray
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker, MarkerArray
+
+from gpnet_msgs.msg import Grasp, GraspArray
+from gpnet_ros.core.grasp_geometry import GraspPoses, quat_xyzw_to_rotation
+from gpnet_ros.core.grasp_set import GraspSet
+
+
+def _pose(centre: np.ndarray, quat_xyzw: np.ndarray) -> Pose:
+    p = Pose()
+    p.position.x, p.position.y, p.position.z = (float(v) for v in centre)
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = (float(v) for v in quat_xyzw)
+    return p
+
+
+def _point(xyz: np.ndarray) -> Point:
+    return Point(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
+
+
+def to_pose_array(grasps: GraspSet, header: Header) -> PoseArray:
+    """Best-first PoseArray of the grasp (TCP) frames, in ``header.frame_id``."""
+    msg = PoseArray(header=header)
+    if len(grasps):
+        q = grasps.poses.quats_xyzw()
+        msg.poses = [_pose(c, qi) for c, qi in zip(grasps.centres, q)]
+    return msg
+
+
+def to_grasp_array(grasps: GraspSet, header: Header, planner: str = "", planning_time: float = 0.0) -> GraspArray:
+    """gpnet_msgs/GraspArray with scores, widths, contacts and pitch, in ``header.frame_id``."""
+    msg = GraspArray(header=header, planner=planner, planning_time=float(planning_time))
+    if len(grasps) == 0:
+        return msg
+    q = grasps.poses.quats_xyzw()
+    c1, c2, phi = grasps.contacts()
+    for i in range(len(grasps)):
+        msg.grasps.append(
+            Grasp(
+                pose=_pose(grasps.centres[i], q[i]),
+                width=float(grasps.widths[i]),
+                score=float(grasps.scores[i]),
+                contact_1=_point(c1[i]),
+                contact_2=_point(c2[i]),
+                pitch=float(phi[i]),
+                antipodal_score=float("nan"),
+            )
+        )
+    return msg
+
+
+def from_grasp_array(msg: GraspArray) -> GraspSet:
+    """Core GraspSet (frame = msg.header.frame_id) from a GraspArray, order kept."""
+    n = len(msg.grasps)
+    if n == 0:
+        return GraspSet.empty(msg.header.frame_id)
+    centres = np.array([[g.pose.position.x, g.pose.position.y, g.pose.position.z] for g in msg.grasps])
+    quats = np.array([[g.pose.orientation.x, g.pose.orientation.y, g.pose.orientation.z, g.pose.orientation.w]
+                      for g in msg.grasps])
+    poses = GraspPoses(centres, quat_xyzw_to_rotation(quats).reshape(n, 3, 3), np.array([g.width for g in msg.grasps]))
+    return GraspSet(poses, np.array([g.score for g in msg.grasps]), msg.header.frame_id)
+
+
+def score_colour(score: float) -> ColorRGBA:
+    """Red (score 0) to green (score 1), opaque."""
+    s = float(np.clip(score, 0.0, 1.0))
+    return ColorRGBA(r=1.0 - s, g=s, b=0.1, a=1.0)
+
+
+def to_markers(grasps: GraspSet, header: Header, ns: str = "grasps", finger_length: float = 0.04,
+               palm_depth: float = 0.06) -> MarkerArray:
+    """Gripper outlines (LINE_LIST, one marker per grasp) coloured by score.
+
+    The first marker is a DELETEALL so outlines of an earlier, longer list disappear.
+    Each outline: two fingers from the pads back along -approach, the palm bar joining them,
+    and a stem further back along -approach, in the grasp frame scaled by the width.
+    """
+    out = MarkerArray()
+    out.markers.append(Marker(header=header, ns=ns, action=Marker.DELETEALL))
+    for i in range(len(grasps)):
+        R, c, w = grasps.rotations[i], grasps.centres[i], grasps.widths[i]
+        x, z = R[:, 0], R[:, 2]
+        h = 0.5 * w
+        tip1, tip2 = c - h * x + 0.5 * finger_length * z, c + h * x + 0.5 * finger_length * z
+        base1, base2 = tip1 - finger_length * z, tip2 - finger_length * z
+        mid = 0.5 * (base1 + base2)
+        stem = mid - palm_depth * z
+        m = Marker(header=header, ns=ns, id=i, type=Marker.LINE_LIST, action=Marker.ADD)
+        m.pose.orientation.w = 1.0
+        m.scale.x = 0.002
+        m.color = score_colour(grasps.scores[i])
+        m.points = [_point(p) for p in (tip1, base1, tip2, base2, base1, base2, mid, stem)]
+        out.markers.append(m)
+    return out

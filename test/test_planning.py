@@ -1,0 +1,73 @@
+"""Shared planning path: input checks, object frame, NMS."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gpnet_ros.core.grasp_geometry import GraspPoses, euler_to_rotation
+from gpnet_ros.core.grasp_set import GraspSet
+from gpnet_ros.planning.nms import nms, nms_keep
+from gpnet_ros.planning.random_planner import RandomPlanner
+from gpnet_ros.planning.registry import PlanRequest, PlanStatus, plan_grasps
+
+
+def _set(centres, eulers, scores):
+    n = len(centres)
+    return GraspSet(GraspPoses(np.asarray(centres, float), euler_to_rotation(np.asarray(eulers, float)).reshape(n, 3, 3),
+                               np.full(n, 0.05)), scores)
+
+
+def test_nms_keeps_best_of_near_duplicates_and_far_apart_ones():
+    g = _set([[0, 0, 0], [0.01, 0, 0], [0.2, 0, 0], [0.0, 0.0, 0.01]],
+             [[0, 0, 0], [0, 0, 0.2], [0, 0, 0], [0, 0, np.deg2rad(90)]],
+             [0.5, 0.9, 0.4, 0.3])
+    keep = nms_keep(g)
+    # 1 (best) suppresses 0 (10 mm, 0.2 rad); 2 is far; 3 is near but turned 90 deg: kept
+    assert keep.tolist() == [1, 2, 3]
+
+
+def test_nms_respects_jaw_symmetry():
+    g = _set([[0, 0, 0], [0, 0, 0]], [[0, 0, 0], [0, 0, 0]], [0.9, 0.8])
+    flipped = GraspSet(GraspPoses(g.centres, g.rotations @ np.diag([1.0, 1, 1]), g.widths), g.scores)
+    assert len(nms(flipped)) == 1
+    R = g.rotations.copy()
+    R[1] = R[1] @ np.diag([-1.0, -1.0, 1.0])  # 180 deg about the approach axis: the same grasp
+    assert len(nms(GraspSet(GraspPoses(g.centres, R, g.widths), g.scores))) == 1
+    assert len(nms(GraspSet(GraspPoses(g.centres, R, g.widths), g.scores), rule="geodesic")) == 1
+
+
+def test_plan_grasps_object_frame_round_trip_and_bad_inputs():
+    rng = np.random.default_rng(0)
+    pts = rng.uniform([0.45, -0.03, 0.0], [0.55, 0.03, 0.1], (500, 3))
+    res = plan_grasps(RandomPlanner(), PlanRequest(points=pts, max_grasps=10, frame="world"))
+    assert res.status is PlanStatus.OK and 0 < len(res.grasps) <= 10
+    assert res.grasps.frame == "world"
+    assert np.all(np.diff(res.grasps.scores) <= 0)
+    np.testing.assert_allclose(res.T_frame_object[:3, 3], [*pts.mean(0)[:2], 0.0])
+    assert np.linalg.norm(res.grasps.centres - pts.mean(0), axis=1).max() < 0.12
+    again = plan_grasps(RandomPlanner(), PlanRequest(points=pts, max_grasps=10, frame="world"))
+    np.testing.assert_array_equal(again.grasps.centres, res.grasps.centres)
+
+    assert plan_grasps(RandomPlanner(), PlanRequest(points=np.zeros((0, 3)))).status is PlanStatus.EMPTY_INPUT
+    assert plan_grasps(RandomPlanner(), PlanRequest(points=np.full((5, 3), np.nan))).status is PlanStatus.EMPTY_INPUT
+    assert plan_grasps(RandomPlanner(), PlanRequest(points=np.zeros((5, 2)))).status is PlanStatus.BAD_FORMAT
+    far = plan_grasps(RandomPlanner(), PlanRequest(points=pts * 10))
+    assert far.status is PlanStatus.OUT_OF_WORKSPACE and "segment" in far.message
+
+
+def test_plan_grasps_bounds_huge_clouds():
+    pts = np.random.default_rng(1).uniform(-0.05, 0.05, (300_000, 3)) + [0, 0, 0.05]
+    res = plan_grasps(RandomPlanner(num_grasps=50), PlanRequest(points=pts))
+    assert res.status is PlanStatus.OK
+
+
+class _Broken:
+    name = "broken"
+
+    def plan(self, points, rng):
+        raise RuntimeError("boom")
+
+
+def test_planner_failure_is_reported_not_raised():
+    res = plan_grasps(_Broken(), PlanRequest(points=np.zeros((10, 3)) + [0, 0, 0.05]))
+    assert res.status is PlanStatus.INTERNAL_ERROR and "boom" in res.message

@@ -1,0 +1,98 @@
+"""grasp_server as an installed executable over real DDS (found through the ament index)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseArray
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import PointCloud2, PointField
+from std_msgs.msg import Header
+
+from conftest import spin_until
+from gpnet_msgs.msg import GraspArray
+from gpnet_msgs.srv import PlanGrasps
+from gpnet_ros.launch.perception_demo import box_cloud
+from gpnet_ros.launch.processes import NodeProcess, ros_environment
+from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def server(ros_domain, tmp_path):
+    proc = NodeProcess("grasp_server", ["-p", "planner:=random", "-p", "max_grasps:=15"],
+                       env=ros_environment(ros_domain), log_path=tmp_path / "grasp_server.log").start()
+    yield proc
+    proc.stop()
+
+
+def _call(node, client, request, timeout=20.0):
+    assert client.wait_for_service(timeout_sec=timeout), "~/plan_grasps not available"
+    future = client.call_async(request)
+    assert spin_until(node, future.done, timeout), "service call timed out"
+    return future.result()
+
+
+def test_grasp_server_publishes_serves_survives_bad_input_and_stops_cleanly(ros_node, server):
+    poses: list[PoseArray] = []
+    scored: list[GraspArray] = []
+    ros_node.create_subscription(PoseArray, "grasps", poses.append, 10)
+    ros_node.create_subscription(GraspArray, "grasps/scored", scored.append, 10)
+    pub = ros_node.create_publisher(PointCloud2, "object_points", qos_profile_sensor_data)
+    client = ros_node.create_client(PlanGrasps, "grasp_server/plan_grasps")
+    points = box_cloud()
+    header = Header(frame_id="world")
+    header.stamp.sec = 42
+    cloud = xyz_to_cloud(points, header)
+
+    # topic path: publish until the server has discovered us and answered
+    assert spin_until(ros_node, lambda: (pub.publish(cloud), bool(scored) and bool(poses))[1], 30.0), \
+        server.log_text()
+    msg, pa = scored[0], poses[0]
+    assert msg.header.frame_id == "world" and msg.header.stamp.sec == 42
+    assert pa.header.stamp.sec == 42 and len(pa.poses) == len(msg.grasps)
+    assert 0 < len(msg.grasps) <= 15
+    scores = [g.score for g in msg.grasps]
+    assert scores == sorted(scores, reverse=True)
+    centres = np.array([[g.pose.position.x, g.pose.position.y, g.pose.position.z] for g in msg.grasps])
+    nearest = np.linalg.norm(centres[:, None] - points[None], axis=2).min(axis=1)
+    assert nearest.max() < 0.05, nearest
+
+    # service path: same input, same grasps
+    req = PlanGrasps.Request(cloud=cloud)
+    res = _call(ros_node, client, req)
+    assert res.status == PlanGrasps.Response.STATUS_OK, res.message
+    assert [g.score for g in res.grasps.grasps] == scores
+    assert res.grasps.header.stamp.sec == 42
+
+    # bad inputs: each answered with an empty result and a reason
+    empty = xyz_to_cloud(np.zeros((0, 3)), header)
+    nan = xyz_to_cloud(np.full((100, 3), np.nan), header)
+    no_z = PointCloud2(header=header, height=1, width=2, point_step=8, row_step=16, data=bytes(16),
+                       fields=[PointField(name="x", offset=0, datatype=PointField.FLOAT32, count=1),
+                               PointField(name="y", offset=4, datatype=PointField.FLOAT32, count=1)])
+    far = xyz_to_cloud(points * 20.0, header)
+    for bad, status in ((empty, PlanGrasps.Response.STATUS_EMPTY_INPUT),
+                        (nan, PlanGrasps.Response.STATUS_EMPTY_INPUT),
+                        (no_z, PlanGrasps.Response.STATUS_BAD_FORMAT),
+                        (far, PlanGrasps.Response.STATUS_OUT_OF_WORKSPACE)):
+        res = _call(ros_node, client, PlanGrasps.Request(cloud=bad))
+        assert res.status == status, res.message
+        assert res.message and len(res.grasps.grasps) == 0
+    n_before = len(poses)
+    pub.publish(empty)
+    assert spin_until(ros_node, lambda: len(poses) > n_before, 10.0)
+    assert len(poses[-1].poses) == 0 and poses[-1].header.stamp.sec == 42
+    assert server.alive()
+
+    # still answering after all that
+    assert _call(ros_node, client, req).status == PlanGrasps.Response.STATUS_OK
+    assert server.stop() == 0
+
+
+def test_unknown_planner_is_a_clear_fatal_error(ros_domain, tmp_path):
+    proc = NodeProcess("grasp_server", ["-p", "planner:=nope"], env=ros_environment(ros_domain),
+                       log_path=tmp_path / "log.txt").start()
+    proc.process.wait(30)
+    assert proc.process.returncode == 1
+    assert "unknown planner 'nope'" in proc.log_text()
