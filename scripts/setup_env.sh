@@ -23,7 +23,9 @@ log() { printf '[setup] %s\n' "$*"; }
 
 # hash of the given files/directories (content and names), for change detection
 tree_hash() {
-  find "$@" -type f ! -name '*.pyc' ! -path '*/__pycache__/*' -print0 2>/dev/null \
+  local paths=() p
+  for p in "$@"; do [ -e "$p" ] && paths+=("$p"); done
+  find "${paths[@]}" -type f ! -name '*.pyc' ! -path '*/__pycache__/*' -print0 2>/dev/null \
     | sort -z | xargs -0 sha256sum | sha256sum | cut -c1-16
 }
 stamp_ok() { [ -f "$STAMPS/$1" ] && [ "$(cat "$STAMPS/$1")" = "$2" ]; }
