@@ -7,6 +7,9 @@ import os
 
 import pytest
 
+from gpnet_ros.launch.processes import ensure_ament_prefix
+
+ensure_ament_prefix()  # `pytest` run by hand in .venv: the venv is the ROS prefix
 _domains = itertools.count(1 + (os.getpid() % 20) * 5)
 
 

@@ -79,10 +79,12 @@ def test_grasp_server_publishes_serves_survives_bad_input_and_stops_cleanly(ros_
         res = _call(ros_node, client, PlanGrasps.Request(cloud=bad))
         assert res.status == status, res.message
         assert res.message and len(res.grasps.grasps) == 0
+    # (answers to the clouds published while waiting for discovery may still be arriving)
     n_before = len(poses)
     pub.publish(empty)
-    assert spin_until(ros_node, lambda: len(poses) > n_before, 10.0)
-    assert len(poses[-1].poses) == 0 and poses[-1].header.stamp.sec == 42
+    assert spin_until(ros_node, lambda: any(len(p.poses) == 0 for p in poses[n_before:]), 10.0)
+    answer = next(p for p in poses[n_before:] if len(p.poses) == 0)
+    assert answer.header.stamp.sec == 42 and answer.header.frame_id == "world"
     assert server.alive()
 
     # still answering after all that

@@ -1,6 +1,8 @@
 """The ``gpnet`` command line: one entry point, a sub-command per job.
 
   gpnet demo            the largest working piece of the pipeline, end to end
+  gpnet data ...        synthetic grasp dataset: objects, generate, inspect, verify
+  gpnet bench data      trials/s and time per stage of dataset generation
   gpnet version         versions of gpnet_ros and its main dependencies
 
 Sub-commands live in their own modules and register an ``add_parser(subparsers)`` function;
@@ -31,13 +33,15 @@ def _cmd_version(_: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from gpnet_ros.cli import demo_cmd
+    from gpnet_ros.cli import bench_cmd, data_cmd, demo_cmd
 
     parser = argparse.ArgumentParser(prog="gpnet", description="GPNet grasp planning without ROS, and demos.")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("version", help="print versions").set_defaults(func=_cmd_version)
     demo_cmd.add_parser(sub)
+    data_cmd.add_parser(sub)
+    bench_cmd.add_parser(sub)
     return parser
 
 

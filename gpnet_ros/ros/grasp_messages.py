@@ -12,6 +12,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from gpnet_msgs.msg import Grasp, GraspArray
 from gpnet_ros.core.grasp_geometry import GraspPoses, quat_xyzw_to_rotation
 from gpnet_ros.core.grasp_set import GraspSet
+from gpnet_ros.core.gripper_outline import gripper_segments
 
 
 def _pose(centre: np.ndarray, quat_xyzw: np.ndarray) -> Pose:
@@ -74,28 +75,22 @@ def score_colour(score: float) -> ColorRGBA:
     return ColorRGBA(r=1.0 - s, g=s, b=0.1, a=1.0)
 
 
-def to_markers(grasps: GraspSet, header: Header, ns: str = "grasps", finger_length: float = 0.04,
-               palm_depth: float = 0.06) -> MarkerArray:
+def to_markers(grasps: GraspSet, header: Header, ns: str = "grasps") -> MarkerArray:
     """Gripper outlines (LINE_LIST, one marker per grasp) coloured by score.
 
     The first marker is a DELETEALL so outlines of an earlier, longer list disappear.
-    Each outline: two fingers from the pads back along -approach, the palm bar joining them,
-    and a stem further back along -approach, in the grasp frame scaled by the width.
+    Outline geometry: gpnet_ros.core.gripper_outline.gripper_segments.
     """
     out = MarkerArray()
     out.markers.append(Marker(header=header, ns=ns, action=Marker.DELETEALL))
-    for i in range(len(grasps)):
-        R, c, w = grasps.rotations[i], grasps.centres[i], grasps.widths[i]
-        x, z = R[:, 0], R[:, 2]
-        h = 0.5 * w
-        tip1, tip2 = c - h * x + 0.5 * finger_length * z, c + h * x + 0.5 * finger_length * z
-        base1, base2 = tip1 - finger_length * z, tip2 - finger_length * z
-        mid = 0.5 * (base1 + base2)
-        stem = mid - palm_depth * z
+    if len(grasps) == 0:
+        return out
+    segments = gripper_segments(grasps.centres, grasps.rotations, grasps.widths)
+    for i, segs in enumerate(segments):
         m = Marker(header=header, ns=ns, id=i, type=Marker.LINE_LIST, action=Marker.ADD)
         m.pose.orientation.w = 1.0
         m.scale.x = 0.002
         m.color = score_colour(grasps.scores[i])
-        m.points = [_point(p) for p in (tip1, base1, tip2, base2, base1, base2, mid, stem)]
+        m.points = [_point(p) for p in segs.reshape(-1, 3)]
         out.markers.append(m)
     return out

@@ -1,0 +1,22 @@
+"""``gpnet bench ...``: benchmarks that print figures (medians, ratios), never pass/fail."""
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(sub) -> None:
+    bench = sub.add_parser("bench", help="benchmarks")
+    bsub = bench.add_subparsers(dest="bench_command", required=True)
+    p = bsub.add_parser("data", help="physics trials/s per core and time share per generation stage")
+    p.add_argument("--grasps-per-object", type=int, default=500)
+    p.add_argument("--views", type=int, default=8)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--high-fidelity", action="store_true", help="use the slow reference trial settings")
+    p.set_defaults(func=_data)
+
+
+def _data(args: argparse.Namespace) -> int:
+    from gpnet_ros.bench.data_bench import print_data_bench, run_data_bench
+
+    print_data_bench(run_data_bench(args.grasps_per_object, args.views, args.seed, args.high_fidelity))
+    return 0

@@ -1,0 +1,104 @@
+"""``gpnet data ...``: objects, generate, inspect, verify (see gpnet_ros.data.generate)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    data = sub.add_parser("data", help="synthetic grasp dataset: objects, generation, inspection")
+    dsub = data.add_subparsers(dest="data_command", required=True)
+
+    p = dsub.add_parser("objects", help="write procedural objects (8 categories) or convert mesh/URDF files")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--per-category", type=int, default=20, help="objects per category")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--categories", nargs="*", default=None, help="subset of the 8 categories")
+    p.add_argument("--from-file", type=Path, action="append", default=[],
+                   help="also convert this mesh (.obj/.stl/.ply) or URDF into an object (repeatable)")
+    p.set_defaults(func=_objects)
+
+    p = dsub.add_parser("generate", help="settle, sample, score, trial and render every object")
+    p.add_argument("--objects", type=Path, required=True, help="folder of object .json files")
+    p.add_argument("--out", type=Path, required=True, help="dataset folder (resumes if it exists)")
+    p.add_argument("--grasps-per-object", type=int, default=2000)
+    p.add_argument("--views", type=int, default=32)
+    p.add_argument("--pitch-per-pair", type=int, default=4)
+    p.add_argument("--depth-noise", type=float, default=0.0, help="depth noise std, metres")
+    p.add_argument("--test-fraction", type=float, default=0.2)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=2, help="parallel processes")
+    p.add_argument("--ray", metavar="ADDRESS", default=None, help="run on a Ray cluster instead")
+    p.set_defaults(func=_generate)
+
+    p = dsub.add_parser("inspect", help="draw an object's grasps and one view; print label shares")
+    p.add_argument("file", type=Path, help="a dataset .npz (grasps/<name>.npz)")
+    p.add_argument("--png", type=Path, default=None, help="write the picture here")
+    p.add_argument("--num-grasps", type=int, default=30, help="grasps of each kind drawn")
+    p.add_argument("--view", type=int, default=0)
+    p.set_defaults(func=_inspect)
+
+    p = dsub.add_parser("verify", help="check every file of a dataset against its manifest checksums")
+    p.add_argument("root", type=Path)
+    p.set_defaults(func=_verify)
+
+
+def _objects(args: argparse.Namespace) -> int:
+    from gpnet_ros.objects.loaders import load_object
+    from gpnet_ros.objects.model import CATEGORIES, write_object
+    from gpnet_ros.objects.procedural import generate_objects
+
+    cats = args.categories or list(CATEGORIES)
+    models = generate_objects(args.out, args.per_category, args.seed, cats, progress=True)
+    for path in args.from_file:
+        model = load_object(path, args.out)
+        write_object(model, args.out)
+        models.append(model)
+    print(f"wrote {len(models)} objects to {args.out}")
+    return 0
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from gpnet_ros.data.generate import GenerateConfig, generate_dataset
+
+    config = GenerateConfig(grasps_per_object=args.grasps_per_object, views=args.views,
+                            pitch_per_pair=args.pitch_per_pair, depth_noise_std=args.depth_noise,
+                            test_fraction=args.test_fraction, seed=args.seed)
+    manifest = generate_dataset(args.objects, args.out, config, workers=args.workers, ray_address=args.ray)
+    c = manifest["counts"]
+    print(f"dataset {args.out}: {c['objects']} objects ({c['train']} train / {c['test']} test), "
+          f"{c['grasps']} grasps, {c['views']} views; manifest id {manifest['manifest_id']}")
+    print("label shares: " + ", ".join(f"{k} {v:.3f}" for k, v in manifest["label_shares"].items()))
+    return 0
+
+
+def _inspect(args: argparse.Namespace) -> int:
+    from gpnet_ros.data.inspect import describe_record, draw_record
+    from gpnet_ros.data.storage import DatasetError, read_record
+
+    try:
+        rec = read_record(args.file)
+    except DatasetError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(describe_record(rec))
+    if args.png:
+        draw_record(rec, args.png, num_grasps=args.num_grasps, view=args.view)
+        print(f"wrote {args.png}")
+    return 0
+
+
+def _verify(args: argparse.Namespace) -> int:
+    from gpnet_ros.data.storage import DatasetError, verify_dataset
+
+    try:
+        problems = verify_dataset(args.root)
+    except DatasetError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    for line in problems:
+        print(line)
+    print("OK" if not problems else f"{len(problems)} problem(s)")
+    return 0 if not problems else 1

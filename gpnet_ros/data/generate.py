@@ -1,0 +1,279 @@
+"""Dataset generation: one object at a time (settle, sample, score, trial, render, store), many
+objects in parallel processes (or on a Ray cluster), resumable, with a manifest at the end.
+
+Per object, following the paper's appendix "The Dataset Acquisition Framework":
+  1. drop the object from a random pose onto the table, keep the resting pose (sim.world);
+  2. antipodal contact pairs on the mesh, pitch angles, pairs too near the ground dropped
+     (data.candidates);
+  3. near-duplicates removed (centres within ``dedupe_distance`` and orientations within
+     ``dedupe_angle``, jaw symmetry respected) BEFORE the trials, so trial time is spent on
+     distinct grasps (the paper cleans up after annotation; the kept set is the same kind);
+  4. Ferrari-Canny score per contact pair (core.ferrari_canny), shared by its pitch angles;
+  5. one physics trial per grasp (sim.trial), label stored (TrialLabel), not just a bool;
+  6. depth views from random hemisphere cameras, back-projected to object-frame clouds
+     (data.views);
+  7. one atomic .npz per object (data.storage).
+All arrays are in the OBJECT frame (DESIGN.md). Everything depends only on the seeds: an
+interrupted run resumes and ends with the same manifest as an uninterrupted one.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from gpnet_ros import __version__
+from gpnet_ros.data.storage import (FORMAT_VERSION, DatasetError, read_record, sha256_file, split_objects,
+                                    write_manifest, write_record)
+from gpnet_ros.sim.trial import TrialConfig, TrialLabel
+
+log = logging.getLogger(__name__)
+GENERATOR_VERSION = 1
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    """Parameters of the generator (recorded in the manifest)."""
+
+    grasps_per_object: int = 2000   # trial-labelled candidates per object (after clean-up)
+    pitch_per_pair: int = 4         # pitch angles sampled per antipodal contact pair
+    pitch_half_range_deg: float = 90.0  # |phi| <= this: approaches from under the table are not tried
+    oversample: float = 1.6         # contact pairs sampled = oversample * grasps / pitch_per_pair
+    dedupe_distance: float = 0.004  # m
+    dedupe_angle_deg: float = 10.0
+    min_contact_height: float = 0.005  # m; pairs with a contact lower than this are dropped
+    views: int = 32
+    depth_noise_std: float = 0.0    # m, Gaussian, along the ray
+    test_fraction: float = 0.2
+    seed: int = 0
+    trial: TrialConfig = field(default_factory=TrialConfig)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def object_seed(seed: int, name: str) -> int:
+    """A per-object seed independent of processing order."""
+    return int.from_bytes(hashlib.sha256(f"{seed}:{name}".encode()).digest()[:4], "little")
+
+
+def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[dict[str, np.ndarray], dict]:
+    """Run the whole per-object pipeline; returns the arrays to store and timing stats."""
+    import trimesh
+
+    from gpnet_ros.core.ferrari_canny import ferrari_canny_batch
+    from gpnet_ros.core.grasp_geometry import rotation_to_quat_xyzw
+    from gpnet_ros.data.candidates import remove_near_duplicates, sample_grasp_candidates
+    from gpnet_ros.data.views import render_views
+    from gpnet_ros.objects.model import read_object
+    from gpnet_ros.sim.trial import run_trials
+    from gpnet_ros.sim.world import TrialWorld
+
+    model = read_object(object_json)
+    seed = object_seed(config.seed, model.name)
+    rng = np.random.default_rng(seed)
+    timing = {}
+    t = time.perf_counter()
+    with TrialWorld() as world:
+        stable = world.settle(model, seed)
+        timing["settle"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        mesh = trimesh.load(model.mesh_path, force="mesh", process=False)
+        mesh.apply_transform(stable.T_object_model)
+        num_pairs = math.ceil(config.oversample * config.grasps_per_object / config.pitch_per_pair)
+        cands = sample_grasp_candidates(mesh, model.friction, num_pairs, config.pitch_per_pair, rng,
+                                        min_height=config.min_contact_height,
+                                        pitch_half_range=np.deg2rad(config.pitch_half_range_deg))
+        keep = remove_near_duplicates(cands.poses.centres, cands.poses.rotations, config.dedupe_distance,
+                                      np.deg2rad(config.dedupe_angle_deg))
+        keep = np.asarray(keep)[: config.grasps_per_object]
+        poses = cands.poses.subset(keep)
+        pair_idx = cands.pair_index[keep]
+        pairs = cands.pairs
+        timing["sample"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        used, inverse = np.unique(pair_idx, return_inverse=True)
+        com = stable.T_object_model[:3, 3]
+        fc_pairs = ferrari_canny_batch(pairs.c1[used], pairs.c2[used], pairs.n1[used], pairs.n2[used], com,
+                                       model.friction)
+        scores = fc_pairs[inverse]
+        timing["ferrari_canny"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        c1, c2 = pairs.c1[pair_idx], pairs.c2[pair_idx]
+        trials = run_trials(world, stable, poses, config.trial, contacts=(c1, c2))
+        timing["trials"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    views = render_views(model.mesh_path, stable.T_world_model, stable.T_world_object, config.views, rng,
+                         depth_noise_std=config.depth_noise_std)
+    timing["views"] = time.perf_counter() - t
+
+    offsets = np.cumsum([0] + [len(v.points) for v in views]).astype(np.int64)
+    intr = np.array([[v.intrinsics.width, v.intrinsics.height, v.intrinsics.fx, v.intrinsics.fy,
+                      v.intrinsics.cx, v.intrinsics.cy] for v in views], dtype=np.float64).reshape(-1, 6)
+    f4 = np.float32
+    arrays = {
+        "grasp_centres": poses.centres.astype(f4),
+        "grasp_quats_xyzw": rotation_to_quat_xyzw(poses.rotations).reshape(-1, 4).astype(f4),
+        "grasp_widths": poses.widths.astype(f4),
+        "grasp_contacts1": c1.astype(f4),
+        "grasp_contacts2": c2.astype(f4),
+        "grasp_pitch": cands.phi[keep].astype(f4),
+        "grasp_labels": trials.labels.astype(np.uint8),
+        "grasp_scores": scores.astype(f4),
+        "T_world_model": stable.T_world_model,
+        "T_world_object": stable.T_world_object,
+        "view_points": (np.concatenate([v.points for v in views]) if views else np.zeros((0, 3))).astype(f4),
+        "view_offsets": offsets,
+        "view_T_object_camera": np.array([v.T_object_camera for v in views]).reshape(-1, 4, 4),
+        "view_intrinsics": intr,
+        "object_json": np.array(json.dumps(model.to_dict(), sort_keys=True)),
+        "meta_json": np.array(json.dumps({"seed": seed, "settled": bool(stable.settled),
+                                          "generator_version": GENERATOR_VERSION}, sort_keys=True)),
+    }
+    stats = {"name": model.name, "category": model.category, "trials": len(poses),
+             "trials_per_s": trials.trials_per_s, "timing_s": timing}
+    return arrays, stats
+
+
+def _object_task(object_json: str, out_file: str, config: GenerateConfig) -> dict:
+    t0 = time.perf_counter()
+    arrays, stats = generate_object_arrays(Path(object_json), config)
+    write_record(Path(out_file), arrays)
+    stats["seconds"] = time.perf_counter() - t0
+    return stats
+
+
+def _is_complete(path: Path) -> bool:
+    if not path.is_file():
+        return False
+    try:
+        read_record(path)
+        return True
+    except DatasetError as exc:
+        log.warning("%s; regenerating it", exc)
+        return False
+
+
+def list_object_files(objects_dir: Path) -> list[Path]:
+    files = sorted(Path(objects_dir).glob("*.json"))
+    if not files:
+        raise FileNotFoundError(f"no object files (*.json) in {objects_dir}: run `gpnet data objects` first")
+    return files
+
+
+def generate_dataset(objects_dir: Path, out_dir: Path, config: GenerateConfig, workers: int = 2,
+                     ray_address: str | None = None, progress: bool = True, limit: int | None = None) -> dict:
+    """Generate (or resume) a dataset for every object in ``objects_dir``; returns the manifest.
+
+    ``limit`` stops after that many newly generated objects (for tests of resumption) and
+    then writes no manifest.
+    """
+    from tqdm import tqdm
+
+    objects_dir, out_dir = Path(objects_dir), Path(out_dir)
+    files = list_object_files(objects_dir)
+    grasp_dir = out_dir / "grasps"
+    grasp_dir.mkdir(parents=True, exist_ok=True)
+    todo = [f for f in files if not _is_complete(grasp_dir / f"{f.stem}.npz")]
+    if limit is not None:
+        todo = todo[:limit]
+    log.info("%d objects, %d to generate, %d workers", len(files), len(todo), workers)
+    bar = tqdm(total=len(files), initial=len(files) - len(todo), unit="obj", disable=not progress,
+               desc="generate", dynamic_ncols=True)
+    total_trials, t_start = 0, time.perf_counter()
+    log_path = out_dir / "generation_log.jsonl"
+
+    def done(stats: dict) -> None:
+        nonlocal total_trials
+        total_trials += stats["trials"]
+        rate = total_trials / max(time.perf_counter() - t_start, 1e-9)
+        bar.set_postfix_str(f"{rate:.0f} trials/s")
+        bar.update(1)
+        with open(log_path, "a") as fh:
+            fh.write(json.dumps(stats) + "\n")
+
+    try:
+        if ray_address:
+            _run_on_ray(ray_address, todo, grasp_dir, config, done)
+        elif workers <= 1:
+            for f in todo:
+                done(_object_task(str(f), str(grasp_dir / f"{f.stem}.npz"), config))
+        else:
+            with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+                futures = [pool.submit(_object_task, str(f), str(grasp_dir / f"{f.stem}.npz"), config)
+                           for f in todo]
+                for fut in as_completed(futures):
+                    done(fut.result())
+    finally:
+        bar.close()
+    if limit is not None and any(not (grasp_dir / f"{f.stem}.npz").is_file() for f in files):
+        return {}
+    return build_manifest(objects_dir, out_dir, config)
+
+
+def _run_on_ray(address: str, todo: list[Path], grasp_dir: Path, config: GenerateConfig, done) -> None:
+    try:
+        import ray
+    except ImportError as exc:
+        raise RuntimeError("--ray needs the 'ray' package: .venv/bin/pip install ray") from exc
+    ray.init(address=address)
+    task = ray.remote(_object_task)
+    pending = [task.remote(str(f), str(grasp_dir / f"{f.stem}.npz"), config) for f in todo]
+    while pending:
+        ready, pending = ray.wait(pending)
+        for r in ready:
+            done(ray.get(r))
+
+
+def label_shares(labels: np.ndarray) -> dict[str, float]:
+    n = max(len(labels), 1)
+    return {lab.name.lower(): float(np.sum(labels == lab)) / n for lab in TrialLabel}
+
+
+def build_manifest(objects_dir: Path, out_dir: Path, config: GenerateConfig) -> dict:
+    """Manifest from the per-object files: objects, categories, split, counts, label shares,
+    generator version and parameters, checksums. Deterministic (no timestamps)."""
+    files = list_object_files(objects_dir)
+    entries, by_category, labels_by_category = [], {}, {}
+    for f in files:
+        path = out_dir / "grasps" / f"{f.stem}.npz"
+        rec = read_record(path)
+        info = rec.object_info
+        labels = rec.arrays["grasp_labels"]
+        by_category.setdefault(info["category"], []).append(info["name"])
+        labels_by_category.setdefault(info["category"], []).append(labels)
+        entries.append({"name": info["name"], "category": info["category"], "file": f"grasps/{path.name}",
+                        "sha256": sha256_file(path), "object": os.path.relpath(f.resolve(), out_dir.resolve()),
+                        "grasps": int(len(labels)), "views": rec.num_views,
+                        "positives": int(np.sum(labels == TrialLabel.SUCCESS)),
+                        "labels": {k: int(np.sum(labels == lab)) for k, lab in
+                                   ((lab.name.lower(), lab) for lab in TrialLabel)}})
+    split = split_objects(by_category, config.test_fraction, config.seed)
+    for e in entries:
+        e["split"] = split[e["name"]]
+    all_labels = np.concatenate([e for v in labels_by_category.values() for e in v]) if entries else np.zeros(0)
+    manifest = {
+        "format_version": FORMAT_VERSION,
+        "generator": {"name": "gpnet_ros.data.generate", "version": GENERATOR_VERSION,
+                      "gpnet_ros": __version__, "config": config.to_dict()},
+        "objects": entries,
+        "counts": {"objects": len(entries), "train": sum(e["split"] == "train" for e in entries),
+                   "test": sum(e["split"] == "test" for e in entries),
+                   "grasps": int(len(all_labels)), "views": int(sum(e["views"] for e in entries))},
+        "label_shares": label_shares(all_labels),
+        "label_shares_by_category": {c: label_shares(np.concatenate(v)) for c, v in sorted(labels_by_category.items())},
+    }
+    return write_manifest(out_dir, manifest)
