@@ -102,3 +102,25 @@ def test_inspect_summary_and_png(full_run, tmp_path):
     assert rec.object_info["name"] in text and "success" in text
     png = draw_record(rec, tmp_path / "x.png")
     assert png.stat().st_size > 10_000
+
+
+def test_harness_on_the_dataset_is_deterministic_and_writes_its_report(full_run, tmp_path):
+    from gpnet_ros.eval.harness import EvalConfig, dataset_objects, evaluate
+    from gpnet_ros.eval.report import write_report
+    from gpnet_ros.planning.random_planner import RandomPlanner
+
+    out, _ = full_run
+    objects = dataset_objects(out, "train", views=2)
+    assert len(objects) == 3 and all(len(o.views) == 2 for o in objects)
+    config = EvalConfig(views_per_object=2, max_grasps=10, seed=1)
+    a = evaluate({"random": RandomPlanner()}, objects, config, progress=False)
+    b = evaluate({"random": RandomPlanner()}, objects, config, progress=False)
+    assert a["planners"]["random"]["overall"] == b["planners"]["random"]["overall"]
+    assert a["planners"]["random"]["counts"]["views"] == 6
+    sim = a["planners"]["random"]["overall"]["sim_success"]
+    assert set(sim) == {10, 30, 50, 100} and all(0.0 <= v <= 1.0 for v in sim.values())
+    paths = write_report(a, tmp_path, "test")
+    assert "| random |" in paths["table"].read_text()
+    assert paths["plot"].stat().st_size > 5000
+    with pytest.raises(ValueError, match="no objects in split 'test'"):
+        dataset_objects(out, "test")

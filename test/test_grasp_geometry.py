@@ -436,3 +436,17 @@ def test_large_pairwise_is_fast_enough():
     assert ang.shape == (500, 400)
     em = gg.euler_max_difference(Ra, Rb)
     assert em.shape == (500, 400) and np.all(em <= np.pi + 1e-12)
+
+
+def test_row_wise_distances_equal_the_pairwise_diagonal():
+    from scipy.spatial.transform import Rotation
+
+    from gpnet_ros.core.grasp_geometry import euler_max_difference_rows, rotation_angle_rows
+
+    a = Rotation.random(40, random_state=3).as_matrix()
+    b = Rotation.random(40, random_state=4).as_matrix()
+    np.testing.assert_allclose(rotation_angle_rows(a, b), np.diag(gg.rotation_angle(a, b)), atol=1e-12)
+    np.testing.assert_allclose(euler_max_difference_rows(a, b), np.diag(gg.euler_max_difference(a, b)), atol=1e-12)
+    np.testing.assert_allclose(rotation_angle_rows(a, a @ np.diag([-1.0, -1.0, 1.0])), 0.0, atol=1e-6)
+    with pytest.raises(ValueError):
+        rotation_angle_rows(a, b[:3])

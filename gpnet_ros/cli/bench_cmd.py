@@ -13,10 +13,21 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--high-fidelity", action="store_true", help="use the slow reference trial settings")
     p.set_defaults(func=_data)
+    p = bsub.add_parser("planners", help="median planning latency per cloud (1024 and 4096 points)")
+    p.add_argument("--planner", action="append", default=None, help="planner name (repeatable; default all)")
+    p.add_argument("--repeats", type=int, default=3)
+    p.set_defaults(func=_planners)
 
 
 def _data(args: argparse.Namespace) -> int:
     from gpnet_ros.bench.data_bench import print_data_bench, run_data_bench
 
     print_data_bench(run_data_bench(args.grasps_per_object, args.views, args.seed, args.high_fidelity))
+    return 0
+
+
+def _planners(args: argparse.Namespace) -> int:
+    from gpnet_ros.bench.planner_bench import print_planner_bench, run_planner_bench
+
+    print_planner_bench(run_planner_bench(args.planner, repeats=args.repeats))
     return 0

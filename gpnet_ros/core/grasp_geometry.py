@@ -555,6 +555,27 @@ def euler_max_difference(Ra: ArrayLike, Rb: ArrayLike):
     return _pairwise_out(_euler_max_diff_batch(a, b), sa, sb)
 
 
+def rotation_angle_rows(Ra: ArrayLike, Rb: ArrayLike) -> np.ndarray:
+    """Row-wise :func:`rotation_angle`: ``Ra[i]`` against ``Rb[i]`` only, ``(N,)`` radians."""
+    a, _ = _as_batch(Ra, (3, 3), "Ra")
+    b, _ = _as_batch(Rb, (3, 3), "Rb")
+    if a.shape != b.shape:
+        raise ValueError(f"Ra and Rb must have the same shape, got {a.shape} and {b.shape}")
+    diag = np.einsum("nik,nik->nk", a, b)
+    best = np.clip(np.maximum(diag.sum(axis=1), -diag[:, 0] - diag[:, 1] + diag[:, 2]), -1.0, 3.0)
+    return np.arccos(np.clip((best - 1.0) / 2.0, -1.0, 1.0))
+
+
+def euler_max_difference_rows(Ra: ArrayLike, Rb: ArrayLike) -> np.ndarray:
+    """Row-wise :func:`euler_max_difference`: ``Ra[i]`` against ``Rb[i]`` only, ``(N,)``."""
+    a, _ = _as_batch(Ra, (3, 3), "Ra")
+    b, _ = _as_batch(Rb, (3, 3), "Rb")
+    if a.shape != b.shape:
+        raise ValueError(f"Ra and Rb must have the same shape, got {a.shape} and {b.shape}")
+    ea = _rotation_to_euler_batch(a)
+    return np.minimum(*(np.abs(_wrap(ea - _rotation_to_euler_batch(twin))).max(axis=1) for twin in (b, b @ _FLIP)))
+
+
 def euler_angle_close(Ra: ArrayLike, Rb: ArrayLike, threshold: float):
     """The paper's rotation test ``||theta_a - theta_b||_inf <= threshold``.
 
@@ -632,6 +653,8 @@ __all__ = [
     "centre_distance",
     "rotation_angle",
     "euler_max_difference",
+    "rotation_angle_rows",
+    "euler_max_difference_rows",
     "euler_angle_close",
     "grasp_match",
 ]

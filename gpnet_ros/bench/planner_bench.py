@@ -1,0 +1,59 @@
+"""``gpnet bench planners``: median latency of each planner per cloud (plan_grasps: checks,
+object frame, planning, NMS), for clouds of 1024 and 4096 points rendered from procedural
+objects, on this machine."""
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gpnet_ros.planning.registry import PlanRequest, available_planners, plan_grasps
+
+
+def bench_clouds(sizes=(1024, 4096), categories=("soda_can", "mug", "toy_car"), seed: int = 0) -> dict[int, list[np.ndarray]]:
+    """Object-frame partial clouds of exactly each size (one rendered view per object)."""
+    from gpnet_ros.data.views import CameraIntrinsics, render_views
+    from gpnet_ros.objects.procedural import generate_object
+    from gpnet_ros.sim.world import TrialWorld
+
+    rng = np.random.default_rng(seed)
+    views = []
+    with tempfile.TemporaryDirectory() as tmp, TrialWorld() as world:
+        for i, c in enumerate(categories):
+            model = generate_object(c, seed, Path(tmp))
+            stable = world.settle(model, seed + i)
+            views += [v.points for v in render_views(model.mesh_path, stable.T_world_model, stable.T_world_object,
+                                                     2, seed + i, intrinsics=CameraIntrinsics.from_fov(640, 480, 45.0))]
+    return {n: [v[rng.choice(len(v), n, replace=len(v) < n)] for v in views] for n in sizes}
+
+
+def run_planner_bench(names: list[str] | None = None, sizes=(1024, 4096), repeats: int = 3) -> dict:
+    registry = available_planners()
+    names = names or sorted(registry)
+    clouds = bench_clouds(sizes)
+    out = {}
+    for name in names:
+        planner = registry[name]()
+        out[name] = {}
+        for n, cs in clouds.items():
+            plan_grasps(planner, PlanRequest(points=cs[0], frame="object"))  # warm-up
+            times = []
+            for r in range(repeats):
+                for i, c in enumerate(cs):
+                    t0 = time.perf_counter()
+                    plan_grasps(planner, PlanRequest(points=c, frame="object", seed=r * 31 + i))
+                    times.append(time.perf_counter() - t0)
+            out[name][n] = {"median_s": statistics.median(times), "runs": len(times)}
+    return out
+
+
+def print_planner_bench(result: dict) -> None:
+    import os
+
+    print(f"planner latency per cloud (plan_grasps incl. NMS), {os.cpu_count()} CPUs")
+    for name, r in result.items():
+        print(f"  {name:12s} " + "  ".join(f"{n} pts: median {v['median_s'] * 1e3:7.1f} ms ({v['runs']} runs)"
+                                          for n, v in r.items()))

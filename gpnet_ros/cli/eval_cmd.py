@@ -1,0 +1,56 @@
+"""``gpnet eval``: planners side by side on a dataset split and/or mesh/URDF objects."""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("eval", help="rule-based and simulation success/coverage@k%% of planners")
+    p.add_argument("--planner", action="append", default=[], help="planner name (repeatable)")
+    p.add_argument("--data", type=Path, default=None, help="dataset folder (with manifest.json)")
+    p.add_argument("--split", default="test")
+    p.add_argument("--object", type=Path, action="append", default=[],
+                   help="a mesh (.obj/.stl/.ply), URDF or object .json to evaluate on (repeatable)")
+    p.add_argument("--views", type=int, default=4, help="views per object")
+    p.add_argument("--max-grasps", type=int, default=50, help="predictions kept per view after NMS")
+    p.add_argument("--no-sim", action="store_true", help="skip simulation trials")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="folder for results.json, table.md, plot.png")
+    p.add_argument("--title", default="")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from gpnet_ros.eval.harness import EvalConfig, dataset_objects, evaluate, file_objects
+    from gpnet_ros.eval.report import markdown_table, write_report
+    from gpnet_ros.planning.registry import available_planners
+
+    registry = available_planners()
+    names = args.planner or ["random"]
+    unknown = [n for n in names if n not in registry]
+    if unknown:
+        print(f"error: unknown planner(s) {unknown}; available: {sorted(registry)}", file=sys.stderr)
+        return 2
+    if args.data is None and not args.object:
+        print("error: give --data DIR and/or --object PATH", file=sys.stderr)
+        return 2
+    config = EvalConfig(views_per_object=args.views, max_grasps=args.max_grasps, sim=not args.no_sim, seed=args.seed)
+    planners = {n: registry[n]() for n in names}
+    sections = []
+    if args.data is not None:
+        sections.append(("dataset", f"{args.data} split {args.split}", dataset_objects(args.data, args.split, args.views)))
+    if args.object:
+        cache = Path(tempfile.mkdtemp(prefix="gpnet_eval_objects_"))
+        sections.append(("objects", ", ".join(p.name for p in args.object),
+                         file_objects(args.object, cache, args.views, args.seed)))
+    for key, desc, objects in sections:
+        results = evaluate(planners, objects, config)
+        out = args.out / key if len(sections) > 1 else args.out
+        title = (args.title + " — " if args.title else "") + desc
+        paths = write_report(results, out, title, data={"description": desc, "split": args.split if key == "dataset" else None})
+        print(markdown_table(results, title))
+        print(f"wrote {paths['json']}, {paths['table']}, {paths['plot']}")
+    return 0

@@ -1,0 +1,218 @@
+"""Evaluation harness: planners side by side on the same objects, views and seeds.
+
+For every object (from a dataset split, or mesh/URDF files), every view (an object-frame
+partial cloud) and every planner: ``plan_grasps`` (the same path grasp_server uses: object
+frame from the cloud, NMS, best first, ``max_grasps``), then
+  - rule-based success/coverage rate@k% against the object's positive ground truth (dataset
+    objects only),
+  - simulation success rate@k%: each predicted grasp as a physics trial with the dataset's
+    gripper and trial code (gpnet_ros.sim.trial), object in its stable pose.
+Per-object rates are means over views; reported rates are means over objects (the paper's
+protocol), also broken down by category.
+"""
+from __future__ import annotations
+
+import logging
+import statistics
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gpnet_ros.core.grasp_geometry import quat_xyzw_to_rotation
+from gpnet_ros.core.grasp_set import GraspSet
+from gpnet_ros.data.storage import read_manifest, read_record
+from gpnet_ros.eval.metrics import KS, rates_at_k, rule_based
+from gpnet_ros.objects.model import ObjectModel
+from gpnet_ros.planning.registry import Planner, PlanRequest, plan_grasps
+from gpnet_ros.sim.trial import TrialConfig, TrialLabel
+from gpnet_ros.sim.world import StablePose
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    ks: tuple[int, ...] = KS
+    max_distance: float = 0.025        # rule-based centre threshold, m (paper: 25 mm)
+    max_angle_deg: float = 30.0        # rule-based orientation threshold (paper: 30 deg)
+    rule: str = "euler"                # 'euler' (paper) or 'geodesic'
+    views_per_object: int = 4
+    max_grasps: int = 50               # predictions kept per view after NMS
+    nms_distance: float = 0.04
+    nms_angle_deg: float = 60.0
+    sim: bool = True
+    seed: int = 0
+
+
+@dataclass
+class EvalObject:
+    """One object to evaluate on: its model, resting pose, views (object frame) and, for
+    dataset objects, its positive ground-truth grasps (object frame)."""
+
+    name: str
+    category: str
+    model: ObjectModel
+    stable: StablePose
+    views: list[np.ndarray]
+    gt_centres: np.ndarray | None = None
+    gt_rotations: np.ndarray | None = None
+    source: str = ""
+
+
+def dataset_objects(root: Path, split: str = "test", views: int = 4) -> list[EvalObject]:
+    """Objects of a dataset split, with their stored stable pose, first ``views`` views and
+    positive ground truth."""
+    from gpnet_ros.objects.model import read_object
+
+    root = Path(root)
+    manifest = read_manifest(root)
+    out = []
+    for entry in manifest["objects"]:
+        if entry["split"] != split:
+            continue
+        rec = read_record(root / entry["file"], entry["sha256"])
+        a = rec.arrays
+        model = read_object((root / entry["object"]).resolve())
+        stable = StablePose(model.name, int(rec.meta["seed"]), a["T_world_model"], a["T_world_object"])
+        pos = a["grasp_labels"] == TrialLabel.SUCCESS
+        out.append(EvalObject(model.name, model.category, model, stable,
+                              [rec.view(v) for v in range(min(views, rec.num_views))],
+                              a["grasp_centres"][pos].astype(float),
+                              quat_xyzw_to_rotation(a["grasp_quats_xyzw"][pos].astype(float)).reshape(-1, 3, 3),
+                              source=str(root / entry["file"])))
+    if not out:
+        raise ValueError(f"dataset {root} has no objects in split '{split}'")
+    return out
+
+
+def file_objects(paths: list[Path], cache_dir: Path, views: int = 4, seed: int = 0) -> list[EvalObject]:
+    """Mesh/URDF/object-JSON files: load, settle (seeded), render ``views`` views. No ground truth."""
+    from gpnet_ros.data.views import render_views
+    from gpnet_ros.objects.loaders import load_object
+    from gpnet_ros.sim.world import TrialWorld
+
+    out = []
+    for i, path in enumerate(paths):
+        model = load_object(Path(path), Path(cache_dir))
+        with TrialWorld() as world:
+            stable = world.settle(model, seed + i)
+        rendered = render_views(model.mesh_path, stable.T_world_model, stable.T_world_object, views, seed + i)
+        out.append(EvalObject(model.name, model.category, model, stable, [v.points for v in rendered],
+                              source=str(path)))
+    return out
+
+
+@dataclass
+class ViewResult:
+    num_grasps: int
+    latency_s: float
+    status: str
+    rule_success: dict[int, float] | None = None
+    rule_coverage: dict[int, float] | None = None
+    sim_success: dict[int, float] | None = None
+    sim_labels: list[int] = field(default_factory=list)
+
+
+def simulate(world, stable: StablePose, grasps: GraspSet) -> np.ndarray:
+    """Trial labels (N,) of predicted grasps (object frame) on the object at ``stable``, with the
+    dataset's gripper and trial code (width/contact checks off: predictions have no contacts)."""
+    from gpnet_ros.sim.trial import run_trials
+
+    if len(grasps) == 0:
+        return np.zeros(0, dtype=np.uint8)
+    return run_trials(world, stable, grasps.poses, TrialConfig.for_predictions()).labels
+
+
+def evaluate(planners: dict[str, Planner], objects: list[EvalObject], config: EvalConfig = EvalConfig(),
+             progress: bool = True) -> dict:
+    """Run every planner on every view of every object; returns the results dictionary
+    (per object, per category, overall; see :func:`summarise`)."""
+    from tqdm import tqdm
+
+    from gpnet_ros.sim.world import TrialWorld
+
+    per_object: dict[str, dict[str, list[ViewResult]]] = {name: {} for name in planners}
+    total = len(objects) * len(planners) * max(1, config.views_per_object)
+    bar = tqdm(total=total, desc="eval", unit="view", disable=not progress, dynamic_ncols=True)
+    for oi, obj in enumerate(objects):
+        world = TrialWorld() if config.sim else None
+        try:
+            if world is not None:
+                world.load_object(obj.model)
+            for name, planner in planners.items():
+                results = []
+                for vi, points in enumerate(obj.views):
+                    request = PlanRequest(points=points, table_height=0.0, max_grasps=config.max_grasps,
+                                          frame="object", seed=config.seed * 100003 + oi * 101 + vi,
+                                          nms_distance=config.nms_distance,
+                                          nms_angle=float(np.deg2rad(config.nms_angle_deg)))
+                    t0 = time.perf_counter()
+                    res = plan_grasps(planner, request)
+                    vr = ViewResult(len(res.grasps), time.perf_counter() - t0, res.status.value)
+                    if obj.gt_centres is not None:
+                        rb = rule_based(res.grasps, obj.gt_centres, obj.gt_rotations, config.ks, config.max_distance,
+                                        float(np.deg2rad(config.max_angle_deg)), config.rule)
+                        vr.rule_success, vr.rule_coverage = rb.success, rb.coverage
+                    if world is not None:
+                        labels = simulate(world, obj.stable, res.grasps)
+                        vr.sim_labels = [int(v) for v in labels]
+                        vr.sim_success = rates_at_k(labels == TrialLabel.SUCCESS, config.ks)
+                    results.append(vr)
+                    bar.update(1)
+                per_object[name][obj.name] = results
+        finally:
+            if world is not None:
+                world.close()
+    bar.close()
+    return summarise(planners, objects, per_object, config)
+
+
+def _mean_dicts(dicts: list[dict[int, float]]) -> dict[int, float] | None:
+    dicts = [d for d in dicts if d is not None]
+    if not dicts:
+        return None
+    return {k: float(np.mean([d[k] for d in dicts])) for k in dicts[0]}
+
+
+def summarise(planners, objects: list[EvalObject], per_object, config: EvalConfig) -> dict:
+    out = {"config": asdict(config), "planners": {}, "objects": [
+        {"name": o.name, "category": o.category, "source": o.source, "views": len(o.views),
+         "ground_truth_positives": None if o.gt_centres is None else int(len(o.gt_centres))} for o in objects]}
+    categories = sorted({o.category for o in objects})
+    for name, planner in planners.items():
+        obj_rows = {}
+        for o in objects:
+            views = per_object[name][o.name]
+            obj_rows[o.name] = {
+                "category": o.category,
+                "rule_success": _mean_dicts([v.rule_success for v in views]),
+                "rule_coverage": _mean_dicts([v.rule_coverage for v in views]),
+                "sim_success": _mean_dicts([v.sim_success for v in views]),
+                "grasps_per_view": float(np.mean([v.num_grasps for v in views])) if views else 0.0,
+                "statuses": sorted({v.status for v in views}),
+            }
+        latencies = [v.latency_s for o in objects for v in per_object[name][o.name]]
+
+        def overall(rows):
+            return {m: _mean_dicts([r[m] for r in rows]) for m in ("rule_success", "rule_coverage", "sim_success")}
+
+        out["planners"][name] = {
+            "config": planner_config(planner),
+            "overall": overall(list(obj_rows.values())),
+            "by_category": {c: overall([r for r in obj_rows.values() if r["category"] == c]) for c in categories},
+            "per_object": obj_rows,
+            "counts": {"objects": len(objects), "views": int(sum(len(o.views) for o in objects)),
+                       "grasps_evaluated": int(sum(v.num_grasps for o in objects for v in per_object[name][o.name]))},
+            "latency_median_s": statistics.median(latencies) if latencies else None,
+        }
+    return out
+
+
+def planner_config(planner) -> dict:
+    try:
+        return {k: (v if isinstance(v, (int, float, str, bool, type(None))) else repr(v))
+                for k, v in asdict(planner).items()}
+    except TypeError:
+        return {"repr": repr(planner)}

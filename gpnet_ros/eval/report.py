@@ -1,0 +1,116 @@
+"""Write evaluation results: results.json (every figure), a markdown table like the paper's
+Tables 1 and 3, and a PNG plot of success@k% and coverage@k% per planner."""
+from __future__ import annotations
+
+import json
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from gpnet_ros import __version__
+
+METRICS = (("rule_success", "success"), ("rule_coverage", "coverage"), ("sim_success", "sim success"))
+
+
+def versions() -> dict:
+    out = {"gpnet_ros": __version__, "python": sys.version.split()[0], "platform": platform.platform()}
+    for mod in ("numpy", "torch", "pybullet", "open3d"):
+        try:
+            out[mod] = getattr(__import__(mod), "__version__", "installed")
+        except ImportError:
+            pass
+    return out
+
+
+def _fmt(d: dict | None, k) -> str:
+    if d is None:
+        return "–"
+    v = d.get(k, d.get(str(k)))
+    return "–" if v is None else f"{v:.3f}"
+
+
+def markdown_table(results: dict, title: str = "") -> str:
+    ks = results["config"]["ks"]
+    head = ["planner"] + [f"{label}@{k}%" for _, label in METRICS for k in ks]
+    lines = [f"### {title}" if title else "", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, r in results["planners"].items():
+        o = r["overall"]
+        lines.append("| " + " | ".join([name] + [_fmt(o[m], k) for m, _ in METRICS for k in ks]) + " |")
+    lines.append("")
+    cats = sorted({c for r in results["planners"].values() for c in r["by_category"]})
+    if len(cats) > 1 or results["planners"]:
+        lines += ["Per category (sim success@10% / rule-based success@10% / coverage@100%):", "",
+                  "| category | " + " | ".join(results["planners"]) + " |", "|" + "---|" * (len(results["planners"]) + 1)]
+        for c in cats:
+            cells = []
+            for r in results["planners"].values():
+                b = r["by_category"].get(c, {})
+                cells.append(f"{_fmt(b.get('sim_success'), ks[0])} / {_fmt(b.get('rule_success'), ks[0])} / "
+                             f"{_fmt(b.get('rule_coverage'), ks[-1])}")
+            lines.append(f"| {c} | " + " | ".join(cells) + " |")
+        lines.append("")
+    first = next(iter(results["planners"].values()), None)
+    if first:
+        c = first["counts"]
+        lat = ", ".join(f"{n} {r['latency_median_s'] * 1e3:.0f} ms" for n, r in results["planners"].items()
+                        if r["latency_median_s"] is not None)
+        lines.append(f"{c['objects']} objects, {c['views']} views; grasps evaluated: "
+                     + ", ".join(f"{n} {r['counts']['grasps_evaluated']}" for n, r in results["planners"].items())
+                     + f"; median planning latency per view: {lat}.")
+    return "\n".join(lines) + "\n"
+
+
+def plot(results: dict, png: Path, title: str = "") -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ks = results["config"]["ks"]
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4), sharey=True)
+    for ax, (m, label) in zip(axes, METRICS):
+        for name, r in results["planners"].items():
+            d = r["overall"][m]
+            if d is None:
+                continue
+            ax.plot(ks, [d.get(k, d.get(str(k))) for k in ks], marker="o", label=name)
+        ax.set_title(label + "@k%")
+        ax.set_xlabel("k [%]")
+        ax.set_xticks(ks)
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("rate")
+    axes[0].legend()
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    png = Path(png)
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png
+
+
+def write_report(results: dict, out_dir: Path, title: str = "", data: dict | None = None) -> dict[str, Path]:
+    """``results.json``, ``table.md`` and ``plot.png`` in ``out_dir``."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    payload = dict(results)
+    payload["versions"] = versions()
+    payload["data"] = data or {}
+    (out_dir / "results.json").write_text(json.dumps(payload, indent=1, sort_keys=True, default=_jsonable))
+    (out_dir / "table.md").write_text(markdown_table(results, title))
+    return {"json": out_dir / "results.json", "table": out_dir / "table.md",
+            "plot": plot(results, out_dir / "plot.png", title)}
+
+
+def _jsonable(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)

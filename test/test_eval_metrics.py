@@ -1,0 +1,91 @@
+"""The paper's metrics on hand-made cases, and the harness's simulation path."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gpnet_ros.core.grasp_geometry import GraspPoses, euler_to_rotation
+from gpnet_ros.core.grasp_set import GraspSet
+from gpnet_ros.eval.metrics import match_matrix, rates_at_k, rule_based, top_count
+
+
+def _set(centres, eulers, scores=None):
+    n = len(centres)
+    R = euler_to_rotation(np.asarray(eulers, float)).reshape(n, 3, 3)
+    return GraspSet(GraspPoses(np.asarray(centres, float), R, np.full(n, 0.05)),
+                    np.linspace(1, 0, n) if scores is None else scores)
+
+
+def test_top_count():
+    assert [top_count(10, k) for k in (10, 30, 50, 100)] == [1, 3, 5, 10]
+    assert [top_count(7, k) for k in (10, 30, 50, 100)] == [1, 3, 4, 7]
+    assert top_count(0, 10) == 0
+
+
+def test_rule_based_on_a_hand_made_case():
+    # ground truth: 4 positives along x, all orientation 0
+    gt = _set([[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.3, 0, 0]], [[0, 0, 0]] * 4)
+    # 10 predictions, best first:
+    #  0: on gt0 (match)            1: 20 mm from gt1 (match)   2: 30 mm from gt1 (no: > 25 mm)
+    #  3: on gt2 but yaw 40 deg (no) 4: on gt2 yaw 20 deg (match) 5: on gt0 again (match, no new coverage)
+    #  6..9: far away (no)
+    pred = _set([[0, 0, 0], [0.12, 0, 0], [0.13, 0, 0], [0.2, 0, 0], [0.2, 0, 0], [0, 0, 0.01],
+                 [1, 1, 1], [1, 1, 1.1], [1, 1, 1.2], [1, 1, 1.3]],
+                [[0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, np.deg2rad(40)], [0, 0, np.deg2rad(20)], [0, 0, 0],
+                 [0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0]])
+    r = rule_based(pred, gt.centres, gt.rotations)
+    # top 1: [0] -> success 1/1, covers gt0 -> 1/4
+    # top 3: [0,1,2] -> 2/3, covers gt0, gt1 -> 2/4
+    # top 5: [0..4] -> 3/5, covers gt0, gt1, gt2 -> 3/4
+    # top 10: 4/10, covers 3/4
+    assert r.success == pytest.approx({10: 1.0, 30: 2 / 3, 50: 3 / 5, 100: 4 / 10})
+    assert r.coverage == pytest.approx({10: 0.25, 30: 0.5, 50: 0.75, 100: 0.75})
+
+
+def test_ground_truth_fed_back_scores_one_and_symmetry_is_respected():
+    rng = np.random.default_rng(0)
+    gt = _set(rng.uniform(-0.05, 0.05, (30, 3)), rng.uniform(-np.pi / 2, np.pi / 2, (30, 3)))
+    r = rule_based(gt, gt.centres, gt.rotations)
+    assert all(v == 1.0 for v in r.success.values()) and r.coverage[100] == 1.0
+    flipped = GraspSet(GraspPoses(gt.centres, gt.rotations @ np.diag([-1.0, -1.0, 1.0]), gt.widths), gt.scores)
+    assert rule_based(flipped, gt.centres, gt.rotations).success[100] == 1.0
+    assert match_matrix(flipped.centres, flipped.rotations, gt.centres, gt.rotations, rule="geodesic").diagonal().all()
+
+
+def test_empty_inputs():
+    gt = _set([[0, 0, 0]], [[0, 0, 0]])
+    r = rule_based(GraspSet.empty(), gt.centres, gt.rotations)
+    assert r.success[10] == 0.0 and r.coverage[100] == 0.0
+    assert rates_at_k(np.zeros(0, bool)) == {10: 0.0, 30: 0.0, 50: 0.0, 100: 0.0}
+    assert rates_at_k(np.array([True, False, False, True])) == {10: 1.0, 30: 0.5, 50: 0.5, 100: 0.5}
+
+
+def test_sim_success_known_good_is_one_and_mid_air_is_zero(tmp_path):
+    from gpnet_ros.core.grasp_geometry import contacts_to_pose
+    from gpnet_ros.eval.harness import simulate
+    from gpnet_ros.eval.metrics import rates_at_k
+    from gpnet_ros.objects.procedural import generate_object
+    from gpnet_ros.sim.trial import TrialLabel
+    from gpnet_ros.sim.world import TrialWorld
+
+    model = generate_object("cylinder", 3, tmp_path)
+    with TrialWorld() as world:
+        stable = world.settle(model, 0)
+        # a top-down grasp across the object's narrowest horizontal extent at 60% of its height
+        import trimesh
+
+        mesh = trimesh.load(model.mesh_path, force="mesh")
+        mesh.apply_transform(stable.T_object_model)
+        lo, hi = mesh.bounds
+        z = lo[2] + 0.6 * (hi[2] - lo[2])
+        axis = 0 if hi[0] - lo[0] < hi[1] - lo[1] else 1
+        c1, c2 = np.array([0.0, 0.0, z]), np.array([0.0, 0.0, z])
+        c1[axis], c2[axis] = lo[axis], hi[axis]
+        good = GraspSet(contacts_to_pose(c1, c2, 0.0), [1.0])
+        air = GraspSet(contacts_to_pose(c1 + [0, 0, 0.3], c2 + [0, 0, 0.3], 0.0), [1.0])
+        assert simulate(world, stable, good).tolist() == [TrialLabel.SUCCESS]
+        assert simulate(world, stable, air).tolist() == [TrialLabel.UNTOUCHED]
+        labels = simulate(world, stable, GraspSet(
+            GraspPoses(np.r_[good.centres, air.centres], np.r_[good.rotations, air.rotations],
+                       np.r_[good.widths, air.widths]), [1.0, 0.5]))
+        assert rates_at_k(labels == TrialLabel.SUCCESS) == {10: 1.0, 30: 1.0, 50: 1.0, 100: 0.5}
