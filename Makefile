@@ -4,7 +4,7 @@ VENV := $(CURDIR)/.venv
 export AMENT_PREFIX_PATH := $(VENV)
 export PATH := $(VENV)/bin:$(PATH)
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test model clean
 
 setup:
 	@bash scripts/setup_env.sh
@@ -14,6 +14,12 @@ demo: setup
 
 test: setup
 	bash scripts/run_tests.sh
+
+# Regenerate the dataset (if missing) and train the shipped models, in the background.
+model: setup
+	@mkdir -p runs
+	nohup bash scripts/make_model.sh > runs/make_model.log 2>&1 &
+	@echo "training in the background: tail -f runs/make_model.log runs/gpnet.log (re-run to resume)"
 
 clean:
 	rm -rf build .venv .pytest_cache

@@ -2,6 +2,7 @@
 
   gpnet demo            the largest working piece of the pipeline, end to end
   gpnet data ...        synthetic grasp dataset: objects, generate, inspect, verify
+  gpnet train ...       train GPNet on a dataset
   gpnet eval ...        planners side by side: rule-based and simulation success/coverage@k%
   gpnet bench data      trials/s and time per stage of dataset generation
   gpnet version         versions of gpnet_ros and its main dependencies
@@ -34,7 +35,7 @@ def _cmd_version(_: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from gpnet_ros.cli import bench_cmd, data_cmd, demo_cmd, eval_cmd
+    from gpnet_ros.cli import bench_cmd, data_cmd, demo_cmd, eval_cmd, train_cmd
 
     parser = argparse.ArgumentParser(prog="gpnet", description="GPNet grasp planning without ROS, and demos.")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -44,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     data_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
     eval_cmd.add_parser(sub)
+    train_cmd.add_parser(sub)
     return parser
 
 

@@ -107,4 +107,21 @@ def available_planners() -> dict[str, Callable[[], Planner]]:
     affects its own planner)."""
     from gpnet_ros.planning.random_planner import RandomPlanner
 
-    return {"random": RandomPlanner}
+    def gpnet():
+        from gpnet_ros.planning.gpnet_planner import GPNetPlanner
+
+        return GPNetPlanner.from_checkpoint()
+
+    def gpnet_naive():
+        from gpnet_ros.planning.gpnet_planner import GPNetPlanner
+
+        return GPNetPlanner.from_checkpoint(naive=True)
+
+    planners: dict[str, Callable[[], Planner]] = {"random": RandomPlanner, "gpnet": gpnet, "gpnet_naive": gpnet_naive}
+    try:
+        from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
+
+        planners["antipodal"] = AntipodalPlanner
+    except ImportError as exc:  # open3d missing
+        log.warning("antipodal planner unavailable: %s", exc)
+    return planners

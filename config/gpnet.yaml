@@ -1,0 +1,22 @@
+# Default GPNet model and training configuration (gpnet train --config config/gpnet.yaml).
+# Keys not given keep the defaults of GPNetConfig / TrainConfig (gpnet_ros/model/).
+model:
+  num_points: 1024          # cloud size fed to PointNet++
+  neighbours: 32            # candidates of the anchor-dependent neighbourhood, eq. (7)
+  naive: false              # true: GPNet-Naive (no anchor coordinates in proposal features)
+  proposals:
+    grid_num: 10            # r: anchors per axis
+    grid_size: 0.22         # b: cube side, metres
+    pair_max_distance: 0.075
+train:
+  steps: 4500
+  batch_size: 4
+  lr: 0.001
+  weight_decay: 0.0001
+  alpha: 1.0                # L_CLS weight
+  beta: 1.0                 # L_REG weight
+  num_contacts: 128
+  num_ap: 600               # positives:negatives 3:7
+  checkpoint_every: 250
+  val_every: 500
+  seed: 0

@@ -1,0 +1,34 @@
+"""``gpnet train``: train GPNet on a dataset (see gpnet_ros.model.train)."""
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("train", help="train GPNet (resumable, checkpoints, validation, curves)")
+    p.add_argument("--data", type=Path, required=True, help="dataset folder (manifest.json)")
+    p.add_argument("--config", type=Path, default=None, help="YAML with model: and train: sections")
+    p.add_argument("--out", type=Path, required=True, help="run folder (last.pt, best.pt, curves.png)")
+    p.add_argument("--resume", action="store_true", help="continue from <out>/last.pt")
+    p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N")
+    p.add_argument("--naive", action="store_true", help="train GPNet-Naive")
+    p.add_argument("--steps", type=int, default=None, help="override train.steps")
+    p.add_argument("--threads", type=int, default=None, help="override train.threads (torch CPU threads)")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from gpnet_ros.model.train import load_config, train
+
+    model_config, train_config = load_config(args.config)
+    if args.naive:
+        model_config = replace(model_config, naive=True)
+    if args.steps is not None:
+        train_config = replace(train_config, steps=args.steps)
+    if args.threads is not None:
+        train_config = replace(train_config, threads=args.threads)
+    best = train(args.data, args.out, model_config, train_config, device=args.device, resume=args.resume)
+    print(f"best validation: {best}")
+    return 0

@@ -1,0 +1,1 @@
+"""Neural-network parts of GPNet (pure PyTorch, CPU or CUDA)."""

@@ -1,0 +1,66 @@
+"""Self-describing GPNet checkpoints: model config, weights, the dataset it was trained on
+(manifest id), metrics and training state. Loading names the problem when a file is missing,
+truncated or incompatible."""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import torch
+
+from gpnet_ros.model.gpnet import GPNet, GPNetConfig
+
+FORMAT = "gpnet_ros.gpnet"
+VERSION = 1
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint file cannot be used; the message says which file and why."""
+
+
+def save_checkpoint(path: Path, model: GPNet, extra: dict | None = None) -> Path:
+    """Atomically write ``path`` (temporary file + rename). ``extra``: dataset, metrics,
+    optimizer/step state, ... (anything torch.save can store)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model = getattr(model, "module", model)  # unwrap DistributedDataParallel
+    payload = {"format": FORMAT, "version": VERSION, "config": model.config.to_dict(),
+               "state_dict": model.state_dict(), **(extra or {})}
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def read_checkpoint(path: Path, map_location="cpu") -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"GPNet checkpoint {path} does not exist")
+    try:
+        payload = torch.load(path, map_location=map_location, weights_only=False)
+    except Exception as exc:  # truncated zip, pickle errors, ...
+        raise CheckpointError(f"GPNet checkpoint {path} is truncated or corrupt ({exc.__class__.__name__}: {exc})") from exc
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not a gpnet_ros GPNet checkpoint")
+    if payload.get("version") != VERSION:
+        raise CheckpointError(f"{path} has checkpoint version {payload.get('version')}; this gpnet_ros reads {VERSION}")
+    return payload
+
+
+def load_model(path: Path, map_location="cpu") -> tuple[GPNet, dict]:
+    """The model rebuilt from the checkpoint's own config, weights loaded, in eval mode; and the
+    checkpoint payload (metrics, dataset, ...)."""
+    payload = read_checkpoint(path, map_location)
+    try:
+        model = GPNet(GPNetConfig.from_dict(payload["config"]))
+        model.load_state_dict(payload["state_dict"])
+    except (KeyError, TypeError, RuntimeError) as exc:
+        raise CheckpointError(f"GPNet checkpoint {path} does not match this version of the model: {exc}") from exc
+    model.to(map_location if isinstance(map_location, (str, torch.device)) else "cpu").eval()
+    return model, payload

@@ -1,0 +1,246 @@
+"""GPNet training: ``gpnet train --data DIR --config config/gpnet.yaml --out runs/NAME``.
+
+Seeded and resumable (``--resume`` continues from ``<out>/last.pt`` with the same sample
+stream), progress bar with the losses, periodic checkpoints, validation on the test split
+with the rule-based metric, loss and metric curves as PNG. CPU by default, CUDA with
+``--device cuda``; several GPUs/processes with ``torchrun --nproc_per_node N -m
+gpnet_ros.cli.main train ...`` (DistributedDataParallel; rank 0 validates and writes).
+
+Deviation from the paper, on purpose: Adam (lr 1e-3, cosine decay, weight decay 1e-4) instead
+of SGD lr 1e-3 / momentum 0.9 — a CPU budget of a few thousand steps needs the faster optimiser
+(the official code also uses Adam, at 1e-4).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gpnet_ros.model.checkpoint import read_checkpoint, save_checkpoint
+from gpnet_ros.model.gpnet import GPNet, GPNetConfig
+from gpnet_ros.model.losses import antipodal_loss, classification_loss, regression_loss
+from gpnet_ros.model.training_data import CloudSample, classification_labels, load_split, make_sample
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    steps: int = 4500
+    batch_size: int = 4            # clouds per step
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    alpha: float = 1.0             # weight of L_CLS
+    beta: float = 1.0              # weight of L_REG
+    num_contacts: int = 128        # contacts sampled per training cloud
+    num_ap: int = 600              # antipodal-head proposals per cloud, positives:negatives 3:7
+    num_reg: int = 256             # regression / classification proposals per cloud
+    augment: bool = True           # random rotation about z
+    checkpoint_every: int = 250
+    val_every: int = 500
+    val_objects: int = 16
+    val_views: int = 2
+    seed: int = 0
+    threads: int = 2
+
+
+def load_config(path: Path | None) -> tuple[GPNetConfig, TrainConfig]:
+    """``model:`` and ``train:`` sections of a YAML file (missing keys keep their defaults)."""
+    if path is None:
+        return GPNetConfig(), TrainConfig()
+    import yaml
+
+    raw = yaml.safe_load(Path(path).read_text()) or {}
+    model = GPNetConfig.from_dict({**GPNetConfig().to_dict(), **(raw.get("model") or {})})
+    unknown = set(raw.get("train") or {}) - set(TrainConfig.__dataclass_fields__)
+    if unknown:
+        raise ValueError(f"{path}: unknown train keys {sorted(unknown)}")
+    return model, TrainConfig(**(raw.get("train") or {}))
+
+
+def _samples(objects, step: int, rank: int, config: TrainConfig, model_config: GPNetConfig) -> list[CloudSample]:
+    """The batch of step ``step`` on this rank: a function of (seed, rank, step) only."""
+    rng = np.random.default_rng([config.seed, rank, step])
+    out = []
+    while len(out) < config.batch_size:
+        obj = objects[rng.integers(len(objects))]
+        s = make_sample(obj, int(rng.integers(len(obj.views))), model_config.num_points, config.num_contacts,
+                        model_config.proposals, rng, config.augment, config.num_ap, config.num_reg)
+        if s is not None:
+            out.append(s)
+    return out
+
+
+def training_step(model: GPNet, batch: list[CloudSample], config: TrainConfig, device: torch.device) -> dict:
+    """Losses of one batch (graph attached to ``total``)."""
+    core = getattr(model, "module", model)
+    xyz = torch.as_tensor(np.stack([s.points for s in batch]), dtype=torch.float32, device=device)
+    feats = model(xyz)  # GPNet.forward is the backbone; DDP syncs every parameter's gradient
+    l_ap, l_reg, l_cls = [], [], []
+    stats = {"ap_acc": [], "cls_pos": []}
+    for b, s in enumerate(batch):
+        ctx = core.local_context(xyz[b], feats[b], torch.as_tensor(s.contact_idx, device=device))
+        rows = np.concatenate([s.ap_sel, s.reg_sel])
+        pc = torch.as_tensor(s.pair_contact[rows], device=device)
+        anchors = torch.as_tensor(s.anchors[s.pair_anchor[rows]], dtype=torch.float32, device=device)
+        ap, offset, pitch = core.propose(ctx, pc, anchors)
+        n_ap = len(s.ap_sel)
+        ap_label = torch.as_tensor(s.targets.ap_label[s.ap_sel], device=device)
+        l_ap.append(antipodal_loss(ap[:n_ap], ap_label))
+        stats["ap_acc"].append(float(((ap[:n_ap] > 0).float() == ap_label).float().mean()) if n_ap else float("nan"))
+        r = s.reg_sel
+        if len(r):
+            t = s.targets
+            l_reg.append(regression_loss(offset[n_ap:], torch.as_tensor(t.offset[r], device=device), pitch[n_ap:],
+                                         torch.as_tensor(t.pitch[r], device=device),
+                                         torch.as_tensor(t.pitch_mask[r], device=device)))
+            centre = core.centres(anchors[n_ap:], offset[n_ap:])
+            phi = torch.atan2(pitch[n_ap:, 1], pitch[n_ap:, 0])
+            labels = classification_labels(s, r, centre.detach().cpu().double().numpy(), phi.detach().cpu().double().numpy())
+            logits = core.classify(ctx, pc[n_ap:], centre, pitch[n_ap:])
+            l_cls.append(classification_loss(logits, torch.as_tensor(labels, device=device)))
+            stats["cls_pos"].append(float(labels.mean()))
+    zero = xyz.sum() * 0.0
+    L_ap = torch.stack(l_ap).mean()
+    L_reg = torch.stack(l_reg).mean() if l_reg else zero
+    L_cls = torch.stack(l_cls).mean() if l_cls else zero
+    total = L_ap + config.alpha * L_cls + config.beta * L_reg
+    return {"total": total, "ap": float(L_ap.detach()), "reg": float(L_reg.detach()), "cls": float(L_cls.detach()),
+            "ap_acc": float(np.nanmean(stats["ap_acc"])),
+            "cls_pos": float(np.mean(stats["cls_pos"])) if stats["cls_pos"] else 0.0}
+
+
+def _lr(step: int, config: TrainConfig) -> float:
+    warm = min(1.0, (step + 1) / 100)
+    return config.lr * warm * 0.5 * (1 + math.cos(math.pi * min(step, config.steps) / max(config.steps, 1)))
+
+
+def validate(model: GPNet, val_objects, config: TrainConfig, device: str) -> dict:
+    """Rule-based success/coverage@k% of the current model on the validation objects."""
+    from gpnet_ros.eval.harness import EvalConfig, evaluate
+    from gpnet_ros.planning.gpnet_planner import GPNetPlanner
+
+    core = getattr(model, "module", model)
+    core.eval()
+    try:
+        planner = GPNetPlanner(core, device=device, name="gpnet")
+        res = evaluate({"gpnet": planner}, val_objects, EvalConfig(views_per_object=config.val_views, sim=False,
+                                                                   seed=config.seed), progress=False)
+    finally:
+        core.train()
+    o = res["planners"]["gpnet"]["overall"]
+    return {"success@10": o["rule_success"][10], "success@100": o["rule_success"][100],
+            "coverage@100": o["rule_coverage"][100]}
+
+
+def plot_curves(history: list[dict], png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4))
+    steps = [h["step"] for h in history if "total" in h]
+    for key in ("total", "ap", "reg", "cls"):
+        vals = [h[key] for h in history if "total" in h]
+        if vals:
+            k = max(1, len(vals) // 100)
+            sm = np.convolve(vals, np.ones(k) / k, mode="valid")
+            a.plot(steps[len(steps) - len(sm):], sm, label=key)
+    a.set_xlabel("step"); a.set_title("training losses (smoothed)"); a.legend(); a.grid(alpha=0.3)
+    val = [h for h in history if "success@10" in h]
+    for key in ("success@10", "success@100", "coverage@100"):
+        b.plot([h["step"] for h in val], [h[key] for h in val], marker="o", label=key)
+    b.set_xlabel("step"); b.set_title("validation (rule-based, test split)"); b.set_ylim(0, 1); b.legend(); b.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+
+
+def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig, device: str = "cpu",
+          resume: bool = False, progress: bool = True) -> dict:
+    """Train (or resume) into ``out``: last.pt, best.pt, history.jsonl, curves.png. Returns the
+    best validation metrics."""
+    from tqdm import tqdm
+
+    from gpnet_ros.eval.harness import dataset_objects
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
+    rank = int(os.environ.get("RANK", "0"))
+    if distributed:
+        torch.distributed.init_process_group("nccl" if device.startswith("cuda") else "gloo")
+        if device.startswith("cuda"):
+            device = f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}"
+    torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    dev = torch.device(device)
+    objects, manifest = load_split(data, "train")
+    val_objects = dataset_objects(data, "test", views=config.val_views)[: config.val_objects] if rank == 0 else []
+    model = GPNet(model_config).to(dev)
+    optim = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
+    start, history, best = 0, [], {"success@10": -1.0}
+    last = out / "last.pt"
+    if resume and last.is_file():
+        payload = read_checkpoint(last, map_location=dev)
+        if payload["config"] != model_config.to_dict():
+            raise ValueError(f"{last} was trained with another model config; use a new --out")
+        model.load_state_dict(payload["state_dict"])
+        optim.load_state_dict(payload["optimizer"])
+        start, best = payload["step"], payload.get("best", best)
+        history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()] \
+            if (out / "history.jsonl").is_file() else []
+        history = [h for h in history if h["step"] < start]
+        log.info("resumed from %s at step %d", last, start)
+    net = torch.nn.parallel.DistributedDataParallel(model) if distributed else model
+    dataset_info = {"path": str(Path(data).resolve()), "manifest_id": manifest["manifest_id"],
+                    "train_objects": len(objects)}
+    meta = {"dataset": dataset_info, "train_config": asdict(config)}
+    bar = tqdm(range(start, config.steps), initial=start, total=config.steps, desc="train", disable=not progress or rank,
+               dynamic_ncols=True)
+    t0 = time.time()
+    hist_file = open(out / "history.jsonl", "w" if not history else "a") if rank == 0 else None
+    try:
+        for step in bar:
+            for g in optim.param_groups:
+                g["lr"] = _lr(step, config)
+            batch = _samples(objects, step, rank, config, model_config)
+            losses = training_step(net, batch, config, dev)
+            optim.zero_grad(set_to_none=True)
+            losses["total"].backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+            optim.step()
+            rec = {"step": step, **{k: (float(v.detach()) if k == "total" else v) for k, v in losses.items()},
+                   "lr": _lr(step, config), "elapsed_s": time.time() - t0}
+            history.append(rec)
+            if rank == 0:
+                hist_file.write(json.dumps(rec) + "\n")
+                bar.set_postfix(loss=f"{rec['total']:.3f}", ap=f"{rec['ap']:.3f}", reg=f"{rec['reg']:.3f}",
+                                cls=f"{rec['cls']:.3f}")
+                done = step + 1
+                if done % config.val_every == 0 or done == config.steps:
+                    metrics = validate(model, val_objects, config, device)
+                    history.append({"step": done, **metrics})
+                    hist_file.write(json.dumps({"step": done, **metrics}) + "\n")
+                    log.info("step %d validation %s", done, metrics)
+                    if metrics["success@10"] > best["success@10"]:
+                        best = {**metrics, "step": done}
+                        save_checkpoint(out / "best.pt", model, {**meta, "metrics": best, "step": done})
+                if done % config.checkpoint_every == 0 or done == config.steps:
+                    hist_file.flush()
+                    save_checkpoint(last, model, {**meta, "optimizer": optim.state_dict(), "step": done, "best": best})
+                    plot_curves(history, out / "curves.png")
+    finally:
+        if hist_file:
+            hist_file.close()
+        if distributed:
+            torch.distributed.destroy_process_group()
+    return best

@@ -1,0 +1,171 @@
+"""Training samples for GPNet from the dataset: one (object, view) at a time, with the paper's
+proposal targets and its 3:7 positive:negative sampling of antipodal-validity proposals.
+
+Frames: a sample's cloud and ground truth are in the frame the planner sees at run time
+(gpnet_ros.planning.registry.plan_grasps): origin on the table under the CLOUD's centroid,
+z up. Training optionally rotates the sample about z (the pitch convention is invariant to it).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gpnet_ros.core.grasp_geometry import contacts_to_pose, rotation_angle_rows
+from gpnet_ros.data.storage import read_manifest, read_record
+from gpnet_ros.model.proposals import (GroundTruth, ProposalConfig, ProposalTargets, anchor_grid, contact_matches,
+                                       proposal_pairs, proposal_targets, prune_anchors)
+from gpnet_ros.sim.trial import TrialLabel
+
+#: Crop of the official code: |x|, |y| < 0.11 m, 2 mm < z < 0.22 m (object frame).
+CROP_HALF_XY, CROP_Z_MIN, CROP_Z_MAX = 0.11, 0.002, 0.22
+
+
+def crop(points: np.ndarray) -> np.ndarray:
+    keep = (np.abs(points[:, 0]) < CROP_HALF_XY) & (np.abs(points[:, 1]) < CROP_HALF_XY) & \
+        (points[:, 2] > CROP_Z_MIN) & (points[:, 2] < CROP_Z_MAX)
+    return points[keep]
+
+
+def resample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Exactly ``n`` points: a random subset, or with repeats when the cloud is smaller."""
+    return points[rng.choice(len(points), n, replace=len(points) < n)]
+
+
+def centre_frame(points: np.ndarray) -> np.ndarray:
+    """Translation (3,) moving the object frame to the run-time frame: (-cx, -cy, 0)."""
+    c = points.mean(axis=0)
+    return np.array([-c[0], -c[1], 0.0])
+
+
+@dataclass
+class ObjectData:
+    name: str
+    category: str
+    c1: np.ndarray        # (K,3) object frame
+    c2: np.ndarray
+    centres: np.ndarray
+    pitch: np.ndarray     # (K,)
+    positive: np.ndarray  # (K,) bool
+    views: list[np.ndarray]
+
+
+def load_split(root: Path, split: str) -> tuple[list[ObjectData], dict]:
+    """All objects of a split (ground truth and views), and the manifest."""
+    root = Path(root)
+    manifest = read_manifest(root)
+    out = []
+    for e in manifest["objects"]:
+        if e["split"] != split:
+            continue
+        a = read_record(root / e["file"], e["sha256"]).arrays
+        if len(a["grasp_labels"]) == 0:
+            continue
+        off = a["view_offsets"]
+        out.append(ObjectData(e["name"], e["category"], a["grasp_contacts1"].astype(float), a["grasp_contacts2"].astype(float),
+                              a["grasp_centres"].astype(float), a["grasp_pitch"].astype(float),
+                              a["grasp_labels"] == TrialLabel.SUCCESS,
+                              [a["view_points"][off[v]:off[v + 1]].astype(float) for v in range(len(off) - 1)]))
+    if not out:
+        raise ValueError(f"no objects with grasps in split '{split}' of {root}")
+    return out, manifest
+
+
+@dataclass(frozen=True, eq=False)
+class CloudSample:
+    """One training cloud with its proposals (indices into ``contacts`` / ``anchors``) and targets.
+
+    points (N,3); contact_idx (C,) into points; anchors (A,3); pair_contact/pair_anchor (P,);
+    targets for those P proposals; ap_sel / reg_sel: indices (into P) used by the losses;
+    gt and gt_rotations (2K,3,3) for classification labels; matches[c]: gt rows at contact c."""
+
+    points: np.ndarray
+    contact_idx: np.ndarray
+    anchors: np.ndarray
+    pair_contact: np.ndarray
+    pair_anchor: np.ndarray
+    targets: ProposalTargets
+    ap_sel: np.ndarray
+    reg_sel: np.ndarray
+    gt: GroundTruth
+    gt_rotations: np.ndarray
+    matches: list[np.ndarray]
+
+
+def _rot_z(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def make_sample(obj: ObjectData, view: int, num_points: int, num_contacts: int, config: ProposalConfig,
+                rng: np.random.Generator, augment: bool = True, num_ap: int = 600, num_reg: int = 256) -> CloudSample | None:
+    """A training sample, or None when the view has too few points or no usable proposal."""
+    pts = crop(obj.views[view])
+    if len(pts) < 32:
+        return None
+    pts = resample(pts, num_points, rng)
+    t = centre_frame(pts)
+    R = _rot_z(rng.uniform(-np.pi, np.pi)) if augment else np.eye(3)
+    pts = (pts + t) @ R.T
+    c1, c2, centres = ((x + t) @ R.T for x in (obj.c1, obj.c2, obj.centres))
+    gt = GroundTruth.from_arrays(c1, c2, centres, obj.pitch, obj.positive)
+    matches = contact_matches(pts, gt, config.contact_match_distance)
+    has_pos = np.array([bool(len(m)) and bool(gt.positive[m].any()) for m in matches])
+    # contacts: half at points where a positive grasp touches, half anywhere
+    n_pos_c = min(int(has_pos.sum()), num_contacts // 2)
+    pos_c = rng.choice(np.nonzero(has_pos)[0], n_pos_c, replace=False) if n_pos_c else np.zeros(0, dtype=int)
+    rest = np.setdiff1d(np.arange(len(pts)), pos_c)
+    contact_idx = np.concatenate([pos_c, rng.choice(rest, min(num_contacts - n_pos_c, len(rest)), replace=False)])
+    anchors = anchor_grid(config)
+    anchors = anchors[prune_anchors(anchors, pts, config.bbox_margin)]
+    pc, pa = proposal_pairs(pts[contact_idx], anchors, config.pair_max_distance)
+    if len(pc) == 0:
+        return None
+    cm = [matches[i] for i in contact_idx]
+    targets = proposal_targets(pts[contact_idx], anchors, pc, pa, cm, gt, config)
+    pos = np.nonzero(targets.ap_label > 0)[0]
+    neg = np.nonzero(targets.ap_label == 0)[0]
+    n_pos = min(len(pos), int(0.3 * num_ap))           # the paper's 3:7
+    n_neg = min(len(neg), num_ap - n_pos if n_pos else num_ap)
+    ap_sel = np.concatenate([rng.choice(pos, n_pos, replace=False), rng.choice(neg, n_neg, replace=False)])
+    reg = np.nonzero(targets.reg_mask)[0]
+    reg_sel = rng.choice(reg, min(len(reg), num_reg), replace=False) if len(reg) else np.zeros(0, dtype=int)
+    gt_rot = contacts_to_pose(gt.contact, 2 * gt.centre - gt.contact, gt.pitch).rotations
+    return CloudSample(pts, contact_idx, anchors, pc, pa, targets, ap_sel, reg_sel, gt, gt_rot, cm)
+
+
+def classification_labels(sample: CloudSample, pair_rows: np.ndarray, centres: np.ndarray, pitch: np.ndarray,
+                          max_distance: float = 0.025, max_angle: float = np.deg2rad(30.0)) -> np.ndarray:
+    """Labels (P,) of regressed grasps (proposal rows ``pair_rows``, predicted centres (P,3),
+    pitch (P,) radians): 1 when a positive ground-truth grasp at the same contact is within
+    ``max_distance`` and ``max_angle`` and no negative one is closer (distance measured as
+    centre/max_distance + angle/max_angle)."""
+    out = np.zeros(len(pair_rows), dtype=np.float32)
+    if len(pair_rows) == 0:
+        return out
+    contacts = sample.points[sample.contact_idx[sample.pair_contact[pair_rows]]]
+    other = 2 * centres - contacts
+    ok = np.linalg.norm(other - contacts, axis=1) > 1e-4
+    R_pred = np.zeros((len(pair_rows), 3, 3))
+    if ok.any():
+        R_pred[ok] = contacts_to_pose(contacts[ok], other[ok], pitch[ok]).rotations
+    for q in np.nonzero(ok)[0]:
+        rows = sample.matches[sample.pair_contact[pair_rows[q]]]
+        if len(rows) == 0:
+            continue
+        d = np.linalg.norm(sample.gt.centre[rows] - centres[q], axis=1)
+        near = d <= 2 * max_distance
+        if not near.any():
+            continue
+        rows, d = rows[near], d[near]
+        ang = rotation_angle_rows(np.repeat(R_pred[q][None], len(rows), 0), sample.gt_rotations[rows])
+        cost = d / max_distance + ang / max_angle
+        posm = sample.gt.positive[rows]
+        if not posm.any():
+            continue
+        best_pos = np.argmin(np.where(posm, cost, np.inf))
+        within = d[best_pos] <= max_distance and ang[best_pos] <= max_angle
+        best_neg = np.min(cost[~posm]) if (~posm).any() else np.inf
+        out[q] = float(within and cost[best_pos] <= best_neg)
+    return out

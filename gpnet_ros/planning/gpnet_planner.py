@@ -1,0 +1,104 @@
+"""GPNet as a planner: object-frame cloud -> antipodal filter -> regression -> scoring ->
+ranked grasps (NMS and max_grasps are applied by plan_grasps)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gpnet_ros.core.grasp_geometry import contacts_to_pose
+from gpnet_ros.core.grasp_set import GraspSet
+from gpnet_ros.model.gpnet import GPNet
+from gpnet_ros.model.proposals import anchor_grid, proposal_pairs, prune_anchors
+from gpnet_ros.model.training_data import crop, resample
+
+MAX_WIDTH = 0.085
+
+
+def default_model_path(naive: bool = False) -> Path:
+    """The shipped model: <share>/gpnet_ros/models/ when installed, else models/ in the source tree."""
+    name = "gpnet_naive.pt" if naive else "gpnet.pt"
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        installed = Path(get_package_share_directory("gpnet_ros")) / "models" / name
+        if installed.is_file():
+            return installed
+    except Exception:  # no ament index (plain pip use)
+        pass
+    return Path(__file__).resolve().parents[2] / "models" / name
+
+
+@dataclass
+class GPNetPlanner:
+    """Inference with a trained GPNet.
+
+    num_contacts: contact points sampled from the cloud; ap_threshold: keep proposals whose
+    antipodal probability exceeds it (paper: 0.5); score_threshold: keep regressed grasps whose
+    classification score reaches it (official code: 0.5); min_keep: when fewer pass a
+    threshold, the best min_keep by that score are kept instead, so a planner always answers."""
+
+    model: GPNet
+    num_contacts: int = 256
+    ap_threshold: float = 0.5
+    score_threshold: float = 0.5
+    min_keep: int = 20
+    device: str = "cpu"
+    name: str = "gpnet"
+    info: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_checkpoint(cls, path: Path | None = None, device: str = "cpu", naive: bool = False, **kwargs) -> "GPNetPlanner":
+        from gpnet_ros.model.checkpoint import load_model
+
+        path = Path(path) if path else default_model_path(naive)
+        model, payload = load_model(path, map_location=device)
+        name = "gpnet_naive" if model.config.naive else "gpnet"
+        return cls(model, device=device, name=name, info={"checkpoint": str(path), "metrics": payload.get("metrics", {}),
+                                                           "dataset": payload.get("dataset", {})}, **kwargs)
+
+    @torch.no_grad()
+    def plan(self, points: np.ndarray, rng: np.random.Generator) -> GraspSet:
+        cfg = self.model.config
+        pts = crop(np.asarray(points, dtype=float))
+        if len(pts) < 16:
+            return GraspSet.empty()
+        pts = resample(pts, cfg.num_points, rng)
+        contact_idx = rng.choice(len(pts), min(self.num_contacts, len(pts)), replace=False)
+        anchors = anchor_grid(cfg.proposals)
+        anchors = anchors[prune_anchors(anchors, pts, cfg.proposals.bbox_margin)]
+        pc, pa = proposal_pairs(pts[contact_idx], anchors, cfg.proposals.pair_max_distance)
+        if len(pc) == 0:
+            return GraspSet.empty()
+        dev = torch.device(self.device)
+        xyz = torch.as_tensor(pts, dtype=torch.float32, device=dev)
+        feats = self.model.encode(xyz[None])[0]
+        ctx = self.model.local_context(xyz, feats, torch.as_tensor(contact_idx, device=dev))
+        pc_t = torch.as_tensor(pc, device=dev)
+        anchor_t = torch.as_tensor(anchors[pa], dtype=torch.float32, device=dev)
+        ap, offset, pitch = self.model.propose(ctx, pc_t, anchor_t)
+        ap = torch.sigmoid(ap)
+        keep = _threshold_or_top(ap, self.ap_threshold, self.min_keep)
+        pc_t, anchor_t, offset, pitch, ap = pc_t[keep], anchor_t[keep], offset[keep], pitch[keep], ap[keep]
+        centre = self.model.centres(anchor_t, offset)
+        contact = ctx.contact_xyz[pc_t]
+        width = 2.0 * (centre - contact).norm(dim=1)
+        ok = (width > 0.002) & (width <= MAX_WIDTH)
+        if not ok.any():
+            return GraspSet.empty()
+        pc_t, centre, contact, pitch, ap = pc_t[ok], centre[ok], contact[ok], pitch[ok], ap[ok]
+        score = torch.sigmoid(self.model.classify(ctx, pc_t, centre, pitch))
+        keep = _threshold_or_top(score, self.score_threshold, self.min_keep)
+        c1 = contact[keep].double().cpu().numpy()
+        c2 = (2.0 * centre[keep] - contact[keep]).double().cpu().numpy()
+        phi = torch.atan2(pitch[keep, 1], pitch[keep, 0]).double().cpu().numpy()
+        return GraspSet(contacts_to_pose(c1, c2, phi), score[keep].double().cpu().numpy())
+
+
+def _threshold_or_top(values: torch.Tensor, threshold: float, min_keep: int) -> torch.Tensor:
+    idx = torch.nonzero(values > threshold).flatten()
+    if len(idx) >= min_keep:
+        return idx
+    return values.topk(min(min_keep, len(values))).indices

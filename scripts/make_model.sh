@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Train the shipped models from scratch, resumably: dataset (regenerated from its seed if it is
+# missing), then GPNet and GPNet-Naive side by side (one thread each), then copy each run's best
+# checkpoint to models/. Re-running continues where it stopped. Logs: runs/*.log.
+# Usage: bash scripts/make_model.sh [STEPS]
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+STEPS="${1:-}"
+GPNET=.venv/bin/gpnet
+mkdir -p runs models
+bash scripts/make_dataset.sh gpnet_v1 25 4000 32
+extra=(); [ -n "$STEPS" ] && extra=(--steps "$STEPS")
+"$GPNET" train --data data/gpnet_v1 --config config/gpnet.yaml --out runs/gpnet --resume --threads 1 \
+  "${extra[@]}" > runs/gpnet.log 2>&1 &
+p1=$!
+"$GPNET" train --data data/gpnet_v1 --config config/gpnet.yaml --out runs/gpnet_naive --naive \
+  --resume --threads 1 "${extra[@]}" > runs/gpnet_naive.log 2>&1 &
+p2=$!
+wait $p1 $p2
+cp runs/gpnet/best.pt models/gpnet.pt
+cp runs/gpnet_naive/best.pt models/gpnet_naive.pt
+echo "models/gpnet.pt and models/gpnet_naive.pt updated"

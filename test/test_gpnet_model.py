@@ -1,0 +1,123 @@
+"""GPNet: forward/backward, over-fitting one object, checkpoints, the planner path."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from gpnet_ros.model.checkpoint import CheckpointError, load_model, save_checkpoint
+from gpnet_ros.model.gpnet import GPNet, GPNetConfig
+from gpnet_ros.model.pointnet2 import PointNet2Config
+from gpnet_ros.model.proposals import GroundTruth, ProposalConfig, anchor_grid, proposal_pairs, proposal_targets
+from gpnet_ros.model.train import TrainConfig, training_step
+from gpnet_ros.model.training_data import ObjectData, make_sample
+
+SMALL = GPNetConfig(num_points=256, neighbours=16, local_dim=32, head_hidden=32,
+                    backbone=PointNet2Config(npoints=(64, 16), radii=((0.1, 0.2), (0.3, 0.6)), nsamples=((8, 16), (8, 16)),
+                                             sa_mlps=(((16, 32), (16, 32)), ((32, 64), (32, 64))),
+                                             fp_mlps=((32, 32), (64, 64))))
+
+
+def _box_object(seed=0) -> ObjectData:
+    """A 5 x 6 x 10 cm box: a partial cloud of three faces and antipodal grasps across it."""
+    rng = np.random.default_rng(seed)
+    n = 1500
+    f = rng.integers(0, 3, n)
+    u, v = rng.uniform(-1, 1, n), rng.uniform(0, 1, n)
+    pts = np.where(f[:, None] == 0, np.c_[u * 0.025, v * 0.06 - 0.03, np.full(n, 0.1)],
+                   np.where(f[:, None] == 1, np.c_[np.full(n, 0.025), u * 0.03, v * 0.1],
+                            np.c_[u * 0.025, np.full(n, 0.03), v * 0.1]))
+    k = 300
+    z = rng.uniform(0.02, 0.09, k)
+    y = rng.uniform(-0.025, 0.025, k)
+    c1, c2 = np.c_[np.full(k, -0.025), y, z], np.c_[np.full(k, 0.025), y, z]
+    pitch = rng.uniform(-np.pi / 2, np.pi / 2, k)
+    positive = np.abs(pitch) < 1.0
+    return ObjectData("box", "cuboid", c1, c2, (c1 + c2) / 2, pitch, positive, [pts])
+
+
+def test_targets_on_a_hand_made_case():
+    cfg = ProposalConfig()
+    gt = GroundTruth.from_arrays(np.array([[0.0, 0, 0.05]]), np.array([[0.04, 0, 0.05]]), np.array([[0.02, 0, 0.05]]),
+                                 np.array([0.3]), np.array([True]))
+    contacts = np.array([[0.0, 0, 0.05], [0.04, 0, 0.05], [0.0, 0.05, 0.05]])
+    anchors = np.array([[0.02, 0, 0.05], [0.02, 0.0, 0.12]])
+    pc, pa = proposal_pairs(contacts, anchors, cfg.pair_max_distance)
+    matches = [np.array([0]), np.array([1]), np.array([], dtype=int)]  # contact-first rows of gt
+    t = proposal_targets(contacts, anchors, pc, pa, matches, gt, cfg)
+    by = {(int(c), int(a)): i for i, (c, a) in enumerate(zip(pc, pa))}
+    assert t.ap_label[by[(0, 0)]] == 1 and t.reg_mask[by[(0, 0)]]
+    np.testing.assert_allclose(t.offset[by[(0, 0)]], 0.0, atol=1e-7)
+    assert t.pitch[by[(0, 0)], 0] == pytest.approx(0.3)
+    assert t.pitch[by[(1, 0)], 0] == pytest.approx(-0.3)  # the other contact sees -phi
+    assert t.ap_label[by[(0, 1)]] == 0                    # anchor 7 cm above: too far from the centre
+    assert (2, 0) not in by or t.ap_label[by[(2, 0)]] == 0
+    assert len(anchor_grid(cfg)) == 1000
+
+
+def test_forward_backward_on_a_tiny_batch():
+    torch.manual_seed(0)
+    model = GPNet(SMALL)
+    rng = np.random.default_rng(0)
+    batch = [make_sample(_box_object(i), 0, SMALL.num_points, 32, SMALL.proposals, rng) for i in range(2)]
+    losses = training_step(model, batch, TrainConfig(), torch.device("cpu"))
+    losses["total"].backward()
+    assert torch.isfinite(losses["total"])
+    missing = [n for n, p in model.named_parameters() if p.grad is None or not torch.isfinite(p.grad).all()]
+    assert not missing, missing
+
+
+def test_loss_decreases_when_overfitting_one_object():
+    torch.manual_seed(0)
+    model = GPNet(SMALL)
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    sample = make_sample(_box_object(), 0, SMALL.num_points, 48, SMALL.proposals, np.random.default_rng(1), augment=False)
+    first = last = None
+    for step in range(40):
+        losses = training_step(model, [sample], TrainConfig(), torch.device("cpu"))
+        opt.zero_grad()
+        losses["total"].backward()
+        opt.step()
+        value = float(losses["total"].detach())
+        first = first if first is not None else value
+        last = value
+    assert last < 0.6 * first, (first, last)
+
+
+def test_checkpoint_round_trip_gives_identical_outputs(tmp_path):
+    torch.manual_seed(0)
+    model = GPNet(replace(SMALL, naive=True)).eval()
+    path = save_checkpoint(tmp_path / "m.pt", model, {"dataset": {"manifest_id": "abc"}, "metrics": {"x": 1.0}})
+    loaded, payload = load_model(path)
+    assert loaded.config == model.config and payload["dataset"]["manifest_id"] == "abc"
+    xyz = torch.rand(1, SMALL.num_points, 3) * 0.05
+    with torch.no_grad():
+        torch.testing.assert_close(loaded.encode(xyz), model.encode(xyz), rtol=0, atol=0)
+
+    from gpnet_ros.planning.gpnet_planner import GPNetPlanner
+
+    pts = _box_object().views[0]
+    a = GPNetPlanner(model, min_keep=5).plan(pts, np.random.default_rng(3))
+    b = GPNetPlanner(loaded, min_keep=5).plan(pts, np.random.default_rng(3))
+    assert len(a) >= 1 and np.array_equal(a.centres, b.centres) and np.all(a.widths <= 0.085)
+
+
+def test_bad_checkpoints_give_clear_errors(tmp_path):
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_model(tmp_path / "missing.pt")
+    model = GPNet(SMALL)
+    path = save_checkpoint(tmp_path / "m.pt", model)
+    data = path.read_bytes()
+    (tmp_path / "cut.pt").write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="truncated or corrupt"):
+        load_model(tmp_path / "cut.pt")
+    torch.save({"format": "something else"}, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="not a gpnet_ros GPNet checkpoint"):
+        load_model(tmp_path / "other.pt")
+    payload = torch.load(path, weights_only=False)
+    payload["config"]["local_dim"] = 48
+    torch.save(payload, tmp_path / "mismatch.pt")
+    with pytest.raises(CheckpointError, match="does not match"):
+        load_model(tmp_path / "mismatch.pt")
