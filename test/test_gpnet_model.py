@@ -121,3 +121,23 @@ def test_bad_checkpoints_give_clear_errors(tmp_path):
     torch.save(payload, tmp_path / "mismatch.pt")
     with pytest.raises(CheckpointError, match="does not match"):
         load_model(tmp_path / "mismatch.pt")
+
+
+def test_pooled_shortcut_equals_the_plain_masked_max():
+    torch.manual_seed(0)
+    model = GPNet(SMALL).eval()
+    pts = torch.as_tensor(_box_object().views[0][:SMALL.num_points], dtype=torch.float32)
+    with torch.no_grad():
+        feats = model.encode(pts[None])[0]
+        ctx = model.local_context(pts, feats, torch.arange(0, 200, 5))
+        pc = torch.randint(0, len(ctx.contact_xyz), (500,))
+        towards = ctx.contact_xyz[pc] + torch.randn(500, 3) * 0.04
+        got = model.pooled(ctx, pc, towards)
+        v = ctx.contact_xyz[pc] - towards
+        v = v / v.norm(dim=1, keepdim=True)
+        cos = (ctx.rel[pc] * v[:, None]).sum(2) / ctx.dist[pc].clamp_min(1e-9)
+        keep = ctx.dist[pc] * (cos.abs() + 1) <= model.config.neighbourhood_eps
+        keep[:, 0] = True
+        want = ctx.hidden[pc].masked_fill(~keep[..., None], float("-inf")).max(1).values
+    assert (~keep.all(1)).any() and keep.all(1).any()  # both paths are exercised
+    torch.testing.assert_close(got, want, rtol=0, atol=0)

@@ -98,3 +98,20 @@ def test_unknown_planner_is_a_clear_fatal_error(ros_domain, tmp_path):
     proc.process.wait(30)
     assert proc.process.returncode == 1
     assert "unknown planner 'nope'" in proc.log_text()
+
+
+def test_grasp_server_with_the_shipped_gpnet_model(ros_node, ros_domain, tmp_path):
+    proc = NodeProcess("grasp_server", ["-p", "planner:=gpnet"], env=ros_environment(ros_domain),
+                       log_path=tmp_path / "log.txt").start()
+    try:
+        client = ros_node.create_client(PlanGrasps, "grasp_server/plan_grasps")
+        points = box_cloud()
+        res = _call(ros_node, client, PlanGrasps.Request(cloud=xyz_to_cloud(points, Header(frame_id="world")),
+                                                         max_grasps=10), timeout=60.0)
+        assert res.status == PlanGrasps.Response.STATUS_OK, res.message + proc.log_text()
+        assert 0 < len(res.grasps.grasps) <= 10 and res.grasps.planner == "gpnet"
+        centres = np.array([[g.pose.position.x, g.pose.position.y, g.pose.position.z] for g in res.grasps.grasps])
+        assert np.linalg.norm(centres[:, None] - points[None], axis=2).min(axis=1).max() < 0.05
+        assert all(0.0 < g.width <= 0.085 for g in res.grasps.grasps)
+    finally:
+        assert proc.stop() == 0

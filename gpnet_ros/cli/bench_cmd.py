@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 
 def add_parser(sub) -> None:
@@ -17,6 +18,12 @@ def add_parser(sub) -> None:
     p.add_argument("--planner", action="append", default=None, help="planner name (repeatable; default all)")
     p.add_argument("--repeats", type=int, default=3)
     p.set_defaults(func=_planners)
+    p = bsub.add_parser("predict", help="GPNet prediction latency (median, p95) and peak memory")
+    p.add_argument("--model", type=Path, default=None, help="checkpoint (default: the shipped model)")
+    p.add_argument("--naive", action="store_true", help="the shipped GPNet-Naive model")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--repeats", type=int, default=5)
+    p.set_defaults(func=_predict)
 
 
 def _data(args: argparse.Namespace) -> int:
@@ -30,4 +37,11 @@ def _planners(args: argparse.Namespace) -> int:
     from gpnet_ros.bench.planner_bench import print_planner_bench, run_planner_bench
 
     print_planner_bench(run_planner_bench(args.planner, repeats=args.repeats))
+    return 0
+
+
+def _predict(args: argparse.Namespace) -> int:
+    from gpnet_ros.bench.predict_bench import print_predict_bench, run_predict_bench
+
+    print_predict_bench(run_predict_bench(args.model, repeats=args.repeats, threads=args.threads, naive=args.naive))
     return 0

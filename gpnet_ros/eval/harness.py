@@ -99,8 +99,9 @@ def file_objects(paths: list[Path], cache_dir: Path, views: int = 4, seed: int =
         with TrialWorld() as world:
             stable = world.settle(model, seed + i)
         rendered = render_views(model.mesh_path, stable.T_world_model, stable.T_world_object, views, seed + i)
-        out.append(EvalObject(model.name, model.category, model, stable, [v.points for v in rendered],
-                              source=str(path)))
+        # user files have no category of their own: break results down per file instead
+        category = model.category if model.category != "user" else f"{Path(path).name}"
+        out.append(EvalObject(model.name, category, model, stable, [v.points for v in rendered], source=str(path)))
     return out
 
 

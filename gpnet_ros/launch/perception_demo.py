@@ -38,7 +38,7 @@ def box_cloud(size=(0.06, 0.05, 0.10), num_points=2048, seed=0) -> np.ndarray:
     return pts + np.array([0.5, 0.0, 0.0])
 
 
-def run_perception_demo(planner: str = "random", domain_id: int | None = None, timeout: float = 30.0,
+def run_perception_demo(planner: str = "gpnet", domain_id: int | None = None, timeout: float = 30.0,
                         log_dir: Path | None = None) -> int:
     domain_id = domain_id if domain_id is not None else 40 + os.getpid() % 50
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="gpnet_demo_"))

@@ -129,20 +129,25 @@ class GPNet(nn.Module):
 
     def pooled(self, ctx: LocalContext, pair_contact: torch.Tensor, towards: torch.Tensor) -> torch.Tensor:
         """Anchor-dependent neighbourhood features (P,L) for proposals whose contact is
-        ``pair_contact`` (P,) and whose anchor (or predicted centre) is ``towards`` (P,3)."""
-        out = []
+        ``pair_contact`` (P,) and whose anchor (or predicted centre) is ``towards`` (P,3).
+
+        Exact shortcut: where eq. (7) keeps all k candidates, the pooled feature is the
+        contact's plain max over its k neighbours, computed once per contact."""
         eps = self.config.neighbourhood_eps
-        for s in range(0, len(pair_contact), 4096):
-            pc = pair_contact[s:s + 4096]
-            v = ctx.contact_xyz[pc] - towards[s:s + 4096]                       # x~ -> p
-            v = v / v.norm(dim=1, keepdim=True).clamp_min(1e-9)
-            rel, dist = ctx.rel[pc], ctx.dist[pc]                              # (p,k,3), (p,k)
-            cos = (rel * v[:, None, :]).sum(2) / dist.clamp_min(1e-9)
-            keep = dist * (cos.abs() + 1.0) <= eps
-            keep[:, 0] = True                                                  # p_i itself
-            h = ctx.hidden[pc].masked_fill(~keep[..., None], float("-inf"))
-            out.append(h.max(dim=1).values)
-        return torch.cat(out) if out else ctx.hidden.new_zeros((0, ctx.hidden.shape[2]))
+        full = ctx.hidden.max(dim=1).values                                   # (C,L)
+        v = ctx.contact_xyz[pair_contact] - towards                            # x~ -> p
+        v = v / v.norm(dim=1, keepdim=True).clamp_min(1e-9)
+        rel, dist = ctx.rel[pair_contact], ctx.dist[pair_contact]              # (P,k,3), (P,k)
+        cos = (rel * v[:, None, :]).sum(2) / dist.clamp_min(1e-9)
+        keep = dist * (cos.abs() + 1.0) <= eps
+        keep[:, 0] = True                                                      # p_i itself
+        out = full[pair_contact]
+        partial = torch.nonzero(~keep.all(dim=1)).flatten()
+        for s in range(0, len(partial), 4096):
+            rows = partial[s:s + 4096]
+            h = ctx.hidden[pair_contact[rows]].masked_fill(~keep[rows][..., None], float("-inf"))
+            out = out.index_put((rows,), h.max(dim=1).values)
+        return out
 
     def _anchor_features(self, contact_xyz: torch.Tensor, anchor_xyz: torch.Tensor) -> torch.Tensor:
         return torch.cat([anchor_xyz / self.scale, (anchor_xyz - contact_xyz) / self.config.proposals.pair_max_distance], 1)

@@ -46,7 +46,7 @@ class GraspServer(Node):
     def __init__(self) -> None:
         super().__init__("grasp_server")
         planners = available_planners()
-        self.declare_parameter("planner", "random", ParameterDescriptor(
+        self.declare_parameter("planner", "gpnet", ParameterDescriptor(
             description=f"planner name, one of {sorted(planners)}"))
         self.declare_parameter("max_grasps", 20, ParameterDescriptor(
             description="publish at most this many grasps (best first)"))
@@ -56,7 +56,10 @@ class GraspServer(Node):
         name = self.get_parameter("planner").value
         if name not in planners:
             raise StartupError(f"grasp_server: unknown planner '{name}'; available: {sorted(planners)}")
-        self._planner = planners[name]()
+        try:
+            self._planner = planners[name]()
+        except Exception as exc:  # missing / broken checkpoint, missing dependency
+            raise StartupError(f"grasp_server: planner '{name}' failed to load: {exc}") from exc
         self._planner_name = name
 
         self._pub_poses = self.create_publisher(PoseArray, "grasps", 10)

@@ -2,6 +2,7 @@
 ranked grasps (NMS and max_grasps are applied by plan_grasps)."""
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +24,9 @@ def default_model_path(naive: bool = False) -> Path:
     try:
         from ament_index_python.packages import get_package_share_directory
 
+        from gpnet_ros.launch.processes import ensure_ament_prefix
+
+        ensure_ament_prefix()
         installed = Path(get_package_share_directory("gpnet_ros")) / "models" / name
         if installed.is_file():
             return installed
@@ -48,6 +52,7 @@ class GPNetPlanner:
     device: str = "cpu"
     name: str = "gpnet"
     info: dict = field(default_factory=dict)
+    last_timing: dict = field(default_factory=dict)  # seconds per stage of the last plan()
 
     @classmethod
     def from_checkpoint(cls, path: Path | None = None, device: str = "cpu", naive: bool = False, **kwargs) -> "GPNetPlanner":
@@ -73,8 +78,10 @@ class GPNetPlanner:
         if len(pc) == 0:
             return GraspSet.empty()
         dev = torch.device(self.device)
+        t0 = time.perf_counter()
         xyz = torch.as_tensor(pts, dtype=torch.float32, device=dev)
         feats = self.model.encode(xyz[None])[0]
+        t1 = time.perf_counter()
         ctx = self.model.local_context(xyz, feats, torch.as_tensor(contact_idx, device=dev))
         pc_t = torch.as_tensor(pc, device=dev)
         anchor_t = torch.as_tensor(anchors[pa], dtype=torch.float32, device=dev)
@@ -89,11 +96,15 @@ class GPNetPlanner:
         if not ok.any():
             return GraspSet.empty()
         pc_t, centre, contact, pitch, ap = pc_t[ok], centre[ok], contact[ok], pitch[ok], ap[ok]
+        t2 = time.perf_counter()
         score = torch.sigmoid(self.model.classify(ctx, pc_t, centre, pitch))
         keep = _threshold_or_top(score, self.score_threshold, self.min_keep)
         c1 = contact[keep].double().cpu().numpy()
         c2 = (2.0 * centre[keep] - contact[keep]).double().cpu().numpy()
         phi = torch.atan2(pitch[keep, 1], pitch[keep, 0]).double().cpu().numpy()
+        t3 = time.perf_counter()
+        self.last_timing = {"backbone": t1 - t0, "proposals": t2 - t1, "classification": t3 - t2,
+                            "proposals_evaluated": len(pc)}
         return GraspSet(contacts_to_pose(c1, c2, phi), score[keep].double().cpu().numpy())
 
 
