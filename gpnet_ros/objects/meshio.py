@@ -6,12 +6,12 @@ a function says so.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import trimesh
+
+from gpnet_ros.core.atomic_io import atomic_write_text
 
 #: Mesh file suffixes the loaders accept (lower case).
 MESH_SUFFIXES: tuple[str, ...] = (".obj", ".stl", ".ply")
@@ -33,16 +33,7 @@ def export_obj(mesh: trimesh.Trimesh, path: Path) -> Path:
         digits=9,
         header="gpnet_ros",
     )
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return atomic_write_text(path, text)
 
 
 def load_trimesh(path: Path) -> trimesh.Trimesh:

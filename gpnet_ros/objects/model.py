@@ -16,11 +16,11 @@ the half-angle ``atan(gamma)`` of the antipodal friction cone.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from gpnet_ros.core.atomic_io import atomic_write_text
 
 #: The paper's eight object categories (GPNet, section 5.1).
 CATEGORIES: tuple[str, ...] = (
@@ -155,17 +155,3 @@ def read_object(json_path: Path) -> ObjectModel:
         return ObjectModel.from_dict(data, root=json_path.parent)
     except (ValueError, TypeError) as exc:
         raise ValueError(f"{json_path}: {exc}") from exc
-
-
-def atomic_write_text(target: Path, text: str) -> None:
-    """Write ``text`` to ``target`` via a temporary file in the same folder and ``os.replace``."""
-    target = Path(target)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

@@ -57,6 +57,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from gpnet_ros.core.atomic_io import atomic_write_text
+
 #: Link indices of the two fingers in the generated URDF (PyBullet numbering).
 LEFT_FINGER_LINK = 0
 RIGHT_FINGER_LINK = 1
@@ -201,8 +203,5 @@ class GripperSpec:
         cache_dir.mkdir(parents=True, exist_ok=True)
         path = cache_dir / f"gripper_{digest}.urdf"
         if not path.exists() or path.read_text() != text:
-            fd, tmp = tempfile.mkstemp(dir=cache_dir, suffix=".urdf.tmp")
-            with os.fdopen(fd, "w") as fh:
-                fh.write(text)
-            os.replace(tmp, path)
+            atomic_write_text(path, text)
         return path

@@ -43,6 +43,7 @@ import pybullet as p
 import trimesh
 from scipy.spatial.transform import Rotation
 
+from gpnet_ros.core.atomic_io import atomic_write_text
 from gpnet_ros.sim.gripper import LEFT_FINGER_LINK, RIGHT_FINGER_LINK, GripperSpec
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -149,9 +150,7 @@ def compound_urdf(name: str, part_files: list[str], mass: float, cache_dir: Opti
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}_{hashlib.sha256(text.encode()).hexdigest()[:16]}.urdf"
     if not path.is_file():
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(text)
-        os.replace(tmp, path)
+        atomic_write_text(path, text)
     return path
 
 
