@@ -279,3 +279,16 @@ def test_top_grasps_lift_the_object_in_simulation(world, tmp_path, category, see
     rate = float(np.mean(labels == TrialLabel.SUCCESS))
     assert rate >= 0.5, (rate, labels)
     assert labels[0] == TrialLabel.SUCCESS
+
+
+def test_collision_free_accepts_the_planners_own_grasps_and_rejects_ones_through_the_table():
+    from gpnet_ros.core.grasp_geometry import GraspPoses
+
+    rng = np.random.default_rng(5)
+    pts = box_faces((0.05, 0.06, 0.10), ("top", "+x", "+y", "-x"), 2048, rng)
+    planner = AntipodalPlanner()
+    own = planner.plan(pts, np.random.default_rng(0))
+    assert len(own) > 0 and planner.collision_free(pts, own).all()
+    low = GraspSet(GraspPoses(own.centres - [0.0, 0.0, 0.08], own.rotations, own.widths), own.scores)
+    assert not planner.collision_free(pts, low).any()
+    assert planner.collision_free(pts, GraspSet.empty()).shape == (0,)

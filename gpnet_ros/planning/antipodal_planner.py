@@ -346,6 +346,30 @@ class AntipodalPlanner:
         poses = GraspPoses(centres[order], R[order], width[order])
         return GraspSet(poses, scores[order], "object")
 
+    def collision_free(self, points: np.ndarray, grasps: GraspSet) -> np.ndarray:
+        """bool (G,): the grasps (object frame) pass this planner's gripper checks against the
+        cloud (object frame): clear of the table, of the height-map solid and of the cloud,
+        with points between the pads. For filtering other planners' grasps."""
+        pts = np.asarray(points, dtype=float)
+        pts = pts[np.all(np.isfinite(pts), axis=1)] if pts.ndim == 2 else np.zeros((0, 3))
+        if len(grasps) == 0 or len(pts) < self.min_points:
+            return np.zeros(len(grasps), dtype=bool)
+        P, _ = self.preprocess(pts)
+        tree = cKDTree(P)
+        spacing = float(np.median(tree.query(P, k=2)[0][:, 1]))
+        hmap = HeightMap.build(P, self.heightmap_cell, close_radius=int(np.ceil(1.5 * spacing / self.heightmap_cell)))
+        centres, R, width = grasps.centres, grasps.rotations, grasps.widths
+        opening = (np.full(len(width), self.open_width) if self.open_width is not None
+                   else np.minimum(width + self.pad_clearance, self.gripper.max_width))
+        opening = np.maximum(opening, width)
+        ok = self._clear_of_table(centres, R, opening)
+        if self.use_heightmap and ok.any():
+            ok[ok] = self._clear_of_heightmap(centres[ok], R[ok], opening[ok], hmap)
+        if ok.any():
+            hits, support = self._cloud_counts(P, centres[ok], R[ok], width[ok], opening[ok])
+            ok[ok] = (hits <= self.collision_tolerance) & (support >= self.min_support)
+        return ok
+
     # ------------------------------------------------------------------
     def _contacts(self, P: np.ndarray, N: np.ndarray, tree: cKDTree, rng: np.random.Generator):
         """Candidates: first contact (S, 3), closing axis (S, 3), width (S,) (NaN for

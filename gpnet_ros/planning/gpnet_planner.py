@@ -113,3 +113,24 @@ def _threshold_or_top(values: torch.Tensor, threshold: float, min_keep: int) -> 
     if len(idx) >= min_keep:
         return idx
     return values.topk(min(min_keep, len(values))).indices
+
+
+@dataclass
+class FilteredGPNetPlanner:
+    """GPNet's ranked grasps with those that fail the antipodal baseline's geometric gripper
+    checks (table, height map, cloud points inside the gripper) removed, order kept. The paper's
+    robot test likewise executes the most confident grasp "without physics violation"."""
+
+    gpnet: GPNetPlanner
+    checker: object = None
+    name: str = "gpnet_filtered"
+
+    def __post_init__(self) -> None:
+        if self.checker is None:
+            from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
+
+            self.checker = AntipodalPlanner()
+
+    def plan(self, points: np.ndarray, rng: np.random.Generator) -> GraspSet:
+        grasps = self.gpnet.plan(points, rng)
+        return grasps.subset(np.nonzero(self.checker.collision_free(points, grasps))[0])

@@ -117,7 +117,13 @@ def available_planners() -> dict[str, Callable[[], Planner]]:
 
         return GPNetPlanner.from_checkpoint(naive=True)
 
-    planners: dict[str, Callable[[], Planner]] = {"random": RandomPlanner, "gpnet": gpnet, "gpnet_naive": gpnet_naive}
+    def gpnet_filtered():
+        from gpnet_ros.planning.gpnet_planner import FilteredGPNetPlanner, GPNetPlanner
+
+        return FilteredGPNetPlanner(GPNetPlanner.from_checkpoint(min_keep=50))
+
+    planners: dict[str, Callable[[], Planner]] = {"random": RandomPlanner, "gpnet": gpnet, "gpnet_naive": gpnet_naive,
+                                                  "gpnet_filtered": gpnet_filtered}
     try:
         from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
 
