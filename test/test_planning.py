@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from gpnet_ros.core.grasp_geometry import GraspPoses, euler_to_rotation
 from gpnet_ros.core.grasp_set import GraspSet
