@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from gpnet_ros.data.generate import GenerateConfig, generate_object_arrays
+from gpnet_ros.data.generate import GenerateConfig, generate_object_arrays, label_shares
 from gpnet_ros.objects.model import CATEGORIES
 from gpnet_ros.objects.procedural import generate_object
-from gpnet_ros.sim.trial import TrialConfig, TrialLabel
+from gpnet_ros.sim.trial import TrialConfig
 
 
 def run_data_bench(grasps_per_object: int = 500, views: int = 8, seed: int = 0,
@@ -39,7 +39,7 @@ def run_data_bench(grasps_per_object: int = 500, views: int = 8, seed: int = 0,
     return {"objects": len(CATEGORIES), "trials": trials, "trials_per_s_per_core": trials / max(trial_s, 1e-9),
             "wall_s": total, "stage_share": {k: v / total for k, v in stages.items()},
             "stage_s": stages,
-            "label_shares": {lab.name.lower(): float(np.mean(all_labels == lab)) for lab in TrialLabel}}
+            "label_shares": label_shares(all_labels)}
 
 
 def print_data_bench(result: dict) -> None:

@@ -9,6 +9,7 @@ import numpy as np
 from gpnet_ros.core.grasp_geometry import quat_xyzw_to_rotation
 from gpnet_ros.core.gripper_outline import gripper_segments
 from gpnet_ros.data.storage import ObjectRecord
+from gpnet_ros.figures import pyplot, save_figure
 from gpnet_ros.sim.trial import TrialLabel
 
 LABEL_COLOURS = {TrialLabel.SUCCESS: "tab:green", TrialLabel.FAILURE: "tab:orange",
@@ -34,10 +35,7 @@ def describe_record(rec: ObjectRecord) -> str:
 
 def draw_record(rec: ObjectRecord, png: Path, num_grasps: int = 30, view: int = 0, seed: int = 0) -> Path:
     """Write a 3-panel PNG: mesh + sampled grasps by label, view ``view``'s cloud, label shares."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     import trimesh
 
     a = rec.arrays
@@ -83,12 +81,7 @@ def draw_record(rec: ObjectRecord, png: Path, num_grasps: int = 30, view: int = 
     ax3.set_title(f"label shares of {len(labels)} trials")
     for i, s in enumerate(shares):
         ax3.text(i, s + 0.02, f"{s:.1%}", ha="center")
-    fig.tight_layout()
-    png = Path(png)
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return png
+    return save_figure(fig, png)
 
 
 def _equal_axes(ax, pts: np.ndarray) -> None:

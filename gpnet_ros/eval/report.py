@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from gpnet_ros import __version__
+from gpnet_ros.figures import pyplot, save_figure
 
 METRICS = (("rule_success", "success"), ("rule_coverage", "coverage"), ("sim_success", "sim success"))
 
@@ -63,10 +64,7 @@ def markdown_table(results: dict, title: str = "") -> str:
 
 
 def plot(results: dict, png: Path, title: str = "") -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     ks = results["config"]["ks"]
     fig, axes = plt.subplots(1, 3, figsize=(14, 4), sharey=True)
@@ -85,12 +83,7 @@ def plot(results: dict, png: Path, title: str = "") -> Path:
     axes[0].legend()
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
-    png = Path(png)
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return png
+    return save_figure(fig, png)
 
 
 def write_report(results: dict, out_dir: Path, title: str = "", data: dict | None = None) -> dict[str, Path]:

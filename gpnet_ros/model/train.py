@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from gpnet_ros.figures import pyplot, save_figure
 from gpnet_ros.model.checkpoint import read_checkpoint, save_checkpoint
 from gpnet_ros.model.gpnet import GPNet, GPNetConfig
 from gpnet_ros.model.losses import antipodal_loss, classification_loss, regression_loss
@@ -141,10 +142,7 @@ def validate(model: GPNet, val_objects, config: TrainConfig, device: str) -> dic
 
 
 def plot_curves(history: list[dict], png: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4))
     steps = [h["step"] for h in history if "total" in h]
@@ -159,9 +157,7 @@ def plot_curves(history: list[dict], png: Path) -> None:
     for key in ("success@10", "success@100", "coverage@100"):
         b.plot([h["step"] for h in val], [h[key] for h in val], marker="o", label=key)
     b.set_xlabel("step"); b.set_title("validation (rule-based, test split)"); b.set_ylim(0, 1); b.legend(); b.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
+    save_figure(fig, png, dpi=100)
 
 
 def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig, device: str = "cpu",
