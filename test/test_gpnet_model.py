@@ -141,3 +141,57 @@ def test_pooled_shortcut_equals_the_plain_masked_max():
         want = ctx.hidden[pc].masked_fill(~keep[..., None], float("-inf")).max(1).values
     assert (~keep.all(1)).any() and keep.all(1).any()  # both paths are exercised
     torch.testing.assert_close(got, want, rtol=0, atol=0)
+
+
+BINNED = replace(SMALL, neighbours=24, neighbour_stride=2, direction_bins=12)
+
+
+def test_binned_pool_equals_exact_eq7_along_each_bin_direction():
+    """A proposal whose direction is exactly a bin's direction gets the exact eq. (7) pool."""
+    torch.manual_seed(0)
+    model = GPNet(BINNED).eval()
+    exact = GPNet(replace(BINNED, direction_bins=0)).eval()
+    exact.load_state_dict(model.state_dict())
+    pts = torch.as_tensor(_box_object().views[0][:BINNED.num_points], dtype=torch.float32)
+    with torch.no_grad():
+        feats = model.encode(pts[None])[0]
+        ctx = model.local_context(pts, feats, torch.arange(0, 200, 5))
+        ctx_exact = exact.local_context(pts, feats, torch.arange(0, 200, 5))
+        pc = torch.arange(len(ctx.contact_xyz)).repeat_interleave(BINNED.direction_bins)
+        bins = torch.arange(BINNED.direction_bins).repeat(len(ctx.contact_xyz))
+        sign = torch.where(torch.rand(len(pc)) < 0.5, -1.0, 1.0)[:, None]
+        towards = ctx.contact_xyz[pc] - sign * 0.03 * model.directions[bins]
+        assert torch.equal(model.direction_bin(ctx, pc, towards), bins)
+        want = exact.pooled(ctx_exact, pc, towards)
+        got = ctx.binned[pc, bins]
+    assert ctx.knn.shape[1] == 24 and ctx.dist[:, -1].min() > 0  # strided: every 2nd of the 48 nearest
+    torch.testing.assert_close(got, want, rtol=0, atol=0)
+    assert not torch.equal(ctx.binned[:, 0], ctx.binned[:, 5])   # the pool depends on the direction
+
+
+def test_binned_heads_equal_the_unsplit_first_layer():
+    """The split first layer (per contact/bin + per proposal) is the same linear map."""
+    torch.manual_seed(1)
+    model = GPNet(BINNED).eval()
+    pts = torch.as_tensor(_box_object().views[0][:BINNED.num_points], dtype=torch.float32)
+    with torch.no_grad():
+        ctx = model.local_context(pts, model.encode(pts[None])[0], torch.arange(0, 100, 3))
+        pc = torch.randint(0, len(ctx.contact_xyz), (300,))
+        anchors = ctx.contact_xyz[pc] + torch.randn(300, 3) * 0.03
+        ap, _, _ = model.propose(ctx, pc, anchors)
+        x = torch.cat([ctx.binned[pc, model.direction_bin(ctx, pc, anchors)],
+                       model._anchor_features(ctx.contact_xyz[pc], anchors)], 1)
+        want = model.ap_head(x).squeeze(1)
+    torch.testing.assert_close(ap, want, rtol=1e-5, atol=1e-5)
+
+
+def test_binned_model_trains_and_round_trips(tmp_path):
+    torch.manual_seed(0)
+    model = GPNet(BINNED)
+    s = make_sample(_box_object(), 0, BINNED.num_points, 32, BINNED.proposals, np.random.default_rng(0))
+    losses = training_step(model, [s], TrainConfig(num_contacts=32), torch.device("cpu"))
+    losses["total"].backward()
+    assert all(p.grad is not None for p in model.local_mlp.parameters())
+    save_checkpoint(tmp_path / "b.pt", model, {})
+    loaded, _ = load_model(tmp_path / "b.pt")
+    assert loaded.config == BINNED

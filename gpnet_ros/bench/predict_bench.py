@@ -3,6 +3,7 @@ machine: median and p95 over rendered clouds of 1024 and 2048 input points, peak
 the share of time per stage (backbone, proposals, classification, NMS)."""
 from __future__ import annotations
 
+import copy
 import resource
 import statistics
 import time
@@ -25,7 +26,7 @@ def run_predict_bench(model_path: Path | None = None, sizes=(1024, 2048), repeat
     out = {"checkpoint": base.info["checkpoint"], "threads": threads, "sizes": {}}
     for n, cs in clouds.items():
         # the network sees n points: feed n-point clouds with a model configured for n inputs
-        model = base.model
+        model = copy.deepcopy(base.model)  # the loaded model's own config is left as it was
         model.config = replace(model.config, num_points=n)
         planner = replace(base, model=model)
         plan_grasps(planner, PlanRequest(points=cs[0], frame="object"))  # warm-up

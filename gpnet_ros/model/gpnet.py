@@ -3,12 +3,19 @@
 Pipeline for one object-frame cloud (metres; origin on the table under the object, z up):
   1. PointNet++ backbone -> per-point features f (N, F) (input scaled by (0.11, 0.11, 0.22)).
   2. Contacts p_i (a subset of the cloud) x anchors x~_j (grid, pruned) -> proposals.
-  3. Proposal feature: a shared MLP over each contact's k nearest neighbours
-     [f(p'), (p' - p_i)/spacing], max-pooled over the ANCHOR-DEPENDENT neighbourhood of
-     eq. (7): |p' - p_i| (|cos(p_i->p', x~_j->p_i)| + 1) <= eps. (The paper resamples the
-     neighbourhood to 100 points; a masked max-pool over the k nearest is its order-free,
-     batched equivalent and much cheaper on a CPU.) Then [pooled; anchor coordinates]
-     (GPNet-Naive drops the anchor coordinates).
+  3. Proposal feature: a shared MLP over each contact's k neighbours (the k*stride nearest,
+     every stride-th: a fixed-size sample of the neighbourhood, as the paper's resampling to
+     100 points) [f(p'), (p' - p_i)/spacing], max-pooled over the ANCHOR-DEPENDENT
+     neighbourhood of eq. (7): |p' - p_i| (|cos(p_i->p', x~_j->p_i)| + 1) <= eps.
+     Two ways to pool (``direction_bins``):
+       0  exact: a masked max-pool per proposal (the first shipped models);
+       D  binned: eq. (7) evaluated once per contact for D fixed directions covering the
+          hemisphere (|cos| makes u and -u the same), each proposal takes the bin nearest its
+          direction x~_j -> p_i. Per-contact work instead of per-proposal work: the
+          proposal stage then costs a gather plus the heads' small layers.
+     Then [pooled; anchor coordinates] (GPNet-Naive drops the anchor coordinates). The first
+     layer of each head is split into its pooled part (applied once per contact and bin) and
+     its anchor part (applied per proposal) - the same linear map, computed in less time.
   4. Heads: antipodal validity (logit), regression (anchor offset / positive radius, and the
      pitch as (cos, sin): the dataset's pitch spans (-pi/2, pi/2), whose sign a cosine alone
      cannot give), classification of the REGRESSED grasp from the neighbourhood recomputed with
@@ -45,7 +52,9 @@ def cpu_backbone() -> PointNet2Config:
 @dataclass(frozen=True)
 class GPNetConfig:
     num_points: int = 1024          # cloud size fed to the backbone
-    neighbours: int = 32            # k nearest points per contact (candidates of eq. 7)
+    neighbours: int = 32            # k points per contact (candidates of eq. 7)
+    neighbour_stride: int = 1       # take every stride-th of the k*stride nearest points
+    direction_bins: int = 0         # 0: exact per-proposal eq. (7); D > 0: D direction bins
     neighbourhood_eps: float = 0.022 * float(np.sqrt(3.0))  # eps of eq. (7), metres
     local_dim: int = 128
     head_hidden: int = 128
@@ -83,7 +92,8 @@ class LocalContext:
     """Per-cloud tensors reused by every proposal of that cloud.
 
     xyz (N,3) metres; knn (C,k) neighbour indices of each contact; rel (C,k,3) p' - p_i;
-    dist (C,k); hidden (C,k,L) neighbour features; contact_xyz (C,3)."""
+    dist (C,k); hidden (C,k,L) neighbour features; contact_xyz (C,3); binned (C,D,L) the
+    eq. (7) pools per direction bin (None with exact pooling)."""
 
     xyz: torch.Tensor
     knn: torch.Tensor
@@ -91,6 +101,16 @@ class LocalContext:
     dist: torch.Tensor
     hidden: torch.Tensor
     contact_xyz: torch.Tensor
+    binned: torch.Tensor | None = None
+
+
+def hemisphere_directions(n: int) -> np.ndarray:
+    """(n,3) unit vectors spread evenly over the upper hemisphere (Fibonacci lattice)."""
+    i = np.arange(n) + 0.5
+    z = i / n
+    r = np.sqrt(1.0 - z ** 2)
+    theta = i * np.pi * (3.0 - np.sqrt(5.0))
+    return np.stack([r * np.cos(theta), r * np.sin(theta), z], axis=1)
 
 
 class GPNet(nn.Module):
@@ -106,6 +126,8 @@ class GPNet(nn.Module):
         self.reg_head = _mlp([L + anchor_dim, H, H // 2, 5])
         self.cls_head = _mlp([L + 8, H, H // 2, 1])
         self.register_buffer("scale", torch.tensor(SCALE, dtype=torch.float32), persistent=False)
+        dirs = hemisphere_directions(max(config.direction_bins, 1))
+        self.register_buffer("directions", torch.tensor(dirs, dtype=torch.float32), persistent=False)
 
     # -- features ------------------------------------------------------------------------
     def forward(self, xyz: torch.Tensor) -> torch.Tensor:
@@ -118,14 +140,34 @@ class GPNet(nn.Module):
 
     def local_context(self, xyz: torch.Tensor, feats: torch.Tensor, contact_idx: torch.Tensor) -> LocalContext:
         """One cloud: xyz (N,3), feats (N,F), contact_idx (C,) -> LocalContext."""
-        k = min(self.config.neighbours, len(xyz))
+        cfg = self.config
+        stride = max(cfg.neighbour_stride, 1)
+        k = min(cfg.neighbours * stride, len(xyz))
         c_xyz = xyz[contact_idx]
         d = torch.cdist(c_xyz, xyz)                                  # (C,N)
         dist, knn = d.topk(k, dim=1, largest=False)                  # (C,k), nearest first (self at 0)
+        dist, knn = dist[:, ::stride], knn[:, ::stride]
         rel = xyz[knn] - c_xyz[:, None, :]
-        spacing = self.config.proposals.spacing
-        hidden = self.local_mlp(torch.cat([feats[knn], rel / spacing], dim=2))
-        return LocalContext(xyz, knn, rel, dist, hidden, c_xyz)
+        # first layer split into its point part (once per point) and its offset part
+        first, F = self.local_mlp[0], feats.shape[1]
+        h = (feats @ first.weight[:, :F].T)[knn] + (rel / cfg.proposals.spacing) @ first.weight[:, F:].T + first.bias
+        hidden = self.local_mlp[1:](h)
+        binned = self._binned_pools(rel, dist, hidden) if cfg.direction_bins > 0 else None
+        return LocalContext(xyz, knn, rel, dist, hidden, c_xyz, binned)
+
+    def _binned_pools(self, rel: torch.Tensor, dist: torch.Tensor, hidden: torch.Tensor, chunk: int = 64) -> torch.Tensor:
+        """(C,D,L): max of ``hidden`` over the neighbours eq. (7) keeps for each direction bin."""
+        keep = (rel @ self.directions.T).abs() + dist[..., None] <= self.config.neighbourhood_eps  # (C,k,D)
+        keep[:, 0, :] = True                                                                      # p_i itself
+        keep = keep.transpose(1, 2)[..., None]                                                    # (C,D,k,1)
+        neg = hidden.new_tensor(float("-inf"))
+        return torch.cat([torch.where(keep[s:s + chunk], hidden[s:s + chunk, None], neg).amax(dim=2)
+                          for s in range(0, len(hidden), chunk)])
+
+    def direction_bin(self, ctx: LocalContext, pair_contact: torch.Tensor, towards: torch.Tensor) -> torch.Tensor:
+        """(P,) the direction bin of each proposal's direction towards -> p."""
+        v = ctx.contact_xyz[pair_contact] - towards
+        return (v @ self.directions.T).abs().argmax(dim=1)
 
     def pooled(self, ctx: LocalContext, pair_contact: torch.Tensor, towards: torch.Tensor) -> torch.Tensor:
         """Anchor-dependent neighbourhood features (P,L) for proposals whose contact is
@@ -149,18 +191,37 @@ class GPNet(nn.Module):
             out = out.index_put((rows,), h.max(dim=1).values)
         return out
 
+    # -- heads ---------------------------------------------------------------------------
+    def _head(self, head: nn.Sequential, ctx: LocalContext, pair_contact: torch.Tensor, towards: torch.Tensor,
+              extra: torch.Tensor, bins: torch.Tensor | None = None) -> torch.Tensor:
+        """``head`` on [pool(contact, towards); extra (P,E)]; with binned pooling the first
+        layer's pooled part is applied per (contact, bin) and gathered."""
+        first, L = head[0], self.config.local_dim
+        if ctx.binned is None:
+            x = first(torch.cat([self.pooled(ctx, pair_contact, towards), extra], 1))
+        else:
+            bins = self.direction_bin(ctx, pair_contact, towards) if bins is None else bins
+            table = ctx.binned @ first.weight[:, :L].T                            # (C,D,H)
+            x = table[pair_contact, bins] + extra @ first.weight[:, L:].T + first.bias
+        return head[1:](x)
+
     def _anchor_features(self, contact_xyz: torch.Tensor, anchor_xyz: torch.Tensor) -> torch.Tensor:
         return torch.cat([anchor_xyz / self.scale, (anchor_xyz - contact_xyz) / self.config.proposals.pair_max_distance], 1)
 
-    # -- heads ---------------------------------------------------------------------------
     def propose(self, ctx: LocalContext, pair_contact: torch.Tensor, anchor_xyz: torch.Tensor):
         """Antipodal logits (P,), offsets (P,3) in units of the positive radius, pitch (cos, sin)
         (P,2) unit vectors, for proposals (contact index, anchor position (P,3))."""
-        x = self.pooled(ctx, pair_contact, anchor_xyz)
-        if not self.config.naive:
-            x = torch.cat([x, self._anchor_features(ctx.contact_xyz[pair_contact], anchor_xyz)], 1)
-        ap = self.ap_head(x).squeeze(1)
-        reg = self.reg_head(x)
+        if self.config.naive:
+            extra = anchor_xyz.new_zeros((len(anchor_xyz), 0))
+        else:
+            extra = self._anchor_features(ctx.contact_xyz[pair_contact], anchor_xyz)
+        if ctx.binned is None:  # pool once for both heads
+            x = torch.cat([self.pooled(ctx, pair_contact, anchor_xyz), extra], 1)
+            ap, reg = self.ap_head(x).squeeze(1), self.reg_head(x)
+        else:
+            bins = self.direction_bin(ctx, pair_contact, anchor_xyz)
+            ap = self._head(self.ap_head, ctx, pair_contact, anchor_xyz, extra, bins).squeeze(1)
+            reg = self._head(self.reg_head, ctx, pair_contact, anchor_xyz, extra, bins)
         pitch = reg[:, 3:5] / reg[:, 3:5].norm(dim=1, keepdim=True).clamp_min(1e-6)
         return ap, reg[:, :3], pitch
 
@@ -171,6 +232,5 @@ class GPNet(nn.Module):
         """Grasp-classification logits (P,) of regressed grasps (centre (P,3), pitch (P,2));
         centre and pitch are treated as inputs (no gradient into the regression)."""
         centre, pitch = centre.detach(), pitch.detach()
-        x = self.pooled(ctx, pair_contact, centre)
-        x = torch.cat([x, self._anchor_features(ctx.contact_xyz[pair_contact], centre), pitch], 1)
-        return self.cls_head(x).squeeze(1)
+        extra = torch.cat([self._anchor_features(ctx.contact_xyz[pair_contact], centre), pitch], 1)
+        return self._head(self.cls_head, ctx, pair_contact, centre, extra).squeeze(1)

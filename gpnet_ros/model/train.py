@@ -203,7 +203,10 @@ def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig,
     bar = tqdm(range(start, config.steps), initial=start, total=config.steps, desc="train", disable=not progress or rank,
                dynamic_ncols=True)
     t0 = time.time()
-    hist_file = open(out / "history.jsonl", "w" if not history else "a") if rank == 0 else None
+    hist_file = None
+    if rank == 0:  # rewritten from the kept rows: rows past the resumed checkpoint are dropped
+        hist_file = open(out / "history.jsonl", "w")
+        hist_file.writelines(json.dumps(h) + "\n" for h in history)
     try:
         for step in bar:
             for g in optim.param_groups:
