@@ -28,6 +28,7 @@ setup(
     entry_points={
         "console_scripts": [
             f"grasp_server = {PACKAGE}.nodes.grasp_server:main",
+            f"segmentation_node = {PACKAGE}.nodes.segmentation_node:main",
             f"echo_grasps = {PACKAGE}.nodes.echo_grasps:main",
             f"gpnet = {PACKAGE}.cli.main:main",
         ],

@@ -1,6 +1,8 @@
 """grasp_server as an installed executable over real DDS (found through the ament index)."""
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseArray
@@ -72,9 +74,13 @@ def test_grasp_server_publishes_serves_survives_bad_input_and_stops_cleanly(ros_
                        fields=[PointField(name="x", offset=0, datatype=PointField.FLOAT32, count=1),
                                PointField(name="y", offset=4, datatype=PointField.FLOAT32, count=1)])
     far = xyz_to_cloud(points * 20.0, header)
+    wrong_type = xyz_to_cloud(points, header)
+    for f in wrong_type.fields:
+        f.datatype = 99  # not a PointField datatype
     for bad, status in ((empty, PlanGrasps.Response.STATUS_EMPTY_INPUT),
                         (nan, PlanGrasps.Response.STATUS_EMPTY_INPUT),
                         (no_z, PlanGrasps.Response.STATUS_BAD_FORMAT),
+                        (wrong_type, PlanGrasps.Response.STATUS_BAD_FORMAT),
                         (far, PlanGrasps.Response.STATUS_OUT_OF_WORKSPACE)):
         res = _call(ros_node, client, PlanGrasps.Request(cloud=bad))
         assert res.status == status, res.message
@@ -86,6 +92,13 @@ def test_grasp_server_publishes_serves_survives_bad_input_and_stops_cleanly(ros_
     answer = next(p for p in poses[n_before:] if len(p.poses) == 0)
     assert answer.header.stamp.sec == 42 and answer.header.frame_id == "world"
     assert server.alive()
+
+    # a 2-million-point cloud is down-sampled and answered in bounded time
+    huge = xyz_to_cloud(box_cloud(num_points=2_000_000, seed=1), header)
+    t0 = time.monotonic()
+    res = _call(ros_node, client, PlanGrasps.Request(cloud=huge), timeout=60.0)
+    assert res.status == PlanGrasps.Response.STATUS_OK, res.message
+    assert time.monotonic() - t0 < 30.0 and len(res.grasps.grasps) > 0
 
     # still answering after all that
     assert _call(ros_node, client, req).status == PlanGrasps.Response.STATUS_OK

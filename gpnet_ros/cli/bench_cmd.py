@@ -24,6 +24,11 @@ def add_parser(sub) -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--repeats", type=int, default=5)
     p.set_defaults(func=_predict)
+    p = bsub.add_parser("server", help="scene cloud -> /grasps latency across processes (segmentation + grasp_server)")
+    p.add_argument("--clouds", type=int, default=60)
+    p.add_argument("--points", type=int, default=20000, help="points per scene cloud")
+    p.add_argument("--planner", default="gpnet")
+    p.set_defaults(func=_server)
 
 
 def _data(args: argparse.Namespace) -> int:
@@ -44,4 +49,11 @@ def _predict(args: argparse.Namespace) -> int:
     from gpnet_ros.bench.predict_bench import print_predict_bench, run_predict_bench
 
     print_predict_bench(run_predict_bench(args.model, repeats=args.repeats, threads=args.threads, naive=args.naive))
+    return 0
+
+
+def _server(args: argparse.Namespace) -> int:
+    from gpnet_ros.bench.server_bench import print_server_bench, run_server_bench
+
+    print_server_bench(run_server_bench(args.clouds, args.points, args.planner))
     return 0

@@ -39,6 +39,17 @@ def executable_path(name: str, package: str = PACKAGE) -> Path:
     return path
 
 
+def config_file(name: str, package: str = PACKAGE) -> Path:
+    """An installed parameters file, ``<share>/<package>/config/<name>``."""
+    ensure_ament_prefix()
+    from ament_index_python.packages import get_package_share_directory
+
+    path = Path(get_package_share_directory(package)) / "config" / name
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is not installed; run `make setup`")
+    return path
+
+
 def ros_environment(domain_id: int | None = None, localhost_only: bool = True) -> dict[str, str]:
     """The current environment with ROS_DOMAIN_ID and localhost-only discovery set."""
     ensure_ament_prefix()

@@ -4,7 +4,16 @@ Publishes, best first, in the input cloud's frame and stamp:
   /grasps          geometry_msgs/PoseArray
   /grasps/scored   gpnet_msgs/GraspArray   (scores, widths, contacts, pitch)
   /grasps/markers  visualization_msgs/MarkerArray
+  ~/stats          diagnostic_msgs/DiagnosticArray (counts, latency percentiles; 1 Hz)
+  /diagnostics     diagnostic_msgs/DiagnosticArray per cloud (status, reason, stage timings in ms;
+                   header = the cloud's)
 and serves ~/plan_grasps (gpnet_msgs/srv/PlanGrasps) on demand.
+
+The object frame is built from the latest /table_plane (gpnet_msgs/TablePlane, latched, from
+segmentation_node) when it is in the cloud's frame, else from the ``table_height`` parameter
+(a z-up cloud frame). Clouds are planned on one worker thread, newest first: a cloud that
+arrives while another is being planned replaces any cloud still waiting (counted as dropped),
+so a slow planner never builds a backlog and never blocks the executor.
 
 Planning itself lives in the ROS-free core (gpnet_ros.planning); this node only converts
 messages at the boundary. Bad input never stops the node: it answers with an empty result and
@@ -12,24 +21,29 @@ a reason.
 """
 from __future__ import annotations
 
+import threading
 import time
 
 from geometry_msgs.msg import PoseArray
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-from gpnet_msgs.msg import GraspArray
+from diagnostic_msgs.msg import DiagnosticArray
+from gpnet_msgs.msg import GraspArray, TablePlane
 from gpnet_msgs.srv import PlanGrasps
 from gpnet_ros.core.grasp_set import GraspSet
+from gpnet_ros.core.latency_stats import LatencyStats
+from gpnet_ros.core.latest_worker import LatestWorker
 from gpnet_ros.nodes.node_runner import StartupError, run_node
 from gpnet_ros.planning.registry import PlanRequest, PlanStatus, available_planners, plan_grasps
 from gpnet_ros.ros.grasp_messages import to_grasp_array, to_markers, to_pose_array
 from gpnet_ros.ros.pointcloud2 import CloudFormatError, cloud_to_xyz
+from gpnet_ros.ros.segmentation_messages import diagnostics, from_table_plane
 
 _STATUS_CODES = {
     PlanStatus.OK: PlanGrasps.Response.STATUS_OK,
@@ -39,71 +53,184 @@ _STATUS_CODES = {
     PlanStatus.NO_GRASPS: PlanGrasps.Response.STATUS_NO_GRASPS,
     PlanStatus.INTERNAL_ERROR: PlanGrasps.Response.STATUS_INTERNAL_ERROR,
 }
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DEVICES = ("cpu", "cuda", "auto")
 
 
 class GraspServer(Node):
     def __init__(self) -> None:
         super().__init__("grasp_server")
-        planners = available_planners()
+        self._planner_names = sorted(available_planners())
         self.declare_parameter("planner", "gpnet", ParameterDescriptor(
-            description=f"planner name, one of {sorted(planners)}"))
+            description=f"planner name, one of {self._planner_names}; may be changed at run time"))
+        self.declare_parameter("model_path", "", ParameterDescriptor(
+            description="GPNet checkpoint for the gpnet planners ('' = the installed shipped model)", read_only=True))
+        self.declare_parameter("device", "cpu", ParameterDescriptor(
+            description="torch device of the GPNet planners: cpu, cuda or auto (cuda when available)", read_only=True))
         self.declare_parameter("max_grasps", 20, ParameterDescriptor(
-            description="publish at most this many grasps (best first)"))
+            description="publish at most this many grasps (best first)",
+            integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
         self.declare_parameter("table_height", 0.0, ParameterDescriptor(
-            description="table surface z in the cloud's frame, metres (used to build the object frame)"))
-        self.declare_parameter("seed", 0, ParameterDescriptor(description="seed of sampling planners"))
-        name = self.get_parameter("planner").value
-        if name not in planners:
-            raise StartupError(f"grasp_server: unknown planner '{name}'; available: {sorted(planners)}")
-        try:
-            self._planner = planners[name]()
-        except Exception as exc:  # missing / broken checkpoint, missing dependency
-            raise StartupError(f"grasp_server: planner '{name}' failed to load: {exc}") from exc
-        self._planner_name = name
+            description="table surface z in a z-up cloud frame, metres (used without a /table_plane in that frame)",
+            floating_point_range=[FloatingPointRange(from_value=-10.0, to_value=10.0)]))
+        self.declare_parameter("use_table_plane", True, ParameterDescriptor(
+            description="build the object frame from /table_plane when it is in the cloud's frame"))
+        self.declare_parameter("table_wait", 0.5, ParameterDescriptor(
+            description="seconds a cloud waits for the /table_plane with its own stamp (when that topic has a "
+                        "publisher) before the latest plane in its frame is used",
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)]))
+        self.declare_parameter("seed", 0, ParameterDescriptor(
+            description="seed of sampling planners", integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
+        self.declare_parameter("stats_period", 1.0, ParameterDescriptor(
+            description="seconds between ~/stats messages",
+            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=60.0)]))
+        device = self.get_parameter("device").value
+        if device not in DEVICES:
+            raise StartupError(f"grasp_server: device must be one of {DEVICES}, got '{device}'")
+        self._factories = available_planners(self.get_parameter("model_path").value or None, device)
+        self._plan_lock = threading.Lock()
+        self._planner_name, self._planner = self._load(self.get_parameter("planner").value, StartupError)
+        self._table: TablePlane | None = None
+        self._table_cond = threading.Condition()
+        self._stats = LatencyStats()
 
         self._pub_poses = self.create_publisher(PoseArray, "grasps", 10)
         self._pub_scored = self.create_publisher(GraspArray, "grasps/scored", 10)
         self._pub_markers = self.create_publisher(MarkerArray, "grasps/markers", 10)
-        self._cloud_group = MutuallyExclusiveCallbackGroup()
+        self._pub_stats = self.create_publisher(DiagnosticArray, "~/stats", 10)
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._worker = LatestWorker(self._on_cloud_worker, lambda: self._stats.count("clouds_dropped_stale"),
+                                    name="grasp_server-planner")
+        group = ReentrantCallbackGroup()
         self.create_subscription(PointCloud2, "object_points", self._on_cloud, qos_profile_sensor_data,
-                                 callback_group=self._cloud_group)
-        self.create_service(PlanGrasps, "~/plan_grasps", self._on_service, callback_group=ReentrantCallbackGroup())
-        self.get_logger().info(f"grasp_server up: planner '{name}', listening on {self.resolve_topic_name('object_points')}")
+                                 callback_group=group)
+        self.create_subscription(TablePlane, "table_plane", self._on_table, LATCHED, callback_group=group)
+        self._table_topic = self.resolve_topic_name("table_plane")
+        self.create_service(PlanGrasps, "~/plan_grasps", self._on_service, callback_group=group)
+        self.create_timer(float(self.get_parameter("stats_period").value), self._publish_stats,
+                          callback_group=MutuallyExclusiveCallbackGroup())
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(f"grasp_server up: planner '{self._planner_name}', listening on "
+                               f"{self.resolve_topic_name('object_points')}")
 
-    def _plan(self, cloud: PointCloud2, max_grasps: int):
+    # -- planners ------------------------------------------------------------------------
+    def _load(self, name: str, error=ValueError):
+        if name not in self._factories:
+            raise error(f"grasp_server: unknown planner '{name}'; available: {self._planner_names}")
+        try:
+            return name, self._factories[name]()
+        except Exception as exc:  # missing / broken checkpoint, missing dependency
+            raise error(f"grasp_server: planner '{name}' failed to load: {exc}") from exc
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for p in params:
+            if p.name == "planner":
+                if not isinstance(p.value, str):
+                    return SetParametersResult(successful=False, reason="planner must be a string")
+                try:
+                    name, planner = self._load(p.value)
+                except ValueError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+                with self._plan_lock:
+                    self._planner_name, self._planner = name, planner
+                self.get_logger().info(f"planner switched to '{name}'")
+        return SetParametersResult(successful=True)
+
+    # -- planning ------------------------------------------------------------------------
+    def _table_for(self, header: Header, override: TablePlane | None = None, wait: bool = False):
+        """The plane (4,) to build the object frame from, or None (then ``table_height``)."""
+        if override is not None and override.header.frame_id == header.frame_id:
+            parsed = from_table_plane(override)
+            if parsed is not None:
+                return parsed[0]
+        if not self.get_parameter("use_table_plane").value:
+            return None
+
+        def same_stamp() -> bool:
+            return self._table is not None and self._table.header.stamp == header.stamp
+
+        timeout = float(self.get_parameter("table_wait").value)
+        if wait and timeout > 0 and self.count_publishers(self._table_topic) > 0:
+            with self._table_cond:  # segmentation publishes the plane just before the cloud
+                self._table_cond.wait_for(same_stamp, timeout)
+        msg = self._table
+        if msg is not None and msg.header.frame_id == header.frame_id:
+            parsed = from_table_plane(msg)
+            if parsed is not None:
+                return parsed[0]
+        return None
+
+    def _plan(self, cloud: PointCloud2, max_grasps: int, table: TablePlane | None = None, wait: bool = False):
+        """(grasps, status, message, seconds, planner name, timings in ms)."""
         t0 = time.perf_counter()
         try:
             points = cloud_to_xyz(cloud)
         except CloudFormatError as exc:
-            return GraspSet.empty(cloud.header.frame_id), PlanStatus.BAD_FORMAT, str(exc), time.perf_counter() - t0
+            elapsed = time.perf_counter() - t0
+            return GraspSet.empty(cloud.header.frame_id), PlanStatus.BAD_FORMAT, str(exc), elapsed, "", {}
+        t1 = time.perf_counter()
         request = PlanRequest(points=points, table_height=float(self.get_parameter("table_height").value),
+                              table_plane=self._table_for(cloud.header, table, wait),
                               max_grasps=max_grasps or int(self.get_parameter("max_grasps").value),
                               frame=cloud.header.frame_id, seed=int(self.get_parameter("seed").value))
-        result = plan_grasps(self._planner, request)
-        return result.grasps, result.status, result.message, time.perf_counter() - t0
-
-    def _publish(self, header: Header, grasps: GraspSet, elapsed: float) -> None:
-        self._pub_poses.publish(to_pose_array(grasps, header))
-        self._pub_scored.publish(to_grasp_array(grasps, header, self._planner_name, elapsed))
-        self._pub_markers.publish(to_markers(grasps, header))
+        t2 = time.perf_counter()
+        with self._plan_lock:
+            name = self._planner_name
+            result = plan_grasps(self._planner, request)
+            stages = dict(getattr(self._planner, "last_timing", {}) or {})
+        elapsed = time.perf_counter() - t0
+        self._stats.record(elapsed)
+        self._stats.count("plans_ok" if result.status is PlanStatus.OK else "plans_empty")
+        timings = {"decode_ms": (t1 - t0) * 1e3, "table_wait_ms": (t2 - t1) * 1e3,
+                   **{f"{k}_ms": v * 1e3 for k, v in result.timings_s.items()},
+                   **{f"planner_{k}_ms": v * 1e3 for k, v in stages.items() if isinstance(v, float)},
+                   "total_ms": elapsed * 1e3}
+        return result.grasps, result.status, result.message, elapsed, name, timings
 
     def _on_cloud(self, cloud: PointCloud2) -> None:
-        grasps, status, message, elapsed = self._plan(cloud, 0)
+        self._stats.count("clouds_received")
+        self._worker.submit(cloud)
+
+    def _on_table(self, msg: TablePlane) -> None:
+        with self._table_cond:
+            self._table = msg
+            self._table_cond.notify_all()
+
+    def _on_cloud_worker(self, cloud: PointCloud2) -> None:
+        grasps, status, message, elapsed, name, timings = self._plan(cloud, 0, wait=True)
+        stamp = f"{cloud.header.stamp.sec}.{cloud.header.stamp.nanosec:09d}"
         if status is not PlanStatus.OK:
-            self.get_logger().warning(f"no grasps for cloud at {cloud.header.stamp.sec}.{cloud.header.stamp.nanosec:09d}: {message}")
-        self.get_logger().info(f"{len(grasps)} grasps in {elapsed * 1e3:.0f} ms")
-        self._publish(cloud.header, grasps, elapsed)
+            self.get_logger().warning(f"no grasps for cloud at {stamp}: {message}")
+        self.get_logger().info(f"{len(grasps)} grasps in {elapsed * 1e3:.0f} ms ({name})")
+        self._pub_poses.publish(to_pose_array(grasps, cloud.header))
+        self._pub_scored.publish(to_grasp_array(grasps, cloud.header, name, elapsed))
+        self._pub_markers.publish(to_markers(grasps, cloud.header))
+        values = {"planner": name, "status": status.value, "grasps": len(grasps),
+                  **{k: round(v, 2) for k, v in timings.items()}}
+        level = "ok" if status is PlanStatus.OK else "warn"
+        self._pub_diag.publish(diagnostics(self.get_name(), level, message or "grasps planned", values, cloud.header))
 
     def _on_service(self, request: PlanGrasps.Request, response: PlanGrasps.Response) -> PlanGrasps.Response:
-        grasps, status, message, elapsed = self._plan(request.cloud, int(request.max_grasps))
+        self._stats.count("service_calls")
+        table = request.table if request.table.valid else None
+        grasps, status, message, elapsed, name, _ = self._plan(request.cloud, int(request.max_grasps), table)
         response.status = _STATUS_CODES[status]
         response.message = message
-        response.grasps = to_grasp_array(grasps, request.cloud.header, self._planner_name, elapsed)
+        response.grasps = to_grasp_array(grasps, request.cloud.header, name, elapsed)
         return response
+
+    def _publish_stats(self) -> None:
+        snap = {"planner": self._planner_name, **self._stats.snapshot()}
+        header = Header(stamp=self.get_clock().now().to_msg())
+        self._pub_stats.publish(diagnostics(self.get_name(), "ok", "grasp planning statistics", snap, header))
+
+    def destroy_node(self) -> None:
+        self._worker.stop()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(GraspServer, args)
+    return run_node(GraspServer, args, threads=4)
 
 
 if __name__ == "__main__":

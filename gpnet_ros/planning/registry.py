@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import enum
 import logging
+import time
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
@@ -45,10 +46,13 @@ class Planner(Protocol):
 
 @dataclass(frozen=True)
 class PlanRequest:
-    """points: (N, 3) in ``frame``, z up, the table at z = table_height (metres)."""
+    """points: (N, 3) in ``frame`` (metres). The table: ``table_plane`` (a, b, c, d) in ``frame``
+    with its unit normal pointing away from the table (from segmentation: any frame, a camera's
+    included), or, when that is None, the plane z = ``table_height`` of a z-up ``frame``."""
 
     points: np.ndarray
     table_height: float = 0.0
+    table_plane: np.ndarray | None = None
     max_grasps: int = 20
     frame: str = "world"
     seed: int = 0
@@ -62,18 +66,31 @@ class PlanResult:
     status: PlanStatus
     message: str = ""
     T_frame_object: np.ndarray = field(default_factory=lambda: np.eye(4))
+    timings_s: dict = field(default_factory=dict)  # prepare / planner / nms, seconds (when planning ran)
 
 
-def object_frame(points: np.ndarray, table_height: float) -> np.ndarray:
-    """T_frame_object (4, 4): origin on the table plane under the cloud's centroid, axes kept."""
+def object_frame(points: np.ndarray, table_height: float = 0.0, table_plane: np.ndarray | None = None) -> np.ndarray:
+    """T_frame_object (4, 4): origin on the table plane under the cloud's centroid, z along the
+    plane's normal (the frame's z without a plane), x the frame's x made orthogonal to it."""
     T = np.eye(4)
     centre = points.mean(axis=0)
-    T[:3, 3] = (centre[0], centre[1], table_height)
+    if table_plane is None:
+        T[:3, 3] = (centre[0], centre[1], table_height)
+        return T
+    plane = np.asarray(table_plane, dtype=float)
+    n = plane[:3] / np.linalg.norm(plane[:3])
+    d = plane[3] / np.linalg.norm(plane[:3])
+    x = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = x - (x @ n) * n
+    x /= np.linalg.norm(x)
+    T[:3, 0], T[:3, 1], T[:3, 2] = x, np.cross(n, x), n
+    T[:3, 3] = centre - (centre @ n + d) * n
     return T
 
 
 def plan_grasps(planner: Planner, request: PlanRequest) -> PlanResult:
     """Validate, move to the object frame, plan, NMS, move back. Never raises on bad input."""
+    t_start = time.perf_counter()
     empty = GraspSet.empty(request.frame)
     pts = np.asarray(request.points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 3:
@@ -84,43 +101,61 @@ def plan_grasps(planner: Planner, request: PlanRequest) -> PlanResult:
     rng = np.random.default_rng(request.seed)
     if len(pts) > MAX_POINTS:
         pts = pts[rng.choice(len(pts), MAX_POINTS, replace=False)]
-    T = object_frame(pts, request.table_height)
-    local = pts - T[:3, 3]
+    if request.table_plane is not None:
+        plane = np.asarray(request.table_plane, dtype=float)
+        if plane.shape != (4,) or not np.all(np.isfinite(plane)) or np.linalg.norm(plane[:3]) < 1e-9:
+            return PlanResult(empty, PlanStatus.BAD_FORMAT, f"table plane must be 4 finite numbers with a "
+                                                            f"non-zero normal, got {plane.tolist()}")
+    T = object_frame(pts, request.table_height, request.table_plane)
+    local = (pts - T[:3, 3]) @ T[:3, :3]
     extent = np.abs(local).max()
     if extent > WORKSPACE_HALF_EXTENT or local[:, 2].min() < -0.05:
         return PlanResult(empty, PlanStatus.OUT_OF_WORKSPACE,
                           f"cloud spans {extent:.2f} m from its base point (limit {WORKSPACE_HALF_EXTENT} m) "
                           "or lies under the table: segment the object first", T)
+    t0 = time.perf_counter()
     try:
         raw = planner.plan(local, rng)
     except Exception as exc:  # a planner bug must not take the caller down
         log.exception("planner %s failed", getattr(planner, "name", planner))
         return PlanResult(empty, PlanStatus.INTERNAL_ERROR, f"planner failed: {exc}", T)
+    t1 = time.perf_counter()
     kept = nms(raw, request.nms_distance, request.nms_angle, max_keep=request.max_grasps)
+    t2 = time.perf_counter()
+    timings = {"prepare": t0 - t_start, "planner": t1 - t0, "nms": t2 - t1}
     if len(kept) == 0:
-        return PlanResult(empty, PlanStatus.NO_GRASPS, "no grasp survived the planner's filters", T)
-    return PlanResult(kept.transformed(T, request.frame), PlanStatus.OK, "", T)
+        return PlanResult(empty, PlanStatus.NO_GRASPS, "no grasp survived the planner's filters", T, timings)
+    return PlanResult(kept.transformed(T, request.frame), PlanStatus.OK, "", T, timings)
 
 
-def available_planners() -> dict[str, Callable[[], Planner]]:
+def available_planners(model_path: str | None = None, device: str = "cpu") -> dict[str, Callable[[], Planner]]:
     """Planner factories by name (imports are lazy so a missing optional dependency only
-    affects its own planner)."""
+    affects its own planner). ``model_path``: a GPNet checkpoint for ``gpnet`` and
+    ``gpnet_filtered`` (None: the shipped model); ``device``: cpu, cuda or auto (cuda when
+    available) for the GPNet planners."""
     from gpnet_ros.planning.random_planner import RandomPlanner
+
+    def torch_device() -> str:
+        if device == "auto":
+            import torch
+
+            return "cuda" if torch.cuda.is_available() else "cpu"
+        return device
 
     def gpnet():
         from gpnet_ros.planning.gpnet_planner import GPNetPlanner
 
-        return GPNetPlanner.from_checkpoint()
+        return GPNetPlanner.from_checkpoint(model_path or None, device=torch_device())
 
     def gpnet_naive():
         from gpnet_ros.planning.gpnet_planner import GPNetPlanner
 
-        return GPNetPlanner.from_checkpoint(naive=True)
+        return GPNetPlanner.from_checkpoint(naive=True, device=torch_device())
 
     def gpnet_filtered():
         from gpnet_ros.planning.gpnet_planner import FilteredGPNetPlanner, GPNetPlanner
 
-        return FilteredGPNetPlanner(GPNetPlanner.from_checkpoint(min_keep=50))
+        return FilteredGPNetPlanner(GPNetPlanner.from_checkpoint(model_path or None, device=torch_device(), min_keep=50))
 
     planners: dict[str, Callable[[], Planner]] = {"random": RandomPlanner, "gpnet": gpnet, "gpnet_naive": gpnet_naive,
                                                   "gpnet_filtered": gpnet_filtered}

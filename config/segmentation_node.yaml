@@ -1,0 +1,21 @@
+# Default parameters of segmentation_node (ROS 2 params-file form):
+#   ros2 run gpnet_ros segmentation_node --ros-args --params-file config/segmentation_node.yaml
+# All of them may be changed at run time (ros2 param set ...); invalid values are rejected.
+segmentation_node:
+  ros__parameters:
+    voxel_size: 0.004          # voxel down-sampling, m
+    max_range: 2.0             # drop points farther than this from the sensor (frame origin), m
+    crop_min: [-10.0, -10.0, -10.0]   # workspace box in the cloud frame, m
+    crop_max: [10.0, 10.0, 10.0]
+    plane_distance: 0.006      # RANSAC inlier distance and table clearance, m
+    plane_iterations: 300
+    min_plane_points: 200      # fewest (down-sampled) inliers that make a table
+    max_object_height: 0.35    # ignore points higher than this above the table, m
+    outlier_neighbours: 20     # statistical outlier removal
+    outlier_std_ratio: 2.0
+    cluster_eps: 0.015         # DBSCAN radius, m
+    cluster_min_points: 30
+    target: largest            # largest | nearest (to target_point)
+    target_point: [0.0, 0.0, 0.0]
+    full_resolution: true      # publish the object at the camera's resolution
+    seed: 0

@@ -1,0 +1,131 @@
+"""``gpnet bench server``: scene cloud published -> PoseArray received, across processes.
+
+segmentation_node and grasp_server run as installed executables (own ROS_DOMAIN_ID, localhost
+discovery); this process publishes rendered table-top scene clouds (camera frame, ``points``
+points each) on /camera/points one at a time, each with its own stamp, and waits for the
+/grasps PoseArray with that stamp. Per cloud it records the end-to-end latency and, from the
+nodes' per-cloud /diagnostics, segmentation time, GPNet inference (the planner call), NMS and
+the rest of grasp_server's work; transport = end-to-end minus the nodes' own work.
+"""
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+STAGES = ("end_to_end", "segmentation", "inference", "nms", "server_other", "transport")
+
+
+def bench_scenes(points: int, count: int = 6, seed: int = 0) -> list[np.ndarray]:
+    """Camera-frame scene clouds of ``points`` points (a 640x480, 40-degree camera 0.5 m away,
+    1 mm depth noise, randomly thinned): procedural objects seen from several sides."""
+    from gpnet_ros.data.views import CameraIntrinsics
+    from gpnet_ros.sim.scene_camera import CameraPose, procedural_scene
+
+    cats = ("soda_can", "mug", "toy_car", "bottle", "bowl", "cuboid")
+    intr = CameraIntrinsics.from_fov(640, 480, 40.0)
+    return [procedural_scene(cats[i % len(cats)], seed + i,
+                             CameraPose(distance=0.5, azimuth_deg=60.0 * i, elevation_deg=45 + 5 * (i % 3)),
+                             intr, depth_noise_std=0.001, num_points=points).points for i in range(count)]
+
+
+def run_server_bench(clouds: int = 60, points: int = 20000, planner: str = "gpnet", warmup: int = 3,
+                     domain_id: int | None = None, timeout: float = 30.0) -> dict:
+    import os
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseArray
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import PointCloud2
+    from std_msgs.msg import Header
+
+    from gpnet_ros.launch.processes import NodeProcess, ros_environment, wait_for
+    from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
+
+    scenes = bench_scenes(points)
+    domain_id = domain_id if domain_id is not None else 120 + os.getpid() % 90
+    env = ros_environment(domain_id)
+    logs = Path(tempfile.mkdtemp(prefix="gpnet_bench_server_"))
+    procs = [NodeProcess("segmentation_node", [], env=env, log_path=logs / "segmentation_node.log").start(),
+             NodeProcess("grasp_server", ["-p", f"planner:={planner}"], env=env, log_path=logs / "grasp_server.log").start()]
+    rclpy.init(domain_id=domain_id)
+    node = rclpy.create_node("gpnet_bench_server")
+    got: dict[tuple, float] = {}
+    diag: dict[tuple, dict] = {}
+
+    def key(stamp) -> tuple:
+        return stamp.sec, stamp.nanosec
+
+    def on_poses(msg):
+        got.setdefault(key(msg.header.stamp), time.perf_counter())
+
+    def on_diag(msg):
+        for st in msg.status:
+            diag.setdefault(key(msg.header.stamp), {})[st.name] = {kv.key: kv.value for kv in st.values}
+
+    node.create_subscription(PoseArray, "grasps", on_poses, 10)
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    pub = node.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
+    rows, misses = [], 0
+    try:
+        def spin_until(pred, t):
+            return wait_for(lambda: (rclpy.spin_once(node, timeout_sec=0.01), pred())[1], t, period=0.0)
+
+        # discovery: publish until the first answer comes back (the model loads meanwhile)
+        first = Header(frame_id="camera_optical_frame")
+        first.stamp.sec = 1
+        msg = xyz_to_cloud(scenes[0], first)
+        if not spin_until(lambda: (pub.publish(msg), (1, 0) in got)[1], 120.0):
+            raise RuntimeError("no answer from the nodes; logs in " + str(logs))
+        from tqdm import tqdm
+
+        for i in tqdm(range(warmup + clouds), desc="bench server", dynamic_ncols=True):
+            h = Header(frame_id="camera_optical_frame")
+            h.stamp.sec, h.stamp.nanosec = 100 + i, 0
+            cloud = xyz_to_cloud(scenes[i % len(scenes)], h)
+            t0 = time.perf_counter()
+            pub.publish(cloud)
+            k = key(h.stamp)
+            ok = spin_until(lambda: k in got and {"segmentation_node", "grasp_server"} <= set(diag.get(k, {})), timeout)
+            if not ok:
+                misses += 1
+                continue
+            if i < warmup:
+                continue
+            seg, srv = diag[k]["segmentation_node"], diag[k]["grasp_server"]
+            e2e = (got[k] - t0) * 1e3
+            seg_ms, srv_ms = float(seg.get("total_ms", "nan")), float(srv.get("total_ms", "nan"))
+            inf_ms, nms_ms = float(srv.get("planner_ms", "nan")), float(srv.get("nms_ms", "nan"))
+            rows.append({"end_to_end": e2e, "segmentation": seg_ms, "inference": inf_ms, "nms": nms_ms,
+                         "server_other": srv_ms - inf_ms - nms_ms, "transport": e2e - seg_ms - srv_ms,
+                         "grasps": int(srv.get("grasps", 0)), "object_points": int(seg.get("object_points", 0))})
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        codes = [p.stop() for p in procs]
+    if not rows:
+        raise RuntimeError(f"no cloud was answered; logs in {logs}")
+
+    def pct(vals, q):
+        return float(np.percentile(vals, q))
+
+    return {"planner": planner, "points": points, "clouds": len(rows), "missed": misses, "exit_codes": codes,
+            "stages_ms": {s: {"median": statistics.median(r[s] for r in rows), "p95": pct([r[s] for r in rows], 95)}
+                          for s in STAGES},
+            "median_grasps": statistics.median(r["grasps"] for r in rows),
+            "median_object_points": statistics.median(r["object_points"] for r in rows), "logs": str(logs)}
+
+
+def print_server_bench(r: dict) -> None:
+    print(f"grasp pipeline latency, /camera/points -> /grasps across processes (segmentation_node + grasp_server, "
+          f"planner '{r['planner']}'), {r['points']}-point scene clouds, {r['clouds']} clouds "
+          f"({r['missed']} unanswered):")
+    for s in STAGES:
+        v = r["stages_ms"][s]
+        print(f"  {s:13s} median {v['median']:7.1f} ms   p95 {v['p95']:7.1f} ms")
+    print(f"  median object cloud {r['median_object_points']:.0f} points, {r['median_grasps']:.0f} grasps; "
+          f"node exit codes {r['exit_codes']}")

@@ -1,0 +1,178 @@
+"""segmentation_node: scene cloud -> table plane + the target object's points.
+
+Subscribes /camera/points (sensor_msgs/PointCloud2, sensor-data QoS). For each cloud (newest
+first; clouds arriving while one is processed replace each other) it runs the ROS-free
+``gpnet_ros.segmentation.tabletop.segment_tabletop`` and publishes, in the cloud's frame and
+stamp:
+  /object_points  sensor_msgs/PointCloud2   the target object's points (empty when none)
+  /table_plane    gpnet_msgs/TablePlane     latched; valid = false when no plane was found
+  /diagnostics    diagnostic_msgs/DiagnosticArray  WARN with the reason for empty scenes
+  ~/stats         diagnostic_msgs/DiagnosticArray  counts and latency percentiles (1 Hz)
+Every segmentation parameter may be changed at run time (rejected with a reason when invalid).
+"""
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Header
+
+from gpnet_msgs.msg import TablePlane
+from gpnet_ros.core.latency_stats import LatencyStats
+from gpnet_ros.core.latest_worker import LatestWorker
+from gpnet_ros.nodes.node_runner import StartupError, run_node
+from gpnet_ros.ros.pointcloud2 import CloudFormatError, cloud_to_xyz, xyz_to_cloud
+from gpnet_ros.ros.segmentation_messages import diagnostics, to_table_plane
+from gpnet_ros.segmentation.tabletop import SegmentationConfig, segment_tabletop
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# parameter name -> (description, range (low, high) or None); defaults from SegmentationConfig
+_PARAMS = {
+    "voxel_size": ("voxel down-sampling size, m", (0.0005, 0.05)),
+    "max_range": ("drop points farther than this from the frame origin (the sensor), m", (0.05, 20.0)),
+    "crop_min": ("workspace box minimum corner [x, y, z] in the cloud frame, m", None),
+    "crop_max": ("workspace box maximum corner [x, y, z] in the cloud frame, m", None),
+    "plane_distance": ("RANSAC inlier distance and table clearance, m", (0.0005, 0.05)),
+    "plane_iterations": ("RANSAC iterations", (10, 10000)),
+    "min_plane_points": ("fewest inliers (down-sampled) that make a table", (3, 1000000)),
+    "max_object_height": ("ignore points higher than this above the table, m", (0.01, 2.0)),
+    "outlier_neighbours": ("statistical outlier removal: neighbours", (1, 200)),
+    "outlier_std_ratio": ("statistical outlier removal: std ratio", (0.1, 10.0)),
+    "cluster_eps": ("DBSCAN neighbourhood radius, m", (0.001, 0.2)),
+    "cluster_min_points": ("DBSCAN minimum points per cluster", (1, 100000)),
+    "target": ("which cluster to publish: 'largest' or 'nearest' (to target_point)", None),
+    "target_point": ("[x, y, z] in the cloud frame for target 'nearest', m", None),
+    "full_resolution": ("publish the object at the input's resolution (else the voxel grid)", None),
+    "seed": ("RANSAC seed", (0, 2**31 - 1)),
+}
+
+
+def _descriptor(name: str, default) -> ParameterDescriptor:
+    text, bounds = _PARAMS[name]
+    d = ParameterDescriptor(description=text)
+    if bounds is not None and isinstance(default, float):
+        d.floating_point_range = [FloatingPointRange(from_value=float(bounds[0]), to_value=float(bounds[1]))]
+    elif bounds is not None and isinstance(default, int) and not isinstance(default, bool):
+        d.integer_range = [IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]), step=1)]
+    return d
+
+
+NO_BOX = 1000.0  # crop_min/crop_max defaults: a box so large it keeps everything
+
+
+def _ros_default(name: str, value):
+    """SegmentationConfig defaults as ROS parameter values (tuples -> lists, no box -> a huge one)."""
+    if value is None:
+        return [-NO_BOX] * 3 if name == "crop_min" else [NO_BOX] * 3
+    if isinstance(value, tuple):
+        return [float(v) for v in value]
+    return value
+
+
+class SegmentationNode(Node):
+    def __init__(self) -> None:
+        super().__init__("segmentation_node")
+        defaults = SegmentationConfig()
+        for name in _PARAMS:
+            value = _ros_default(name, getattr(defaults, name))
+            self.declare_parameter(name, value, _descriptor(name, value))
+        try:
+            self._config = self._config_from({n: self.get_parameter(n).value for n in _PARAMS})
+        except ValueError as exc:
+            raise StartupError(f"segmentation_node: {exc}") from exc
+        self._lock = threading.Lock()
+        self._stats = LatencyStats()
+        self._pub_object = self.create_publisher(PointCloud2, "object_points", 10)
+        self._pub_table = self.create_publisher(TablePlane, "table_plane", LATCHED)
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._pub_stats = self.create_publisher(DiagnosticArray, "~/stats", 10)
+        self._worker = LatestWorker(self._segment, lambda: self._stats.count("clouds_dropped_stale"),
+                                    name="segmentation-worker")
+        self.create_subscription(PointCloud2, "camera/points", self._on_cloud, qos_profile_sensor_data,
+                                 callback_group=ReentrantCallbackGroup())
+        self.create_timer(1.0, self._publish_stats, callback_group=MutuallyExclusiveCallbackGroup())
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(f"segmentation_node up, listening on {self.resolve_topic_name('camera/points')}")
+
+    @staticmethod
+    def _config_from(values: dict) -> SegmentationConfig:
+        kw = {}
+        for name, value in values.items():
+            if name in ("crop_min", "crop_max", "target_point"):
+                value = list(value) if value is not None else []
+                if len(value) != 3:
+                    raise ValueError(f"{name} must have 3 numbers, got {value}")
+                else:
+                    value = tuple(float(v) for v in value)
+            kw[name] = value
+        return SegmentationConfig(**kw)
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        values = dataclasses.asdict(self._config)
+        values.update({p.name: p.value for p in params if p.name in _PARAMS})
+        try:
+            config = self._config_from(values)
+        except (ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        with self._lock:
+            self._config = config
+        return SetParametersResult(successful=True)
+
+    def _on_cloud(self, cloud: PointCloud2) -> None:
+        self._stats.count("clouds_received")
+        self._worker.submit(cloud)
+
+    def _segment(self, cloud: PointCloud2) -> None:
+        t0 = time.perf_counter()
+        header = cloud.header
+        try:
+            points = cloud_to_xyz(cloud)
+        except CloudFormatError as exc:
+            self._report(header, "error", f"bad cloud: {exc}", {})
+            self._pub_object.publish(xyz_to_cloud(np.zeros((0, 3)), header))
+            return
+        with self._lock:
+            config = self._config
+        seg = segment_tabletop(points, config)
+        self._pub_table.publish(to_table_plane(seg.plane, seg.object_base, header))
+        self._pub_object.publish(xyz_to_cloud(seg.object_points, header))
+        elapsed = time.perf_counter() - t0
+        self._stats.record(elapsed)
+        self._stats.count("objects_found" if seg.ok else "empty_scenes")
+        values = {"input_points": seg.input_points, "object_points": len(seg.object_points), "clusters": seg.clusters,
+                  **{f"{k}_ms": round(v * 1e3, 1) for k, v in seg.timings_s.items()}}
+        if seg.ok:
+            self._report(header, "ok", "object found", values)
+            self.get_logger().debug(f"object of {len(seg.object_points)} points in {elapsed * 1e3:.0f} ms")
+        else:
+            self._report(header, "warn", seg.reason, values)
+            self.get_logger().warning(f"empty scene: {seg.status.value}: {seg.reason}")
+
+    def _report(self, header: Header, level: str, message: str, values: dict) -> None:
+        self._pub_diag.publish(diagnostics(self.get_name(), level, message, values, header))
+
+    def _publish_stats(self) -> None:
+        header = Header(stamp=self.get_clock().now().to_msg())
+        self._pub_stats.publish(diagnostics(self.get_name(), "ok", "segmentation statistics",
+                                            self._stats.snapshot(), header))
+
+    def destroy_node(self) -> None:
+        self._worker.stop()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(SegmentationNode, args, threads=3)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

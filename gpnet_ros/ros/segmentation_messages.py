@@ -1,0 +1,42 @@
+"""Conversions for segmentation results and node diagnostics (the one boundary for them).
+
+TablePlane: plane a*x + b*y + c*z + d = 0 in ``header.frame_id`` with the unit normal pointing
+away from the table, and the object's base point on it (metres).
+"""
+from __future__ import annotations
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point
+from std_msgs.msg import Header
+
+from gpnet_msgs.msg import TablePlane
+
+LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
+
+
+def to_table_plane(plane: np.ndarray | None, base: np.ndarray | None, header: Header) -> TablePlane:
+    """TablePlane message; ``plane`` None gives ``valid = False``."""
+    msg = TablePlane(header=header, valid=plane is not None)
+    if plane is not None:
+        msg.coefficients = [float(v) for v in plane]
+    if base is not None:
+        msg.object_base = Point(x=float(base[0]), y=float(base[1]), z=float(base[2]))
+    return msg
+
+
+def from_table_plane(msg: TablePlane) -> tuple[np.ndarray, np.ndarray] | None:
+    """(plane (4,) with a unit normal, base (3,)) or None when the message is not valid."""
+    plane = np.asarray(msg.coefficients, dtype=float)
+    if not msg.valid or plane.shape != (4,) or not np.all(np.isfinite(plane)) or np.linalg.norm(plane[:3]) < 1e-9:
+        return None
+    plane = plane / np.linalg.norm(plane[:3])
+    base = np.array([msg.object_base.x, msg.object_base.y, msg.object_base.z], dtype=float)
+    return plane, base
+
+
+def diagnostics(node_name: str, level: str, message: str, values: dict, header: Header) -> DiagnosticArray:
+    """A one-status DiagnosticArray: ``level`` ok/warn/error, ``values`` as key/value strings."""
+    status = DiagnosticStatus(level=LEVELS[level], name=node_name, message=message, hardware_id="gpnet_ros",
+                              values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])
+    return DiagnosticArray(header=header, status=[status])

@@ -1,0 +1,1 @@
+"""Point-cloud segmentation (Open3D): table plane and object clusters."""

@@ -1,0 +1,166 @@
+"""Table-top segmentation with Open3D: scene cloud -> table plane + the target object's points.
+
+Steps (all in the cloud's own frame, metres):
+  1. finite points inside the workspace box (``crop_min``/``crop_max``) and ``max_range`` of
+     the frame origin (the sensor, for camera frames);
+  2. voxel down-sampling (``voxel_size``);
+  3. RANSAC plane (Open3D ``segment_plane``, seeded); the normal is oriented "up", towards the
+     object side: towards the frame origin when the origin lies off the plane (a camera frame:
+     the sensor looks down at the table), else along the frame's +z (a world/base frame whose
+     origin is on the table);
+  4. points within ``plane_distance`` of the plane or under it removed, and those higher than
+     ``max_object_height`` above it;
+  5. statistical outlier removal;
+  6. DBSCAN clusters; the target is the largest cluster or the one nearest ``target_point``;
+  7. the target's points at the input's resolution (input points above the table within a
+     voxel of the cluster's down-sampled points), so the planner sees the camera's sampling.
+
+The result carries a status and a human-readable reason for every empty outcome (no points,
+no plane, no object), so a node can publish diagnostics instead of silently nothing.
+"""
+from __future__ import annotations
+
+import enum
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+
+class SegmentationStatus(enum.Enum):
+    OK = "ok"
+    NO_POINTS = "no points"
+    NO_PLANE = "no table plane"
+    NO_OBJECT = "no object cluster"
+
+
+@dataclass(frozen=True)
+class SegmentationConfig:
+    """Parameters (metres unless stated). ``crop_min``/``crop_max``: workspace box in the cloud
+    frame (None: no box); ``target``: "largest" or "nearest" (to ``target_point``)."""
+
+    voxel_size: float = 0.004
+    max_range: float = 2.0
+    crop_min: Optional[tuple[float, float, float]] = None
+    crop_max: Optional[tuple[float, float, float]] = None
+    plane_distance: float = 0.006
+    plane_iterations: int = 300
+    min_plane_points: int = 200
+    max_object_height: float = 0.35
+    outlier_neighbours: int = 20
+    outlier_std_ratio: float = 2.0
+    cluster_eps: float = 0.015
+    cluster_min_points: int = 30
+    target: str = "largest"
+    target_point: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    full_resolution: bool = True
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.target not in ("largest", "nearest"):
+            raise ValueError(f"target must be 'largest' or 'nearest', got {self.target!r}")
+        for name in ("voxel_size", "max_range", "plane_distance", "max_object_height", "cluster_eps"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+
+
+@dataclass
+class Segmentation:
+    """object_points (M,3) float64 in the input frame; plane (4,) a,b,c,d with a unit normal
+    pointing away from the table; object_base (3,) the cluster centroid projected onto the plane;
+    clusters: how many clusters were found; timings_s per step."""
+
+    status: SegmentationStatus
+    reason: str = ""
+    object_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    plane: Optional[np.ndarray] = None
+    object_base: Optional[np.ndarray] = None
+    clusters: int = 0
+    input_points: int = 0
+    timings_s: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status is SegmentationStatus.OK
+
+
+def orient_plane(plane: np.ndarray) -> np.ndarray:
+    """(4,) plane with a unit normal pointing to the object side (see the module docstring)."""
+    plane = np.asarray(plane, dtype=float)
+    plane = plane / np.linalg.norm(plane[:3])
+    if abs(plane[3]) > 0.02:        # origin (sensor) off the plane: it is on the "up" side
+        return plane if plane[3] > 0 else -plane
+    return plane if plane[2] >= 0 else -plane
+
+
+def segment_tabletop(points: np.ndarray, config: SegmentationConfig = SegmentationConfig()) -> Segmentation:
+    """Segment ``points`` (N,3) of a table-top scene; never raises on bad clouds."""
+    import open3d as o3d
+
+    t = {"start": time.perf_counter()}
+    pts = np.asarray(points, dtype=float).reshape(-1, 3) if np.size(points) else np.zeros((0, 3))
+    n_in = len(pts)
+
+    def done(status, reason="", **kw) -> Segmentation:
+        t["end"] = time.perf_counter()
+        keys = list(t)
+        timings = {k: t[k] - t[keys[i - 1]] for i, k in enumerate(keys) if i and k != "end"}
+        timings["total"] = t["end"] - t["start"]
+        return Segmentation(status, reason, input_points=n_in, timings_s=timings, **kw)
+
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    pts = pts[np.linalg.norm(pts, axis=1) <= config.max_range]
+    if config.crop_min is not None:
+        pts = pts[np.all(pts >= np.asarray(config.crop_min), axis=1)]
+    if config.crop_max is not None:
+        pts = pts[np.all(pts <= np.asarray(config.crop_max), axis=1)]
+    if len(pts) < config.min_plane_points:
+        return done(SegmentationStatus.NO_POINTS,
+                    f"{len(pts)} finite points inside the workspace (of {n_in}); need {config.min_plane_points}")
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    pcd = pcd.voxel_down_sample(config.voxel_size)
+    t["downsample"] = time.perf_counter()
+
+    o3d.utility.random.seed(int(config.seed))
+    down = np.asarray(pcd.points)
+    if len(down) < 3:
+        return done(SegmentationStatus.NO_POINTS, f"{len(down)} points after voxel down-sampling")
+    plane, inliers = pcd.segment_plane(config.plane_distance, 3, config.plane_iterations)
+    t["plane"] = time.perf_counter()
+    if len(inliers) < config.min_plane_points:
+        return done(SegmentationStatus.NO_PLANE,
+                    f"largest plane has {len(inliers)} points (need {config.min_plane_points})")
+    plane = orient_plane(np.asarray(plane))
+    height = down @ plane[:3] + plane[3]
+    above = (height > config.plane_distance) & (height < config.max_object_height)
+    if above.sum() < config.cluster_min_points:
+        return done(SegmentationStatus.NO_OBJECT, f"{int(above.sum())} points above the table plane",
+                    plane=plane)
+    obj = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(down[above]))
+    obj, _ = obj.remove_statistical_outlier(config.outlier_neighbours, config.outlier_std_ratio)
+    t["filter"] = time.perf_counter()
+    cand = np.asarray(obj.points)
+    labels = np.asarray(obj.cluster_dbscan(config.cluster_eps, config.cluster_min_points, print_progress=False))
+    t["cluster"] = time.perf_counter()
+    ids = [c for c in np.unique(labels) if c >= 0]
+    if not ids:
+        return done(SegmentationStatus.NO_OBJECT,
+                    f"no cluster of >= {config.cluster_min_points} points among {len(cand)} above the table",
+                    plane=plane)
+    if config.target == "largest":
+        best = max(ids, key=lambda c: int((labels == c).sum()))
+    else:
+        goal = np.asarray(config.target_point, dtype=float)
+        best = min(ids, key=lambda c: float(np.linalg.norm(cand[labels == c].mean(axis=0) - goal)))
+    sel = cand[labels == best]
+    if config.full_resolution:
+        from scipy.spatial import cKDTree
+
+        h = pts @ plane[:3] + plane[3]
+        up = pts[(h > config.plane_distance) & (h < config.max_object_height)]
+        near, _ = cKDTree(sel).query(up, distance_upper_bound=config.voxel_size)
+        sel = up[np.isfinite(near)]
+    centre = sel.mean(axis=0)
+    base = centre - (centre @ plane[:3] + plane[3]) * plane[:3]
+    return done(SegmentationStatus.OK, object_points=sel, plane=plane, object_base=base, clusters=len(ids))

@@ -1,0 +1,102 @@
+"""Table-top segmentation on rendered PyBullet scenes and on hand-made clouds."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from gpnet_ros.planning.registry import object_frame
+from gpnet_ros.segmentation.tabletop import SegmentationConfig, SegmentationStatus, orient_plane, segment_tabletop
+from gpnet_ros.sim.scene_camera import CameraPose, procedural_scene
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return procedural_scene("soda_can", 3)
+
+
+def test_rendered_scene_gives_the_object_and_the_table(scene):
+    seg = segment_tabletop(scene.points)
+    assert seg.ok, seg.reason
+    world = seg.object_points @ scene.T_world_camera[:3, :3].T + scene.T_world_camera[:3, 3]
+    dist, _ = cKDTree(scene.object_points_world).query(world)
+    assert dist.max() < 1e-6                                   # only object points ...
+    assert len(world) > 0.9 * len(scene.object_points_world)   # ... and nearly all of them
+    normal_world = scene.T_world_camera[:3, :3] @ seg.plane[:3]
+    assert normal_world[2] > 0.999                             # up, although the cloud is in the camera frame
+    base_world = scene.T_world_camera[:3, :3] @ seg.object_base + scene.T_world_camera[:3, 3]
+    assert abs(base_world[2]) < 0.004
+    assert np.linalg.norm(base_world[:2] - scene.object_points_world[:, :2].mean(0)) < 0.01
+
+
+def test_segmentation_is_deterministic_and_survives_noise(scene):
+    a, b = segment_tabletop(scene.points), segment_tabletop(scene.points)
+    assert np.array_equal(a.object_points, b.object_points) and np.array_equal(a.plane, b.plane)
+    noisy = procedural_scene("soda_can", 3, depth_noise_std=0.002)
+    seg = segment_tabletop(noisy.points)
+    assert seg.ok and abs(len(seg.object_points) - len(a.object_points)) < 0.2 * len(a.object_points)
+
+
+def test_world_frame_cloud_has_an_up_normal(scene):
+    seg = segment_tabletop(scene.points_world())
+    assert seg.ok and seg.plane[2] > 0.999 and abs(seg.plane[3]) < 0.004
+
+
+@pytest.mark.parametrize("points,status", [
+    (np.zeros((0, 3)), SegmentationStatus.NO_POINTS),
+    (np.full((5000, 3), np.nan), SegmentationStatus.NO_POINTS),
+    (np.random.default_rng(0).uniform(-0.3, 0.3, (20000, 3)) + [0, 0, 0.8], SegmentationStatus.NO_PLANE),
+])
+def test_empty_and_planeless_scenes_say_why(points, status):
+    seg = segment_tabletop(points, SegmentationConfig(min_plane_points=2000))
+    assert seg.status is status and seg.reason and len(seg.object_points) == 0
+
+
+def _table(n=20000, seed=0):
+    rng = np.random.default_rng(seed)
+    return np.c_[rng.uniform(-0.4, 0.4, (n, 2)), np.zeros(n)]
+
+
+def _box(centre, size=(0.05, 0.05, 0.08), n=3000, seed=1):
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(-0.5, 0.5, (n, 3)) * size
+    face = rng.integers(0, 3, n)
+    pts[np.arange(n), face] = np.sign(rng.uniform(-1, 1, n)) * np.asarray(size)[face] / 2
+    return pts + np.asarray(centre) + [0, 0, size[2] / 2]
+
+
+def test_bare_table_is_no_object():
+    seg = segment_tabletop(_table())
+    assert seg.status is SegmentationStatus.NO_OBJECT and seg.plane is not None and "above" in seg.reason
+
+
+def test_target_largest_or_nearest():
+    small, big = _box((0.2, 0.0, 0.0), (0.04, 0.04, 0.05), 1500), _box((-0.2, 0.1, 0.0), (0.06, 0.06, 0.1), 4000)
+    pts = np.concatenate([_table(), small, big])
+    largest = segment_tabletop(pts)
+    assert largest.ok and largest.clusters == 2 and np.linalg.norm(largest.object_base[:2] - [-0.2, 0.1]) < 0.01
+    near = segment_tabletop(pts, SegmentationConfig(target="nearest", target_point=(0.25, 0.0, 0.0)))
+    assert np.linalg.norm(near.object_base[:2] - [0.2, 0.0]) < 0.01
+
+
+def test_bad_config_is_rejected():
+    with pytest.raises(ValueError, match="target"):
+        SegmentationConfig(target="smallest")
+    with pytest.raises(ValueError, match="voxel_size"):
+        SegmentationConfig(voxel_size=0.0)
+
+
+def test_orient_plane_towards_sensor_or_up():
+    assert np.allclose(orient_plane([0, 0, -2, 1.0]), [0, 0, -1, 0.5])      # sensor at the origin is above
+    assert np.allclose(orient_plane([0, 0, -1, 0.0]), [0, 0, 1, 0.0])       # origin on the plane: +z
+
+
+def test_object_frame_from_a_tilted_plane_is_the_table_frame(scene):
+    """The object frame built from the camera-frame plane puts the table at z = 0, z up."""
+    seg = segment_tabletop(scene.points)
+    T = object_frame(seg.object_points, table_plane=seg.plane)
+    local = (seg.object_points - T[:3, 3]) @ T[:3, :3]
+    world_z = (seg.object_points @ scene.T_world_camera[:3, :3].T + scene.T_world_camera[:3, 3])[:, 2]
+    assert np.allclose(local[:, 2], world_z, atol=0.004)
+    assert np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3)) and np.linalg.det(T[:3, :3]) > 0
+    assert np.linalg.norm(local[:, :2].mean(0)) < 1e-9
