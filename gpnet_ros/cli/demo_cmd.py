@@ -7,7 +7,7 @@ import argparse
 def add_parser(sub) -> None:
     p = sub.add_parser("demo", help="run the end-to-end demo over ROS 2 processes")
     p.add_argument("--planner", default="gpnet", help="grasp planner used by grasp_server")
-    p.add_argument("--timeout", type=float, default=30.0, help="seconds to wait for grasps")
+    p.add_argument("--timeout", type=float, default=60.0, help="seconds to wait for grasps")
     p.set_defaults(func=_run)
 
 

@@ -1,8 +1,8 @@
-"""Perception demo over real ROS 2 processes: start grasp_server, publish one object cloud on
-/object_points, print the grasps that come back on /grasps/scored, stop the server.
+"""Perception demo over real ROS 2 processes: start segmentation_node and grasp_server, publish
+a table-top scene cloud rendered in PyBullet (camera frame) on /camera/points, print the grasps
+that come back on /grasps/scored, stop both nodes with SIGINT.
 
-This is the largest piece of the pipeline that exists so far; the closed-loop demo (sim_robot,
-segmentation, executor, protocol) replaces it as it lands.
+The closed-loop demo (sim_robot, executor, protocol) replaces it as it lands.
 """
 from __future__ import annotations
 
@@ -38,35 +38,55 @@ def box_cloud(size=(0.06, 0.05, 0.10), num_points=2048, seed=0) -> np.ndarray:
     return pts + np.array([0.5, 0.0, 0.0])
 
 
-def run_perception_demo(planner: str = "gpnet", domain_id: int | None = None, timeout: float = 30.0,
-                        log_dir: Path | None = None) -> int:
+def run_perception_demo(planner: str = "gpnet", domain_id: int | None = None, timeout: float = 60.0,
+                        log_dir: Path | None = None, category: str = "mug", seed: int = 0) -> int:
+    from gpnet_ros.sim.scene_camera import procedural_scene
+
     domain_id = domain_id if domain_id is not None else 40 + os.getpid() % 50
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="gpnet_demo_"))
     env = ros_environment(domain_id)
-    server = NodeProcess("grasp_server", ["-p", f"planner:={planner}"], env=env,
-                         log_path=log_dir / "grasp_server.log").start()
+    nodes = [NodeProcess("segmentation_node", [], env=env, log_path=log_dir / "segmentation_node.log").start(),
+             NodeProcess("grasp_server", ["-p", f"planner:={planner}"], env=env,
+                         log_path=log_dir / "grasp_server.log").start()]
+    scene = procedural_scene(category, seed, depth_noise_std=0.001)
     rclpy.init(domain_id=domain_id)
     node = rclpy.create_node("gpnet_demo")
     received: list[GraspArray] = []
     node.create_subscription(GraspArray, "grasps/scored", received.append, 10)
-    pub = node.create_publisher(PointCloud2, "object_points", qos_profile_sensor_data)
+    pub = node.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
+    print(f"[demo] segmentation_node + grasp_server started (planner '{planner}', ROS_DOMAIN_ID={domain_id}, "
+          f"logs {log_dir})")
+    codes: list[int] = []
     try:
-        print(f"[demo] grasp_server started (planner '{planner}', ROS_DOMAIN_ID={domain_id}, log {log_dir})")
-        cloud = box_cloud()
-        header = Header(frame_id="world")
-        t_end = time.monotonic() + timeout
-        while not received and time.monotonic() < t_end and server.alive():
-            header.stamp = node.get_clock().now().to_msg()
-            pub.publish(xyz_to_cloud(cloud, header))
-            wait_for(lambda: (rclpy.spin_once(node, timeout_sec=0.05), bool(received))[1], 1.0)
-        if not received:
-            print("[demo] no grasps received; grasp_server log:\n" + server.log_text())
-            return 1
-        print("[demo] grasps for a 60 x 50 x 100 mm box at (0.5, 0, 0) in 'world':")
-        print(format_grasp_array(received[0]))
-        return 0
+        code = _publish_and_print(node, pub, received, nodes, scene, category, seed, timeout)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-        code = server.stop()
-        print(f"[demo] grasp_server stopped with exit code {code}")
+        codes = [n.stop() for n in nodes]
+        print(f"[demo] nodes stopped with exit codes {codes}")
+    return code or int(any(codes))
+
+
+def _publish_and_print(node, pub, received: list, nodes: list, scene, category: str, seed: int, timeout: float) -> int:
+    """Publish the scene until grasps come back; print them. Returns the exit code."""
+    header = Header(frame_id="camera_optical_frame")
+    header.stamp = node.get_clock().now().to_msg()
+    cloud = xyz_to_cloud(scene.points, header)
+    t_end = time.monotonic() + timeout
+    while not received and time.monotonic() < t_end and all(n.alive() for n in nodes):
+        pub.publish(cloud)
+        wait_for(lambda: (rclpy.spin_once(node, timeout_sec=0.05), bool(received))[1], 1.0)
+    if not received:
+        print("[demo] no grasps received; logs:\n" + "\n".join(n.log_text() for n in nodes))
+        return 1
+    msg = received[0]
+    print(f"[demo] scene: a procedural {category} (seed {seed}) on a table, {len(scene.points)} points from a "
+          f"320x240 depth camera 0.6 m away; grasps in '{msg.header.frame_id}', best first:")
+    print(format_grasp_array(msg))
+    if msg.grasps:
+        T = scene.T_world_camera
+        c = np.array([[g.pose.position.x, g.pose.position.y, g.pose.position.z] for g in msg.grasps])
+        w = c @ T[:3, :3].T + T[:3, 3]
+        print(f"[demo] best grasp centre in the world: ({w[0, 0]:.3f}, {w[0, 1]:.3f}, {w[0, 2]:.3f}) m; "
+              f"object centre ({scene.T_world_object[0, 3]:.3f}, {scene.T_world_object[1, 3]:.3f}) m")
+    return 0
