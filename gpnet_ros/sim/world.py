@@ -163,19 +163,21 @@ class TrialWorld:
         pad_friction: lateral friction of the finger pads (multiplied with the
             object's, see module docstring).
         table_friction: lateral friction of the table plane.
+        gui: open the PyBullet window instead of a DIRECT (headless) client.
 
     Use as a context manager or call :meth:`close`.
     """
 
     def __init__(self, gripper: Optional[GripperSpec] = None, cache_dir: Optional[Path] = None,
-                 pad_friction: float = 1.0, table_friction: float = 1.0) -> None:
+                 pad_friction: float = 1.0, table_friction: float = 1.0, gui: bool = False) -> None:
         self.gripper = GripperSpec() if gripper is None else gripper
         self.cache_dir = cache_dir
         self.pad_friction = float(pad_friction)
         self.table_friction = float(table_friction)
-        self.client = p.connect(p.DIRECT)
+        self.client = p.connect(p.GUI if gui else p.DIRECT)
         if self.client < 0:
-            raise RuntimeError("could not start a PyBullet DIRECT client")
+            raise RuntimeError("could not start a PyBullet client (GUI needs a display)" if gui else
+                               "could not start a PyBullet DIRECT client")
         cid = self.client
         p.setGravity(0, 0, -9.81, physicsClientId=cid)
         p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=cid)

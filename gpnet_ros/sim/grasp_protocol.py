@@ -1,0 +1,108 @@
+"""The paper's robot protocol in simulation (ROS-free, one process): for each object, trials of
+scene reset at a random pose -> camera cloud -> segmentation -> planner -> the most confident
+grasp with a motion plan executed -> judged: success when the object rose at least
+``success_height`` during the lift and is still held after the arm is back at its start.
+
+The ROS node graph (sim_robot, segmentation_node, grasp_server, ur5_executor, grasp_trial) runs
+the same steps across processes; this module is its in-process twin for tests and quick runs.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from gpnet_ros.planning.registry import PlanRequest, plan_grasps
+from gpnet_ros.segmentation.tabletop import segment_tabletop
+from gpnet_ros.sim.robot_world import RobotCell
+from gpnet_ros.trajectories.grasp_execution import ExecutionConfig, GraspExecutor
+
+
+@dataclass
+class TrialRecord:
+    object_name: str
+    trial: int
+    seed: int
+    success: bool
+    reason: str
+    grasp_index: int = -1
+    candidates: int = 0
+    lift_height: float = 0.0
+    object_held: bool = False
+    skipped: int = 0
+    planning_s: float = 0.0
+    execution_s: float = 0.0
+    sim_time_s: float = 0.0
+    grasp_camera: list = field(default_factory=list)   # executed grasp, camera frame, 4x4 rows
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def camera_to_base(cell: RobotCell) -> np.ndarray:
+    """T_base_camera of the cell (static)."""
+    return np.linalg.inv(cell.config.T_world_base) @ cell.config.camera.matrix()
+
+
+def run_trial(cell: RobotCell, model, planner, trial: int, seed: int, success_height: float = 0.30,
+              exec_config: ExecutionConfig = ExecutionConfig(lift_height=0.32), max_grasps: int = 20,
+              depth_noise_std: float = 0.001) -> tuple[TrialRecord, np.ndarray]:
+    """One trial; returns the record and the camera cloud (for pictures)."""
+    T_wm0 = cell.reset_scene(model, seed)
+    z0 = float(T_wm0[2, 3])
+    rng = np.random.default_rng(seed)
+    cloud = cell.render_cloud(depth_noise_std, rng)
+    rec = TrialRecord(model.name, trial, seed, False, "")
+    t0 = time.perf_counter()
+    seg = segment_tabletop(cloud)
+    if not seg.ok:
+        rec.reason = f"segmentation: {seg.reason}"
+        return rec, cloud
+    result = plan_grasps(planner, PlanRequest(points=seg.object_points, table_plane=seg.plane, max_grasps=max_grasps,
+                                              frame="camera", seed=seed))
+    rec.planning_s = time.perf_counter() - t0
+    grasps = result.grasps
+    rec.candidates = len(grasps)
+    if len(grasps) == 0:
+        rec.reason = f"planner: {result.message}"
+        return rec, cloud
+    T_bc = camera_to_base(cell)
+    cands = [(T_bc @ M, float(w)) for M, w in zip(grasps.poses.matrices(), grasps.poses.widths)]
+    lift = {"max": 0.0}
+
+    def measure() -> float:
+        return float(cell.object_pose()[2, 3] - z0)
+
+    def follow(traj, should_stop=None):
+        def on_sample(_k):
+            lift["max"] = max(lift["max"], measure())
+        return cell.follow(traj, should_stop, on_sample)
+
+    executor = GraspExecutor(_CellRobot(cell, follow), exec_config)
+    t1, sim0 = time.perf_counter(), cell.sim_time
+    res = executor.execute(cands, measure)
+    rec.execution_s, rec.sim_time_s = time.perf_counter() - t1, cell.sim_time - sim0
+    rec.grasp_index, rec.skipped, rec.object_held = res.grasp_index, len(res.skipped), res.object_held
+    rec.lift_height = lift["max"]
+    if res.grasp_index >= 0:
+        rec.grasp_camera = grasps.poses.matrices()[res.grasp_index].tolist()
+    rec.success = bool(res.success and rec.lift_height >= success_height)
+    rec.reason = res.reason or ("" if rec.success else f"object rose only {rec.lift_height:.3f} m")
+    return rec, cloud
+
+
+class _CellRobot:
+    """The cell as the executor's Robot, with the trial's lift monitor in ``follow``."""
+
+    def __init__(self, cell: RobotCell, follow) -> None:
+        self.cell, self.follow = cell, follow
+
+    def joint_positions(self) -> np.ndarray:
+        return self.cell.joint_positions()
+
+    def set_gripper(self, width: float, force: float | None = None) -> float:
+        return self.cell.set_gripper(width, force)
+
+    def holding(self) -> bool:
+        return self.cell.holding()

@@ -1,0 +1,245 @@
+"""The simulated robot cell (ROS-free): table, UR5 with the 2F-85-sized gripper, one object, a
+fixed depth camera; joint-trajectory tracking with the simulated joint motors; the gripper.
+
+Frames: ``world`` (table plane z = 0); the arm's ``base`` (DH base, gpnet_ros.kinematics.ur5)
+at ``T_world_base``; the camera's optical frame at ``T_world_camera``. The physics world is a
+:class:`gpnet_ros.sim.world.TrialWorld` (table plane, object loading, settling from a random
+orientation) with the arm added; the trial gripper of that world stays parked, unused.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+import pybullet as p
+
+from gpnet_ros.data.views import CameraIntrinsics, backproject, opengl_projection_matrix, opengl_view_matrix
+from gpnet_ros.kinematics.ur5 import JointLimits, forward_kinematics, ik_nearest, tcp_transform
+from gpnet_ros.sim.gripper import GripperSpec
+from gpnet_ros.sim.robot_model import JOINT_EFFORT, write_ur5_urdf
+from gpnet_ros.sim.scene_camera import CameraPose
+from gpnet_ros.sim.world import TrialWorld
+from gpnet_ros.trajectories.ruckig_motion import SampledTrajectory
+
+
+def base_pose(x: float = -0.6, y: float = 0.0, yaw: float = np.pi) -> np.ndarray:
+    """T_world_base of an arm standing on the table at (x, y) turned ``yaw`` about z."""
+    T = np.eye(4)
+    c, s = np.cos(yaw), np.sin(yaw)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:3, 3] = (x, y, 0.0)
+    return T
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """The robot cell. ``home_tcp``: world position of the TCP (pointing down) at the start of
+    every trial, clear of the object and out of the camera's view of it."""
+
+    T_world_base: np.ndarray = field(default_factory=base_pose)
+    camera: CameraPose = CameraPose(distance=0.6, elevation_deg=55.0, azimuth_deg=-90.0)
+    intrinsics: CameraIntrinsics = CameraIntrinsics()
+    home_tcp: tuple = (-0.25, 0.3, 0.45)
+    timestep: float = 1.0 / 240.0
+    substeps: int = 2                 # physics steps per control period (control at 120 Hz)
+    solver_iterations: int = 50
+    limits: JointLimits = JointLimits()
+    gripper: GripperSpec = GripperSpec()
+    pad_friction: float = 1.0
+
+    @property
+    def control_period(self) -> float:
+        return self.timestep * self.substeps
+
+
+class RobotCell:
+    """PyBullet world with the arm; ``gui=True`` opens the PyBullet window."""
+
+    def __init__(self, config: CellConfig = CellConfig(), cache_dir: Optional[Path] = None, gui: bool = False) -> None:
+        self.config = config
+        self.world = TrialWorld(config.gripper, cache_dir=cache_dir, pad_friction=config.pad_friction, gui=gui)
+        cid = self.client
+        T = config.T_world_base
+        quat = _quat_from_matrix(T[:3, :3])
+        self.robot = p.loadURDF(str(write_ur5_urdf(config.gripper, cache_dir)), basePosition=T[:3, 3].tolist(),
+                                baseOrientation=quat, useFixedBase=True, physicsClientId=cid)
+        names = [p.getJointInfo(self.robot, j, physicsClientId=cid)[12].decode() for j in
+                 range(p.getNumJoints(self.robot, physicsClientId=cid))]
+        self.arm_joints = list(range(6))
+        self.tcp_link = names.index("tcp")
+        self.finger_links = (names.index("left_finger"), names.index("right_finger"))
+        for link in (-1, 0):  # the base and shoulder stand on the table
+            p.setCollisionFilterPair(self.robot, self.world.plane_id, link, -1, 0, physicsClientId=cid)
+        for link in self.finger_links:
+            p.changeDynamics(self.robot, link, lateralFriction=config.pad_friction, physicsClientId=cid)
+        self.q_home = self.home_configuration()
+        self.reset_robot(self.q_home)
+        self._target = self.q_home.copy()
+        self.sim_time = 0.0
+
+    # -- basics --------------------------------------------------------------------------
+    @property
+    def client(self) -> int:
+        return self.world.client
+
+    def close(self) -> None:
+        self.world.close()
+
+    def __enter__(self) -> "RobotCell":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def home_configuration(self) -> np.ndarray:
+        """Joints that put the TCP at ``home_tcp`` pointing straight down (nearest a usual UR pose)."""
+        T_world_tcp = np.eye(4)
+        T_world_tcp[:3, :3] = np.diag([1.0, -1.0, -1.0])
+        T_world_tcp[:3, 3] = self.config.home_tcp
+        q0 = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
+        q = ik_nearest(self.tool0_target(T_world_tcp), q0, self.config.limits)
+        if q is None:
+            raise ValueError(f"home_tcp {self.config.home_tcp} is out of the arm's reach")
+        return q
+
+    def tool0_target(self, T_world_tcp: np.ndarray) -> np.ndarray:
+        """T_base_tool0 that puts the TCP at ``T_world_tcp``."""
+        T_base_tcp = np.linalg.inv(self.config.T_world_base) @ T_world_tcp
+        return T_base_tcp @ np.linalg.inv(tcp_transform(self.config.gripper.tcp_depth))
+
+    def tcp_pose(self, q: np.ndarray | None = None) -> np.ndarray:
+        """T_world_tcp at joints ``q`` (default: the current joints), from the DH model."""
+        q = self.joint_positions() if q is None else q
+        return self.config.T_world_base @ forward_kinematics(q) @ tcp_transform(self.config.gripper.tcp_depth)
+
+    def reset_robot(self, q: np.ndarray, width: float | None = None) -> None:
+        cid = self.client
+        for j, v in zip(self.arm_joints, q):
+            p.resetJointState(self.robot, j, float(v), 0.0, physicsClientId=cid)
+        half = (self.config.gripper.max_width if width is None else width) / 2
+        for link in self.finger_links:
+            p.resetJointState(self.robot, link, half, 0.0, physicsClientId=cid)
+        self._target = np.asarray(q, dtype=float).copy()
+        self._hold_arm(self._target)
+        self._command_fingers(half, self.config.gripper.finger_force)
+
+    def joint_positions(self) -> np.ndarray:
+        return np.array([s[0] for s in p.getJointStates(self.robot, self.arm_joints, physicsClientId=self.client)])
+
+    def joint_velocities(self) -> np.ndarray:
+        return np.array([s[1] for s in p.getJointStates(self.robot, self.arm_joints, physicsClientId=self.client)])
+
+    def gripper_width(self) -> float:
+        states = p.getJointStates(self.robot, list(self.finger_links), physicsClientId=self.client)
+        return float(states[0][0] + states[1][0])
+
+    # -- scene -----------------------------------------------------------------------------
+    def reset_scene(self, model, seed: int) -> np.ndarray:
+        """Drop ``model`` (gpnet_ros.objects ObjectModel) from a random orientation (seeded), let it
+        rest, put the arm at home with the gripper open. Returns T_world_model at rest."""
+        self.reset_robot(self.q_home)
+        stable = self.world.settle(model, seed)
+        self.reset_robot(self.q_home)
+        self.world.set_physics(self.config.timestep, self.config.solver_iterations)
+        return stable.T_world_model
+
+    def object_pose(self) -> np.ndarray:
+        return self.world.object_pose()
+
+    def render_cloud(self, depth_noise_std: float = 0.0, rng: np.random.Generator | None = None) -> np.ndarray:
+        """The camera's view as (N,3) float32 points in its optical frame (robot included)."""
+        c = self.config.intrinsics
+        T = self.config.camera.matrix()
+        _, _, _, d_buf, seg = p.getCameraImage(c.width, c.height, viewMatrix=opengl_view_matrix(T),
+                                               projectionMatrix=opengl_projection_matrix(c), shadow=0,
+                                               renderer=p.ER_TINY_RENDERER, physicsClientId=self.client)
+        d = np.asarray(d_buf, dtype=np.float64).reshape(c.height, c.width)
+        seg = np.asarray(seg).reshape(c.height, c.width)
+        depth = (c.far * c.near / (c.far - (c.far - c.near) * d)).astype(np.float32)
+        depth[(d >= 1.0) | (seg < 0)] = np.nan
+        if depth_noise_std > 0:
+            depth = depth + (rng or np.random.default_rng()).normal(0, depth_noise_std, depth.shape).astype(np.float32)
+        return backproject(depth, c)[0].astype(np.float32)
+
+    # -- control -----------------------------------------------------------------------------
+    def _hold_arm(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        qd = np.zeros(6) if qd is None else qd
+        p.setJointMotorControlArray(self.robot, self.arm_joints, p.POSITION_CONTROL, targetPositions=list(q),
+                                    targetVelocities=list(qd), forces=list(JOINT_EFFORT),
+                                    positionGains=[0.3] * 6, velocityGains=[1.0] * 6, physicsClientId=self.client)
+
+    def _command_fingers(self, half_width: float, force: float) -> None:
+        for link in self.finger_links:
+            p.setJointMotorControl2(self.robot, link, p.POSITION_CONTROL, targetPosition=float(half_width),
+                                    force=float(force), maxVelocity=self.config.gripper.close_speed,
+                                    physicsClientId=self.client)
+
+    def step(self, n: int = 1) -> None:
+        for _ in range(n * self.config.substeps):
+            p.stepSimulation(physicsClientId=self.client)
+        self.sim_time += n * self.config.control_period
+
+    def follow(self, trajectory: SampledTrajectory,
+               should_stop: Callable[[], bool] | None = None,
+               on_sample: Callable[[int], None] | None = None) -> tuple[int, float]:
+        """Track ``trajectory`` sample by sample (one control period each). Stops early when
+        ``should_stop()`` turns true. Returns (samples executed, max tracking error in rad)."""
+        err = 0.0
+        for k in range(len(trajectory.times)):
+            if should_stop is not None and should_stop():
+                return k, err
+            self._target = trajectory.positions[k]
+            self._hold_arm(self._target, trajectory.velocities[k])
+            self.step()
+            err = max(err, float(np.abs(self.joint_positions() - self._target).max()))
+            if on_sample is not None:
+                on_sample(k)
+        return len(trajectory.times), err
+
+    def settle_arm(self, periods: int = 30) -> float:
+        """Hold the last target for a while; returns the remaining tracking error (rad)."""
+        self._hold_arm(self._target)
+        self.step(periods)
+        return float(np.abs(self.joint_positions() - self._target).max())
+
+    def set_gripper(self, width: float, force: float | None = None, max_time: float = 1.5) -> float:
+        """Move the fingers towards opening ``width`` (m) with ``force`` (N per finger) until they
+        stop (blocked by an object or at the target) or ``max_time`` passes. Returns the width."""
+        force = self.config.gripper.finger_force if force is None else force
+        half = float(np.clip(width, 0.0, self.config.gripper.max_width)) / 2
+        self._command_fingers(half, force)
+        last, still = self.gripper_width(), 0
+        for _ in range(int(max_time / self.config.control_period)):
+            self._hold_arm(self._target)
+            self.step()
+            w = self.gripper_width()
+            still = still + 1 if abs(w - last) < 1e-5 else 0
+            last = w
+            if still >= 10:
+                break
+        return self.gripper_width()
+
+    def holding(self) -> bool:
+        """Both fingers touch the object."""
+        cid, obj = self.client, self.world.object_id
+        return all(bool(p.getContactPoints(self.robot, obj, link, -1, physicsClientId=cid)) for link in self.finger_links)
+
+    def arm_touches(self, body: int) -> bool:
+        """Any arm/gripper link (fingers excluded) in contact with ``body``."""
+        cid = self.client
+        for c in p.getContactPoints(self.robot, body, physicsClientId=cid):
+            if c[3] not in self.finger_links:
+                return True
+        return False
+
+    def plan_ik(self, T_world_tcp: np.ndarray, q_near: np.ndarray, accept=None) -> np.ndarray | None:
+        """IK for a TCP pose: the branch nearest ``q_near`` within the limits that ``accept`` allows."""
+        return ik_nearest(self.tool0_target(T_world_tcp), q_near, self.config.limits, accept)
+
+
+def _quat_from_matrix(R: np.ndarray) -> list:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(R).as_quat().tolist()

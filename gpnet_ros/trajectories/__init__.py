@@ -1,0 +1,1 @@
+"""Time-optimal, jerk-limited joint trajectories with Ruckig (ROS-free)."""

@@ -1,0 +1,238 @@
+"""Executing one ranked list of grasps with the UR5 (ROS-free): motion planning per candidate,
+then the phases home -> pre-grasp -> grasp (along the approach axis) -> close -> lift -> return
+to the start joints. Every motion is a Ruckig trajectory (gpnet_ros.trajectories.ruckig_motion).
+
+The robot is anything with the :class:`Robot` interface (the PyBullet cell in-process, or the
+sim_robot node behind the ur5_executor node). Poses are TCP poses in the arm's ``base`` frame
+(DESIGN.md grasp frame: +z approach, +x closing axis).
+"""
+from __future__ import annotations
+
+import enum
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Protocol
+
+import numpy as np
+
+from gpnet_ros.kinematics.ur5 import JointLimits, forward_kinematics, ik_nearest, tcp_transform
+from gpnet_ros.sim.gripper import GripperSpec
+from gpnet_ros.sim.robot_model import LINK_RADII
+from gpnet_ros.trajectories.ruckig_motion import MotionError, SampledTrajectory, plan_motion, plan_stop
+
+
+class Phase(enum.IntEnum):
+    """Feedback phases (values match gpnet_msgs/action/ExecuteGrasp feedback constants)."""
+
+    PLANNING = 0
+    APPROACH = 1
+    GRASP = 2
+    CLOSE = 3
+    LIFT = 4
+    RETURN = 5
+    DONE = 6
+
+
+class Robot(Protocol):
+    def joint_positions(self) -> np.ndarray: ...
+
+    def follow(self, trajectory: SampledTrajectory, should_stop: Callable[[], bool] | None = None
+               ) -> tuple[int, float]: ...
+
+    def set_gripper(self, width: float, force: float | None = None) -> float: ...
+
+    def holding(self) -> bool: ...
+
+
+@dataclass(frozen=True)
+class ExecutionConfig:
+    """pre_grasp_distance: back-off along the approach axis, m; lift_height: TCP rise, m;
+    approach_speed / lift_speed: fractions of the joint limits for the slow moves;
+    table_z: table height in the base frame, m; table_clearance: how far every arm link and the
+    open gripper must stay above it, m; max_tracking_error: rad before a motion is called failed."""
+
+    pre_grasp_distance: float = 0.10
+    lift_height: float = 0.30
+    approach_speed: float = 0.25
+    lift_speed: float = 0.5
+    table_z: float = 0.0
+    table_clearance: float = 0.005
+    max_tracking_error: float = 0.05
+    max_line_deviation: float = 0.01
+    grasp_force: float = 40.0
+    limits: JointLimits = JointLimits()
+    gripper: GripperSpec = GripperSpec()
+    period: float = 1.0 / 120.0
+
+
+@dataclass
+class GraspPlan:
+    index: int
+    q_pre: np.ndarray
+    q_grasp: np.ndarray
+    q_lift: np.ndarray
+    width: float
+
+
+@dataclass
+class ExecutionResult:
+    success: bool = False
+    grasp_index: int = -1
+    reason: str = ""
+    lift_height_reached: float = 0.0
+    object_held: bool = False
+    skipped: list = field(default_factory=list)       # (index, reason)
+    phase_times: dict = field(default_factory=dict)   # phase name -> seconds (robot time)
+    cancelled: bool = False
+
+
+def _gripper_points(spec: GripperSpec) -> np.ndarray:
+    """Points (K,3) in the TCP frame bounding the open gripper (finger tips, palm corners)."""
+    h = spec.max_width / 2 + spec.pad_thickness
+    pts = [(sx * h, sy * spec.pad_width / 2, spec.pad_length / 2) for sx in (-1, 1) for sy in (-1, 1)]
+    px, py, _ = spec.palm_size
+    for z in (-spec.palm_offset, -spec.tcp_depth):
+        pts += [(sx * px / 2, sy * py / 2, z) for sx in (-1, 1) for sy in (-1, 1)]
+    return np.array(pts)
+
+
+class GraspExecutor:
+    def __init__(self, robot: Robot, config: ExecutionConfig = ExecutionConfig(),
+                 feedback: Callable[[Phase, int, float], None] | None = None) -> None:
+        self.robot = robot
+        self.config = config
+        self._feedback = feedback or (lambda phase, index, progress: None)
+        self._gripper_pts = _gripper_points(config.gripper)
+        self._T_tool0_tcp = tcp_transform(config.gripper.tcp_depth)
+        self._cancel = False
+
+    # -- checks -------------------------------------------------------------------------------
+    def clear_of_table(self, q: np.ndarray) -> bool:
+        """Every link capsule from the upper arm on, and the open gripper, above the table."""
+        frames = forward_kinematics(q, all_frames=True)
+        lim = self.config.table_z + self.config.table_clearance
+        for i in range(1, 6):  # link i+1 spans frame i -> frame i+1 (upper arm .. wrist 3)
+            for F in (frames[i], frames[i + 1]):
+                if F[2, 3] - LINK_RADII[i] < lim:
+                    return False
+        T = frames[6] @ self._T_tool0_tcp
+        world = self._gripper_pts @ T[:3, :3].T + T[:3, 3]
+        return bool(world[:, 2].min() >= lim)
+
+    def _line_ok(self, qa: np.ndarray, qb: np.ndarray) -> bool:
+        """The joint-space move qa -> qb keeps the TCP near the straight line between its ends."""
+        Ta = forward_kinematics(qa) @ self._T_tool0_tcp
+        Tb = forward_kinematics(qb) @ self._T_tool0_tcp
+        a, b = Ta[:3, 3], Tb[:3, 3]
+        ab = b - a
+        for s in np.linspace(0, 1, 11)[1:-1]:
+            x = (forward_kinematics(qa + s * (qb - qa)) @ self._T_tool0_tcp)[:3, 3]
+            t = np.clip((x - a) @ ab / max(ab @ ab, 1e-12), 0, 1)
+            if np.linalg.norm(x - (a + t * ab)) > self.config.max_line_deviation:
+                return False
+        return True
+
+    def plan_grasp(self, index: int, T_base_grasp: np.ndarray, width: float, q_start: np.ndarray
+                   ) -> tuple[GraspPlan | None, str]:
+        """IK for pre-grasp, grasp and lift (nearest branches, within limits, clear of the table)
+        and the approach-line check; (plan, "") or (None, reason)."""
+        cfg = self.config
+        T = np.asarray(T_base_grasp, dtype=float)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            return None, "grasp pose is not a finite 4x4 transform"
+        back = np.eye(4)
+        back[2, 3] = -cfg.pre_grasp_distance
+        T_pre = T @ back
+        T_lift = T.copy()
+        T_lift[2, 3] += cfg.lift_height
+        inv = np.linalg.inv(self._T_tool0_tcp)
+        q_pre = ik_nearest(T_pre @ inv, q_start, cfg.limits, self.clear_of_table)
+        if q_pre is None:
+            return None, "no IK solution for the pre-grasp pose (unreachable, outside the limits or into the table)"
+        q_grasp = ik_nearest(T @ inv, q_pre, cfg.limits, self.clear_of_table)
+        if q_grasp is None:
+            return None, "no IK solution for the grasp pose (unreachable, outside the limits or into the table)"
+        if np.abs(q_grasp - q_pre).max() > 1.0 or not self._line_ok(q_pre, q_grasp):
+            return None, "no straight approach: the IK branch changes between pre-grasp and grasp"
+        q_lift = ik_nearest(T_lift @ inv, q_grasp, cfg.limits, self.clear_of_table)
+        if q_lift is None:
+            return None, "no IK solution for the lift pose"
+        return GraspPlan(index, q_pre, q_grasp, q_lift, float(width)), ""
+
+    # -- execution -----------------------------------------------------------------------------
+    def cancel(self) -> None:
+        self._cancel = True
+
+    def _move(self, q_goal: np.ndarray, phase: Phase, index: int, speed: float = 1.0) -> tuple[bool, str]:
+        cfg = self.config
+        q0 = self.robot.joint_positions()
+        limits = cfg.limits.scaled(speed, speed, speed)
+        try:
+            traj = plan_motion(q0, q_goal, limits, cfg.period)
+        except MotionError as exc:
+            return False, f"{phase.name.lower()}: {exc}"
+        n = len(traj.times)
+
+        def stop() -> bool:
+            return self._cancel
+
+        done, err = self.robot.follow(traj, stop)
+        self._feedback(phase, index, 1.0)
+        if done < n:  # cancelled: stop smoothly from the state reached
+            k = max(done - 1, 0)
+            brake = plan_stop(traj.positions[k], traj.velocities[k], traj.accelerations[k], cfg.limits, cfg.period)
+            self.robot.follow(brake)
+            return False, "cancelled"
+        if err > cfg.max_tracking_error:
+            return False, f"{phase.name.lower()}: tracking error {err:.3f} rad over {cfg.max_tracking_error}"
+        return True, ""
+
+    def execute(self, grasps: list[tuple[np.ndarray, float]], measure_lift: Callable[[], float] | None = None
+                ) -> ExecutionResult:
+        """Try the candidates (T_base_grasp, width) in order; execute the first that has a motion
+        plan. ``measure_lift()`` (optional) returns how high the object has risen (m), for the
+        result; the protocol judge lives outside the executor."""
+        self._cancel = False
+        res = ExecutionResult()
+        q_start = self.robot.joint_positions()
+        self._feedback(Phase.PLANNING, -1, 0.0)
+        plan = None
+        for i, (T, w) in enumerate(grasps):
+            plan, why = self.plan_grasp(i, T, w, q_start)
+            if plan is not None:
+                break
+            res.skipped.append((i, why))
+        if plan is None:
+            res.reason = "no candidate has a motion plan" + (f" ({len(grasps)} tried)" if grasps else " (no grasps given)")
+            return res
+        res.grasp_index = plan.index
+        t0 = time.perf_counter()
+        steps = [(plan.q_pre, Phase.APPROACH, 1.0), (plan.q_grasp, Phase.GRASP, self.config.approach_speed)]
+        for q, phase, speed in steps:
+            ok, why = self._move(q, phase, plan.index, speed)
+            if not ok:
+                res.reason, res.cancelled = why, why == "cancelled"
+                return res
+            res.phase_times[phase.name.lower()] = time.perf_counter() - t0
+        self._feedback(Phase.CLOSE, plan.index, 0.0)
+        width = self.robot.set_gripper(0.0, self.config.grasp_force)
+        if not self.robot.holding():
+            res.reason = f"gripper closed to {width * 1e3:.1f} mm without holding the object"
+            self.robot.set_gripper(self.config.gripper.max_width)
+            self._move(plan.q_pre, Phase.RETURN, plan.index)
+            self._move(q_start, Phase.RETURN, plan.index)
+            return res
+        ok, why = self._move(plan.q_lift, Phase.LIFT, plan.index, self.config.lift_speed)
+        res.lift_height_reached = measure_lift() if measure_lift else 0.0
+        if not ok:
+            res.reason, res.cancelled = why, why == "cancelled"
+            return res
+        ok, why = self._move(q_start, Phase.RETURN, plan.index)
+        res.object_held = self.robot.holding()
+        if not ok:
+            res.reason, res.cancelled = why, why == "cancelled"
+            return res
+        self._feedback(Phase.DONE, plan.index, 1.0)
+        res.success = res.object_held
+        res.reason = "" if res.success else "object dropped before the arm was back at the start"
+        return res

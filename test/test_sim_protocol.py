@@ -1,0 +1,75 @@
+"""The executor and the lift protocol in the PyBullet cell (real physics, real planners)."""
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gpnet_ros.objects.procedural import generate_object
+from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
+from gpnet_ros.sim.grasp_protocol import run_trial
+from gpnet_ros.sim.robot_world import RobotCell
+from gpnet_ros.trajectories.grasp_execution import GraspExecutor
+
+
+@pytest.fixture(scope="module")
+def cell():
+    c = RobotCell(cache_dir=Path(tempfile.mkdtemp()))
+    yield c
+    c.close()
+
+
+@pytest.fixture(scope="module")
+def can(tmp_path_factory):
+    return generate_object("soda_can", 1, tmp_path_factory.mktemp("objects"))
+
+
+def test_one_full_trial_lifts_the_object_and_returns(cell, can):
+    rec, cloud = run_trial(cell, can, AntipodalPlanner(), 0, 0)
+    assert rec.success, rec
+    assert rec.lift_height >= 0.30 and rec.object_held
+    assert np.allclose(cell.joint_positions(), cell.q_home, atol=0.02)   # back at the start
+    assert rec.sim_time_s > 5 * rec.execution_s                            # faster than real time
+    assert len(cloud) > 10000
+
+
+def test_unreachable_grasps_fail_with_reasons(cell, can):
+    cell.reset_scene(can, 0)
+    far = np.eye(4)
+    far[:3, 3] = (2.0, 0.0, 0.2)
+    under = np.diag([1.0, 1.0, 1.0, 1.0])   # approach +z from below the table
+    under[:3, 3] = (0.6, 0.0, 0.02)
+    res = GraspExecutor(cell).execute([(far, 0.05), (under, 0.05)])
+    assert not res.success and res.grasp_index == -1 and "no candidate" in res.reason
+    assert [i for i, _ in res.skipped] == [0, 1] and all("IK" in why for _, why in res.skipped)
+    assert np.allclose(cell.joint_positions(), cell.q_home, atol=0.02)     # never moved
+
+
+def test_cancel_mid_motion_stops_smoothly(cell, can):
+    cell.reset_scene(can, 0)
+    T = cell.tcp_pose()
+    T_base = np.linalg.inv(cell.config.T_world_base) @ T
+    T_base[:3, 3] += (0.25, -0.25, -0.3)   # a reachable pose a long move away
+    execu = GraspExecutor(cell)
+    calls = {"n": 0}
+    follow = cell.follow
+
+    def follow_and_cancel(traj, should_stop=None):
+        def stop():
+            calls["n"] += 1
+            if calls["n"] == 40:
+                execu.cancel()
+            return should_stop() if should_stop else False
+        return follow(traj, stop)
+
+    cell.follow = follow_and_cancel
+    try:
+        res = execu.execute([(T_base, 0.05)])
+    finally:
+        del cell.follow
+    assert res.cancelled and res.reason == "cancelled" and not res.success
+    cell.settle_arm(20)
+    assert np.abs(cell.joint_velocities()).max() < 0.05                    # at rest
+    assert np.abs(cell.joint_positions() - cell.q_home).max() > 0.05       # stopped part-way
