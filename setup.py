@@ -29,6 +29,9 @@ setup(
         "console_scripts": [
             f"grasp_server = {PACKAGE}.nodes.grasp_server:main",
             f"segmentation_node = {PACKAGE}.nodes.segmentation_node:main",
+            f"sim_robot = {PACKAGE}.nodes.sim_robot:main",
+            f"ur5_executor = {PACKAGE}.nodes.ur5_executor:main",
+            f"grasp_trial = {PACKAGE}.nodes.grasp_trial:main",
             f"echo_grasps = {PACKAGE}.nodes.echo_grasps:main",
             f"gpnet = {PACKAGE}.cli.main:main",
         ],

@@ -7,14 +7,20 @@ find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
+find_package(trajectory_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Grasp.msg"
   "msg/GraspArray.msg"
   "msg/TablePlane.msg"
+  "msg/TransformArray.msg"
   "srv/PlanGrasps.srv"
+  "srv/ResetScene.srv"
+  "srv/GetObjectState.srv"
+  "srv/GripperCommand.srv"
   "action/ExecuteGrasp.action"
-  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs
+  "action/FollowTrajectory.action"
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs trajectory_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -1,17 +1,36 @@
-"""``gpnet demo``: run the demo with its defaults (see gpnet_ros.launch.perception_demo)."""
+"""``gpnet demo``: the closed-loop demo (gpnet_ros.launch.closed_loop_demo) with its defaults;
+``gpnet demo --perception`` runs the short perception-only demo instead."""
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("demo", help="run the end-to-end demo over ROS 2 processes")
-    p.add_argument("--planner", default="gpnet", help="grasp planner used by grasp_server")
-    p.add_argument("--timeout", type=float, default=60.0, help="seconds to wait for grasps")
+    p = sub.add_parser("demo", help="the closed-loop lift protocol over ROS 2 processes (make demo)")
+    p.add_argument("--object", action="append", default=None, metavar="PATH",
+                   help="object to test (repeatable): a mesh/URDF path, 'category:seed' or 'pybullet_data/<path>' "
+                        "(default: six procedural test objects, pybullet_data's mug and duck)")
+    p.add_argument("--trials", type=int, default=3, help="trials per object (paper: 3)")
+    p.add_argument("--planner", action="append", default=None,
+                   help="planner to run the protocol with (repeatable; default: gpnet and antipodal)")
+    p.add_argument("--out", type=Path, default=Path("out/demo"), help="where results.json, results.md and PNGs go")
+    p.add_argument("--seed", type=int, default=0, help="seed of the resting poses")
+    p.add_argument("--real-time-factor", type=float, default=10.0, help="sim speed (0 = as fast as possible)")
+    p.add_argument("--gui", action="store_true", help="open the PyBullet window")
+    p.add_argument("--perception", action="store_true", help="only the perception demo (scene -> grasps)")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from gpnet_ros.launch.perception_demo import run_perception_demo
+    if args.perception:
+        from gpnet_ros.launch.perception_demo import run_perception_demo
 
-    return run_perception_demo(planner=args.planner, timeout=args.timeout)
+        return run_perception_demo(planner=(args.planner or ["gpnet"])[0])
+    if args.trials < 1:
+        print("gpnet demo: --trials must be at least 1")
+        return 2
+    from gpnet_ros.launch.closed_loop_demo import run_closed_loop_demo
+
+    return run_closed_loop_demo(args.object, args.trials, args.planner, args.out, seed=args.seed,
+                                real_time_factor=args.real_time_factor, gui=args.gui)

@@ -26,6 +26,10 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threa
         # a clear fatal error (bad parameter, missing model): logged, non-zero exit, no traceback
         rclpy.logging.get_logger("gpnet_ros").fatal(str(exc))
         code = 1
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+        # the executor noticed the shutdown from inside a wait (rclpy raises RCLError there)
     finally:
         if node is not None:
             node.destroy_node()

@@ -21,7 +21,7 @@ from gpnet_ros.sim.gripper import GripperSpec
 from gpnet_ros.sim.robot_model import JOINT_EFFORT, write_ur5_urdf
 from gpnet_ros.sim.scene_camera import CameraPose
 from gpnet_ros.sim.world import TrialWorld
-from gpnet_ros.trajectories.ruckig_motion import SampledTrajectory
+from gpnet_ros.trajectories.ruckig_motion import SampledTrajectory, plan_stop
 
 
 def base_pose(x: float = -0.6, y: float = 0.0, yaw: float = np.pi) -> np.ndarray:
@@ -78,6 +78,9 @@ class RobotCell:
         self.reset_robot(self.q_home)
         self._target = self.q_home.copy()
         self.sim_time = 0.0
+        self.on_step: Optional[Callable[[], None]] = None   # called after every control period
+        self.rest_z: Optional[float] = None                  # object origin height at rest
+        self.rise_max = 0.0                                  # highest rise since the reset, m
 
     # -- basics --------------------------------------------------------------------------
     @property
@@ -131,6 +134,11 @@ class RobotCell:
     def joint_velocities(self) -> np.ndarray:
         return np.array([s[1] for s in p.getJointStates(self.robot, self.arm_joints, physicsClientId=self.client)])
 
+    @property
+    def commanded_positions(self) -> np.ndarray:
+        """The arm's current joint setpoint (what the joint controllers track)."""
+        return self._target.copy()
+
     def gripper_width(self) -> float:
         states = p.getJointStates(self.robot, list(self.finger_links), physicsClientId=self.client)
         return float(states[0][0] + states[1][0])
@@ -141,9 +149,26 @@ class RobotCell:
         rest, put the arm at home with the gripper open. Returns T_world_model at rest."""
         self.reset_robot(self.q_home)
         stable = self.world.settle(model, seed)
+        return self._ready(stable.T_world_model)
+
+    def place_object(self, model, T_world_model: np.ndarray, max_time: float = 2.0) -> np.ndarray:
+        """Put ``model`` at ``T_world_model`` and let it come to rest (at most ``max_time`` s)."""
+        self.reset_robot(self.q_home)
+        self.world.load_object(model)
+        self.world.set_object_pose(T_world_model)
+        self.world.set_physics(self.config.timestep, self.config.solver_iterations)
+        for _ in range(int(max_time / self.config.timestep)):
+            p.stepSimulation(physicsClientId=self.client)
+            lin, ang = p.getBaseVelocity(self.world.object_id, physicsClientId=self.client)
+            if np.linalg.norm(lin) < 1e-3 and np.linalg.norm(ang) < 1e-2:
+                break
+        return self._ready(self.world.object_pose())
+
+    def _ready(self, T_world_model: np.ndarray) -> np.ndarray:
         self.reset_robot(self.q_home)
         self.world.set_physics(self.config.timestep, self.config.solver_iterations)
-        return stable.T_world_model
+        self.rest_z, self.rise_max = float(T_world_model[2, 3]), 0.0
+        return T_world_model
 
     def object_pose(self) -> np.ndarray:
         return self.world.object_pose()
@@ -177,19 +202,35 @@ class RobotCell:
                                     physicsClientId=self.client)
 
     def step(self, n: int = 1) -> None:
-        for _ in range(n * self.config.substeps):
-            p.stepSimulation(physicsClientId=self.client)
-        self.sim_time += n * self.config.control_period
+        """Advance ``n`` control periods (physics substeps each); hooks and the rise monitor run
+        after every period."""
+        for _ in range(n):
+            for _ in range(self.config.substeps):
+                p.stepSimulation(physicsClientId=self.client)
+            self.sim_time += self.config.control_period
+            if self.rest_z is not None:
+                self.rise_max = max(self.rise_max, float(self.object_pose()[2, 3]) - self.rest_z)
+            if self.on_step is not None:
+                self.on_step()
 
     def follow(self, trajectory: SampledTrajectory,
                should_stop: Callable[[], bool] | None = None,
                on_sample: Callable[[int], None] | None = None) -> tuple[int, float]:
-        """Track ``trajectory`` sample by sample (one control period each). Stops early when
-        ``should_stop()`` turns true. Returns (samples executed, max tracking error in rad)."""
+        """Track ``trajectory`` sample by sample (one control period each). When
+        ``should_stop()`` turns true the arm brakes smoothly (a Ruckig stop from the commanded
+        state, within the joint limits) and the call returns early. Returns (samples of
+        ``trajectory`` executed, max tracking error in rad)."""
+        return self._track(trajectory, should_stop, on_sample)
+
+    def _track(self, trajectory: SampledTrajectory, should_stop, on_sample) -> tuple[int, float]:
         err = 0.0
         for k in range(len(trajectory.times)):
             if should_stop is not None and should_stop():
-                return k, err
+                j = max(k - 1, 0)
+                brake = plan_stop(trajectory.positions[j], trajectory.velocities[j], trajectory.accelerations[j],
+                                  self.config.limits, self.config.control_period)
+                _, e = self._track(brake, None, on_sample)
+                return k, max(err, e)
             self._target = trajectory.positions[k]
             self._hold_arm(self._target, trajectory.velocities[k])
             self.step()

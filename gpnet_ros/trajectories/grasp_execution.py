@@ -18,7 +18,7 @@ import numpy as np
 from gpnet_ros.kinematics.ur5 import JointLimits, forward_kinematics, ik_nearest, tcp_transform
 from gpnet_ros.sim.gripper import GripperSpec
 from gpnet_ros.sim.robot_model import LINK_RADII
-from gpnet_ros.trajectories.ruckig_motion import MotionError, SampledTrajectory, plan_motion, plan_stop
+from gpnet_ros.trajectories.ruckig_motion import MotionError, SampledTrajectory, plan_motion
 
 
 class Phase(enum.IntEnum):
@@ -37,7 +37,9 @@ class Robot(Protocol):
     def joint_positions(self) -> np.ndarray: ...
 
     def follow(self, trajectory: SampledTrajectory, should_stop: Callable[[], bool] | None = None
-               ) -> tuple[int, float]: ...
+               ) -> tuple[int, float]:
+        """Track the trajectory; when ``should_stop()`` turns true, brake smoothly (Ruckig stop)
+        and return early. Returns (samples executed, max tracking error, rad)."""
 
     def set_gripper(self, width: float, force: float | None = None) -> float: ...
 
@@ -49,17 +51,20 @@ class ExecutionConfig:
     """pre_grasp_distance: back-off along the approach axis, m; lift_height: TCP rise, m;
     approach_speed / lift_speed: fractions of the joint limits for the slow moves;
     table_z: table height in the base frame, m; table_clearance: how far every arm link and the
-    open gripper must stay above it, m; max_tracking_error: rad before a motion is called failed."""
+    open gripper must stay above it, m; max_tracking_error: rad before a motion is called failed.
+    Speeds are fractions of the joint limits (velocity, acceleration and jerk alike)."""
 
     pre_grasp_distance: float = 0.10
     lift_height: float = 0.30
     approach_speed: float = 0.25
     lift_speed: float = 0.5
+    return_speed: float = 0.5        # carrying the object back: slower than free motions
     table_z: float = 0.0
     table_clearance: float = 0.005
     max_tracking_error: float = 0.05
     max_line_deviation: float = 0.01
     grasp_force: float = 40.0
+    return_to_start: bool = True
     limits: JointLimits = JointLimits()
     gripper: GripperSpec = GripperSpec()
     period: float = 1.0 / 120.0
@@ -105,6 +110,7 @@ class GraspExecutor:
         self._gripper_pts = _gripper_points(config.gripper)
         self._T_tool0_tcp = tcp_transform(config.gripper.tcp_depth)
         self._cancel = False
+        self._commanded: np.ndarray | None = None
 
     # -- checks -------------------------------------------------------------------------------
     def clear_of_table(self, q: np.ndarray) -> bool:
@@ -166,6 +172,8 @@ class GraspExecutor:
     def _move(self, q_goal: np.ndarray, phase: Phase, index: int, speed: float = 1.0) -> tuple[bool, str]:
         cfg = self.config
         q0 = self.robot.joint_positions()
+        if self._commanded is not None and np.abs(self._commanded - q0).max() < cfg.max_tracking_error:
+            q0 = self._commanded  # continue from the last setpoint: the commanded motion stays continuous
         limits = cfg.limits.scaled(speed, speed, speed)
         try:
             traj = plan_motion(q0, q_goal, limits, cfg.period)
@@ -176,12 +184,12 @@ class GraspExecutor:
         def stop() -> bool:
             return self._cancel
 
-        done, err = self.robot.follow(traj, stop)
+        self._feedback(phase, index, 0.0)
+
+        done, err = self.robot.follow(traj, stop)   # the robot brakes smoothly itself when stopped
         self._feedback(phase, index, 1.0)
-        if done < n:  # cancelled: stop smoothly from the state reached
-            k = max(done - 1, 0)
-            brake = plan_stop(traj.positions[k], traj.velocities[k], traj.accelerations[k], cfg.limits, cfg.period)
-            self.robot.follow(brake)
+        self._commanded = traj.final if done == n else None
+        if done < n:
             return False, "cancelled"
         if err > cfg.max_tracking_error:
             return False, f"{phase.name.lower()}: tracking error {err:.3f} rad over {cfg.max_tracking_error}"
@@ -191,8 +199,9 @@ class GraspExecutor:
                 ) -> ExecutionResult:
         """Try the candidates (T_base_grasp, width) in order; execute the first that has a motion
         plan. ``measure_lift()`` (optional) returns how high the object has risen (m), for the
-        result; the protocol judge lives outside the executor."""
+        result (default: the TCP's rise above the grasp); the protocol judge lives outside."""
         self._cancel = False
+        self._commanded = None
         res = ExecutionResult()
         q_start = self.robot.joint_positions()
         self._feedback(Phase.PLANNING, -1, 0.0)
@@ -223,11 +232,16 @@ class GraspExecutor:
             self._move(q_start, Phase.RETURN, plan.index)
             return res
         ok, why = self._move(plan.q_lift, Phase.LIFT, plan.index, self.config.lift_speed)
-        res.lift_height_reached = measure_lift() if measure_lift else 0.0
+        if measure_lift is not None:
+            res.lift_height_reached = measure_lift()
+        else:  # the TCP's rise above the grasp, from the joints reached
+            z = [(forward_kinematics(q) @ self._T_tool0_tcp)[2, 3] for q in (self.robot.joint_positions(), plan.q_grasp)]
+            res.lift_height_reached = float(z[0] - z[1])
         if not ok:
             res.reason, res.cancelled = why, why == "cancelled"
             return res
-        ok, why = self._move(q_start, Phase.RETURN, plan.index)
+        ok, why = (self._move(q_start, Phase.RETURN, plan.index, self.config.return_speed)
+                   if self.config.return_to_start else (True, ""))
         res.object_held = self.robot.holding()
         if not ok:
             res.reason, res.cancelled = why, why == "cancelled"

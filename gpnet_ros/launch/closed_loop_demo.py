@@ -1,0 +1,87 @@
+"""The closed-loop demo (what ``make demo`` runs): the whole node graph as processes, started and
+stopped by this project-owned launcher (``ros2 launch`` is not on PyPI):
+
+  sim_robot -> /camera/points -> segmentation_node -> /object_points -> grasp_server -> /grasps/scored
+  grasp_trial -> execute_grasp -> ur5_executor -> sim_robot (follow_trajectory, gripper)
+
+For each planner, grasp_trial runs the lift protocol (objects x trials) and exits; the other
+nodes stay up. Then every node is stopped with SIGINT and the combined table is written to
+``out/results.md`` (and printed), with ``results.json`` and one PNG per planner.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+from gpnet_ros.launch.processes import NodeProcess, ros_environment, wait_for
+from gpnet_ros.nodes.grasp_trial import DEFAULT_OBJECTS
+
+
+def _yaml_list(items: list[str]) -> str:
+    return "[" + ", ".join("'" + s.replace("'", "''") + "'" for s in items) + "]"
+
+
+def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, planners: list[str] | None = None,
+                         out_dir: Path = Path("out/demo"), domain_id: int | None = None, seed: int = 0,
+                         real_time_factor: float = 10.0, gui: bool = False) -> int:
+    from gpnet_ros.eval.protocol_report import markdown_table, write_report
+
+    objects = list(objects or DEFAULT_OBJECTS)
+    planners = list(planners or ["gpnet", "antipodal"])
+    out_dir = Path(out_dir).resolve()
+    logs = out_dir / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    domain_id = domain_id if domain_id is not None else 30 + os.getpid() % 60
+    env = ros_environment(domain_id)
+    nodes = [
+        NodeProcess("sim_robot", ["-p", "camera_period:=0.0", "-p", f"real_time_factor:={real_time_factor}",
+                                  "-p", f"gui:={'true' if gui else 'false'}"], env=env, log_path=logs / "sim_robot.log"),
+        NodeProcess("segmentation_node", [], env=env, log_path=logs / "segmentation_node.log"),
+        NodeProcess("grasp_server", ["-p", f"planner:={planners[0]}"], env=env, log_path=logs / "grasp_server.log"),
+        NodeProcess("ur5_executor", ["-p", "use_sim_time:=true"], env=env, log_path=logs / "ur5_executor.log"),
+    ]
+    print(f"[demo] starting sim_robot, segmentation_node, grasp_server, ur5_executor (ROS_DOMAIN_ID={domain_id}, "
+          f"logs {logs})", flush=True)
+    t_start = time.monotonic()
+    results: dict[str, list[dict]] = {}
+    codes: list[int] = []
+    try:
+        for n in nodes:
+            n.start()
+        for planner in planners:
+            print(f"[demo] protocol with planner '{planner}': {len(objects)} objects x {trials} trials", flush=True)
+            run_out = out_dir / planner
+            trial = NodeProcess("grasp_trial", ["-p", "use_sim_time:=true", "-p", f"objects:={_yaml_list(objects)}",
+                                                "-p", f"trials:={trials}", "-p", f"seed:={seed}",
+                                                "-p", f"planner:={planner}", "-p", f"out_dir:={run_out}"],
+                                env=env, log_path=logs / f"grasp_trial_{planner}.log").start()
+            finished = wait_for(lambda: not trial.alive() or not all(n.alive() for n in nodes), 3600.0, period=0.5)
+            if not finished or trial.alive():
+                code = trial.stop()
+                print(f"[demo] a node died during the '{planner}' run; see {logs}", flush=True)
+                return 1
+            if trial.process.returncode != 0 or not (run_out / "results.json").is_file():
+                print(f"[demo] grasp_trial failed for '{planner}':\n{trial.log_text()[-3000:]}", flush=True)
+                return 1
+            results[planner] = json.loads((run_out / "results.json").read_text())["trials"][planner]
+            for line in trial.log_text().splitlines():
+                if "trial" in line and ("SUCCESS" in line or "fail" in line):
+                    print("  " + line.split("]: ", 1)[-1], flush=True)
+    finally:
+        codes = [n.stop() for n in nodes]
+        print(f"[demo] nodes stopped, exit codes {codes}", flush=True)
+    for planner in planners:  # pictures: reuse each run's PNG
+        src = out_dir / planner / f"results_{planner}.png"
+        if src.is_file():
+            (out_dir / src.name).write_bytes(src.read_bytes())
+    sums = write_report(results, out_dir, "Lift protocol in simulation (UR5 + 2F-85, PyBullet)")
+    table = markdown_table(results)
+    print("\n" + table)
+    for p, s in sums.items():
+        print(f"{p}: {100 * s['success_rate']:.1f}% ({s['successes']}/{s['trials']}); simulation "
+              f"{s['sim_speedup']:.1f}x faster than real time during execution; median planning "
+              f"{s['median_planning_s']:.2f} s")
+    print(f"[demo] {time.monotonic() - t_start:.0f} s in all; results in {out_dir}/results.md")
+    return int(any(codes))

@@ -1,0 +1,217 @@
+"""grasp_trial: the paper's robot protocol over the node graph, then exit.
+
+For each object in ``objects`` and each of ``trials`` trials: sim_robot/reset_scene (a random
+resting pose, seeded), wait for the first /grasps/scored computed from a camera cloud of the
+new scene, send the candidates to ur5_executor's execute_grasp (lift 0.32 m, return to start),
+then judge with sim_robot/object_state: success when the object rose at least
+``success_height`` (0.30 m) during the lift and is still held after the arm is back. Writes
+results.json, results.md (per object k/n, overall %) and results_<planner>.png (one camera frame
+per trial with the executed grasp) into ``out_dir``, then shuts down (exit code 0 when the
+protocol ran, 1 when it could not).
+
+``objects`` entries: ``category:seed`` (procedural), a mesh/URDF path, or
+``pybullet_data/<relative path>`` for the models inside pybullet_data.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+from rcl_interfaces.msg import Parameter, ParameterDescriptor, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import PointCloud2
+from std_srvs.srv import Trigger
+
+from gpnet_msgs.action import ExecuteGrasp
+from gpnet_msgs.msg import GraspArray
+from gpnet_msgs.srv import GetObjectState, ResetScene
+from gpnet_ros.eval.protocol_report import markdown_table, write_report
+from gpnet_ros.nodes.node_runner import run_node
+from gpnet_ros.nodes.ur5_executor import wait_future
+from gpnet_ros.ros.action_client import ThreadSafeActionClient
+from gpnet_ros.ros.pointcloud2 import cloud_to_xyz
+from gpnet_ros.ros.robot_messages import pose_to_matrix, time_to_seconds
+
+DEFAULT_OBJECTS = ["soda_can:1001", "mug:1002", "bottle:1003", "cuboid:1004", "bowl:1005", "tissue_box:1006",
+                   "pybullet_data/objects/mug.urdf", "pybullet_data/duck_vhacd.urdf"]
+
+
+def resolve_object(spec: str) -> tuple[str, int, str]:
+    """(category, seed, path) of an ``objects`` entry."""
+    if spec.startswith("pybullet_data/"):
+        import pybullet_data
+
+        return "", 0, str(Path(pybullet_data.getDataPath()) / spec.split("/", 1)[1])
+    if ":" in spec and not Path(spec).exists():
+        cat, seed = spec.split(":", 1)
+        return cat, int(seed), ""
+    return "", 0, spec
+
+
+class GraspTrial(Node):
+    def __init__(self) -> None:
+        super().__init__("grasp_trial")
+        self.declare_parameter("objects", DEFAULT_OBJECTS, ParameterDescriptor(
+            description="objects: 'category:seed', a mesh/URDF path, or 'pybullet_data/<path>'"))
+        self.declare_parameter("trials", 3, ParameterDescriptor(description="trials per object"))
+        self.declare_parameter("seed", 0, ParameterDescriptor(description="seed of the resting poses"))
+        self.declare_parameter("planner", "", ParameterDescriptor(
+            description="if set, grasp_server's planner is switched to this first (and named in the results)"))
+        self.declare_parameter("out_dir", "protocol_results", ParameterDescriptor(description="where results go"))
+        self.declare_parameter("success_height", 0.30, ParameterDescriptor(description="lift the object this high, m"))
+        self.declare_parameter("lift_height", 0.32, ParameterDescriptor(description="TCP lift sent to the executor, m"))
+        self.declare_parameter("grasps_timeout", 60.0, ParameterDescriptor(description="wall s to wait for grasps"))
+        group = ReentrantCallbackGroup()
+        self._reset = self.create_client(ResetScene, "sim_robot/reset_scene", callback_group=group)
+        self._state = self.create_client(GetObjectState, "sim_robot/object_state", callback_group=group)
+        self._capture = self.create_client(Trigger, "sim_robot/capture", callback_group=group)
+        self._params = self.create_client(SetParameters, "grasp_server/set_parameters", callback_group=group)
+        self._exec = ThreadSafeActionClient(self, ExecuteGrasp, "execute_grasp", callback_group=group)
+        self._grasps: list[GraspArray] = []
+        self._planner_seen = ""
+        self._clouds: dict = {}
+        self._lock = threading.Lock()
+        self.create_subscription(GraspArray, "grasps/scored", self._on_grasps, 10, callback_group=group)
+        self.create_subscription(PointCloud2, "camera/points", self._on_cloud, qos_profile_sensor_data,
+                                 callback_group=group)
+        self.exit_code = 1
+        self._thread = threading.Thread(target=self._protocol_thread, name="grasp_trial", daemon=True)
+        self._thread.start()
+
+    def _on_grasps(self, msg: GraspArray) -> None:
+        with self._lock:
+            self._grasps.append(msg)
+            self._planner_seen = msg.planner
+
+    def _on_cloud(self, msg: PointCloud2) -> None:
+        with self._lock:
+            self._clouds[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = msg
+            while len(self._clouds) > 8:
+                self._clouds.pop(next(iter(self._clouds)))
+
+    def _call(self, client, request, timeout: float = 120.0):
+        if not client.wait_for_service(timeout_sec=60.0):
+            raise RuntimeError(f"service {client.srv_name} not available")
+        future = client.call_async(request)
+        if not wait_future(future, timeout):
+            raise RuntimeError(f"service {client.srv_name} timed out")
+        return future.result()
+
+    def _protocol_thread(self) -> None:
+        try:
+            self.exit_code = self._protocol()
+        except Exception as exc:  # a missing node, a timeout: logged, exit code 1
+            self.get_logger().error(f"protocol failed: {exc}")
+            self.exit_code = 1
+        finally:
+            self.context.try_shutdown()
+
+    def _protocol(self) -> int:
+        planner = str(self.get_parameter("planner").value)
+        if planner:
+            res = self._call(self._params, SetParameters.Request(parameters=[Parameter(
+                name="planner", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=planner))]))
+            if not res.results[0].successful:
+                raise RuntimeError(f"grasp_server refused planner '{planner}': {res.results[0].reason}")
+        objects = list(self.get_parameter("objects").value)
+        trials, seed = int(self.get_parameter("trials").value), int(self.get_parameter("seed").value)
+        records = []
+        for i, spec in enumerate(objects):
+            for t in range(trials):
+                rec = self._trial(spec, i, t, seed * 1000 + i * 10 + t)
+                records.append(rec)
+                self.get_logger().info(f"{rec['object']} trial {t + 1}/{trials}: "
+                                       f"{'SUCCESS' if rec['success'] else 'fail'} {rec['reason']}")
+        name = planner or self._planner_seen or "planner"
+        out = Path(str(self.get_parameter("out_dir").value))
+        write_report({name: records}, out)
+        print(markdown_table({name: records}), flush=True)
+        self.get_logger().info(f"results in {out}/results.md")
+        return 0
+
+    def _trial(self, spec: str, index: int, trial: int, pose_seed: int) -> dict:
+        category, seed, path = resolve_object(spec)
+        res = self._call(self._reset, ResetScene.Request(category=category, seed=seed, path=path, pose_seed=pose_seed))
+        rec = {"object": res.object_name or spec, "trial": trial, "seed": pose_seed, "success": False, "reason": "",
+               "grasp_index": -1, "planning_s": 0.0, "execution_s": 0.0, "sim_time_s": 0.0}
+        if not res.success:
+            rec["reason"] = f"reset: {res.message}"
+            return rec
+        ready = time_to_seconds(res.stamp)
+        t0 = time.monotonic()
+        timeout = float(self.get_parameter("grasps_timeout").value)
+        msg, asked = None, time.monotonic()
+        while time.monotonic() - t0 < timeout and msg is None:
+            with self._lock:
+                msg = next((g for g in self._grasps if time_to_seconds(g.header.stamp) >= ready - 1e-6), None)
+            if msg is None and time.monotonic() - asked > 5.0:  # a cloud may be lost (best-effort QoS)
+                self._call(self._capture, Trigger.Request())
+                asked = time.monotonic()
+            time.sleep(0.01)
+        if msg is None:
+            rec["reason"] = "no grasps arrived for the new scene"
+            return rec
+        with self._lock:
+            self._grasps = [g for g in self._grasps if time_to_seconds(g.header.stamp) > time_to_seconds(msg.header.stamp)]
+            cloud = self._clouds.get((msg.header.stamp.sec, msg.header.stamp.nanosec))
+        if cloud is not None:
+            rec["cloud_camera"] = cloud_to_xyz(cloud)
+        rec["planning_s"] = float(msg.planning_time)
+        if not msg.grasps:
+            rec["reason"] = "planner returned no grasps"
+            return rec
+        if not self._exec.wait_for_server(timeout_sec=60.0):
+            raise RuntimeError("execute_grasp action not available")
+        goal = ExecuteGrasp.Goal(grasps=msg, lift_height=float(self.get_parameter("lift_height").value),
+                                 return_to_start=True)
+        t1 = time.monotonic()
+        sim0 = self.get_clock().now().nanoseconds * 1e-9
+        send = self._exec.send_goal_async(goal)
+        if not wait_future(send, 30.0) or not send.result().accepted:
+            rec["reason"] = "execute_grasp rejected the goal"
+            return rec
+        result_future = send.result().get_result_async()
+        if not wait_future(result_future, 600.0):
+            rec["reason"] = "execute_grasp timed out"
+            return rec
+        result = result_future.result().result
+        rec["execution_s"] = time.monotonic() - t1
+        rec["sim_time_s"] = self.get_clock().now().nanoseconds * 1e-9 - sim0
+        state = self._call(self._state, GetObjectState.Request())
+        rec.update(grasp_index=int(result.grasp_index), object_held=bool(state.held), rise=float(state.rise_max),
+                   skipped=len(result.skipped_indices), candidates=len(msg.grasps))
+        if result.grasp_index >= 0:
+            g = msg.grasps[result.grasp_index]
+            rec["grasp_camera"] = pose_to_matrix(g.pose).tolist()
+            rec["width"] = float(g.width)
+        height = float(self.get_parameter("success_height").value)
+        rec["success"] = bool(result.success and state.held and state.rise_max >= height)
+        if rec["success"]:
+            rec["reason"] = ""
+        elif result.reason:
+            rec["reason"] = result.reason
+        else:
+            rec["reason"] = f"object rose {state.rise_max:.3f} m (< {height}), held {state.held}"
+        return rec
+
+
+def main(args: list[str] | None = None) -> int:
+    holder = {}
+
+    def make() -> GraspTrial:
+        holder["node"] = GraspTrial()
+        return holder["node"]
+
+    code = run_node(make, args, threads=4)
+    node = holder.get("node")
+    return code if code else (node.exit_code if node is not None else 1)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

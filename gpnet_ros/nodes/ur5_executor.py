@@ -1,0 +1,221 @@
+"""ur5_executor: the ``execute_grasp`` action (gpnet_msgs/action/ExecuteGrasp) over the ROS-free
+grasp executor (gpnet_ros.trajectories.grasp_execution).
+
+For each candidate in order: analytic IK (all branches and windings), the collision-free,
+within-limits branch nearest the current joints for the pre-grasp, grasp and lift poses, a
+straight approach; the first candidate with a plan is executed with Ruckig motions
+(time-optimal, jerk-limited, within the joint limits), streamed to the robot's
+``follow_trajectory`` action; feedback by phase; cancel at any point stops the arm smoothly.
+A goal that arrives while another runs is REJECTED (the caller retries or waits).
+
+Robot side: /joint_states, <robot>/follow_trajectory (gpnet_msgs/action/FollowTrajectory),
+<robot>/gripper (gpnet_msgs/srv/GripperCommand), /static_transforms (latched,
+gpnet_msgs/TransformArray: where base_link and the camera are). ``robot`` parameter: sim_robot.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import replace
+
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+
+from gpnet_msgs.action import ExecuteGrasp, FollowTrajectory
+from gpnet_msgs.msg import TransformArray
+from gpnet_msgs.srv import GripperCommand
+from gpnet_ros.kinematics.ur5 import JOINT_NAMES, JointLimits
+from gpnet_ros.nodes.node_runner import run_node
+from gpnet_ros.ros.action_client import ThreadSafeActionClient
+from gpnet_ros.ros.robot_messages import frame_transform, from_transform_array, pose_to_matrix, to_joint_trajectory
+from gpnet_ros.trajectories.grasp_execution import ExecutionConfig, GraspExecutor, Phase
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def wait_future(future, timeout: float) -> bool:
+    """Block this (non-executor-owned) thread until ``future`` is done; the executor's other
+    threads complete it."""
+    done = threading.Event()
+    future.add_done_callback(lambda _f: done.set())
+    return done.wait(timeout) or future.done()
+
+
+class RosRobot:
+    """The executor's Robot interface over the robot node's action, service and joint states."""
+
+    def __init__(self, node: "UR5Executor") -> None:
+        self.node = node
+        self.poll = lambda: None   # set per goal: checks the goal's cancel request
+
+    def joint_positions(self) -> np.ndarray:
+        q = self.node.latest_joints()
+        if q is None:
+            raise RuntimeError("no /joint_states received from the robot")
+        return q
+
+    def follow(self, trajectory, should_stop=None) -> tuple[int, float]:
+        node = self.node
+        goal = FollowTrajectory.Goal(trajectory=to_joint_trajectory(trajectory, JOINT_NAMES, Header()))
+        if not node.follow_client.wait_for_server(timeout_sec=10.0):
+            raise RuntimeError("the robot's follow_trajectory action is not available")
+        send = node.follow_client.send_goal_async(goal)
+        if not wait_future(send, 10.0) or not send.result().accepted:
+            raise RuntimeError("the robot rejected the trajectory (busy?)")
+        handle = send.result()
+        result = handle.get_result_async()
+        cancelled = False
+        while not result.done():
+            self.poll()
+            if not cancelled and should_stop is not None and should_stop():
+                handle.cancel_goal_async()   # the robot brakes smoothly (Ruckig) and reports
+                cancelled = True
+            wait_future(result, 0.02)
+        res = result.result().result
+        if not res.success and not cancelled and res.points_executed == 0:
+            raise RuntimeError(f"the robot refused the trajectory: {res.message}")
+        return int(res.points_executed), float(res.max_tracking_error)
+
+    def _gripper(self, width: float, force: float | None) -> GripperCommand.Response:
+        client = self.node.gripper_client
+        if not client.wait_for_service(timeout_sec=10.0):
+            raise RuntimeError("the robot's gripper service is not available")
+        future = client.call_async(GripperCommand.Request(width=float(width), force=float(force or 0.0)))
+        if not wait_future(future, 30.0):
+            raise RuntimeError("gripper command timed out")
+        return future.result()
+
+    def set_gripper(self, width: float, force: float | None = None) -> float:
+        return float(self._gripper(width, force).width)
+
+    def holding(self) -> bool:
+        return bool(self._gripper(-1.0, None).holding)
+
+
+class UR5Executor(Node):
+    def __init__(self) -> None:
+        super().__init__("ur5_executor")
+        self.declare_parameter("robot", "sim_robot", ParameterDescriptor(
+            description="name of the robot node (its follow_trajectory action and gripper service)", read_only=True))
+
+        def fparam(name, default, text, low, high):
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=text, floating_point_range=[FloatingPointRange(from_value=low, to_value=high)]))
+            return float(self.get_parameter(name).value)
+
+        vs = fparam("velocity_scale", 1.0, "fraction of the UR5 joint velocity limit (180 deg/s)", 0.01, 1.0)
+        acc = fparam("max_acceleration", 3.0, "joint acceleration limit, rad/s^2", 0.1, 40.0)
+        jerk = fparam("max_jerk", 15.0, "joint jerk limit, rad/s^3", 0.5, 1000.0)
+        base = JointLimits()
+        limits = JointLimits(base.lower, base.upper, tuple(v * vs for v in base.velocity), (acc,) * 6, (jerk,) * 6)
+        self._config = ExecutionConfig(
+            pre_grasp_distance=fparam("pre_grasp_distance", 0.10, "default back-off along -approach, m", 0.0, 0.5),
+            approach_speed=fparam("approach_speed", 0.25, "speed fraction for the final approach", 0.01, 1.0),
+            lift_speed=fparam("lift_speed", 0.5, "speed fraction for the lift", 0.01, 1.0),
+            table_z=fparam("table_z", 0.0, "table height in base_link, m", -2.0, 2.0),
+            max_tracking_error=fparam("max_tracking_error", 0.05, "rad before a motion fails", 0.001, 1.0),
+            grasp_force=fparam("grasp_force", 40.0, "finger force, N", 1.0, 200.0),
+            limits=limits)
+        self._joints: np.ndarray | None = None
+        self._transforms: dict = {}
+        self._busy = threading.Lock()
+        group = ReentrantCallbackGroup()
+        robot = str(self.get_parameter("robot").value)
+        self.follow_client = ThreadSafeActionClient(self, FollowTrajectory, f"{robot}/follow_trajectory", callback_group=group)
+        self.gripper_client = self.create_client(GripperCommand, f"{robot}/gripper", callback_group=group)
+        self.create_subscription(JointState, "joint_states", self._on_joints, 10, callback_group=group)
+        self.create_subscription(TransformArray, "/static_transforms", self._on_tf, LATCHED, callback_group=group)
+        self._server = ActionServer(self, ExecuteGrasp, "execute_grasp", self._execute, goal_callback=self._on_goal,
+                                    cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=group)
+        self.get_logger().info(f"ur5_executor up: robot '{robot}', execute_grasp ready (goals while busy are rejected)")
+
+    def _on_joints(self, msg: JointState) -> None:
+        try:
+            self._joints = np.array([msg.position[list(msg.name).index(n)] for n in JOINT_NAMES])
+        except (ValueError, IndexError):
+            pass
+
+    def _on_tf(self, msg: TransformArray) -> None:
+        self._transforms = from_transform_array(msg)
+
+    def latest_joints(self) -> np.ndarray | None:
+        return None if self._joints is None else self._joints.copy()
+
+    def _on_goal(self, _goal) -> GoalResponse:
+        if self._busy.locked():
+            self.get_logger().warning("execute_grasp: busy; new goal rejected")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def _execute(self, goal_handle):
+        with self._busy:
+            return self._run_goal(goal_handle)
+
+    def _run_goal(self, goal_handle):
+        goal = goal_handle.request
+        result = ExecuteGrasp.Result(grasp_index=-1)
+        frame = goal.grasps.header.frame_id or "world"
+        T_base_frame = frame_transform(self._transforms, "base_link", frame)
+        if T_base_frame is None:
+            result.reason = (f"unknown frame '{frame}': known {sorted({f for k in self._transforms for f in k})} "
+                             "(from /static_transforms)")
+            goal_handle.abort()
+            return result
+        cands = [(T_base_frame @ pose_to_matrix(g.pose), float(g.width)) for g in goal.grasps.grasps]
+        cfg = replace(self._config, lift_height=goal.lift_height or self._config.lift_height,
+                      pre_grasp_distance=goal.pre_grasp_distance or self._config.pre_grasp_distance,
+                      return_to_start=bool(goal.return_to_start))
+        feedback = ExecuteGrasp.Feedback()
+
+        def on_feedback(phase: Phase, index: int, progress: float) -> None:
+            feedback.phase, feedback.phase_name, feedback.grasp_index, feedback.progress = \
+                int(phase), phase.name.lower(), int(index), float(progress)
+            goal_handle.publish_feedback(feedback)
+
+        robot = RosRobot(self)
+        executor = GraspExecutor(robot, cfg, on_feedback)
+        robot.poll = lambda: executor.cancel() if goal_handle.is_cancel_requested else None
+        if self._joints is None:
+            result.reason = "no /joint_states from the robot"
+            goal_handle.abort()
+            return result
+        t0 = time.perf_counter()
+        try:
+            res = executor.execute(cands)
+        except Exception as exc:  # robot gone, trajectory refused: a result with the reason, node lives
+            self.get_logger().error(f"execute_grasp failed: {exc}")
+            result.reason = f"robot error: {exc}"
+            goal_handle.abort()
+            return result
+        result.success, result.grasp_index, result.reason = res.success, res.grasp_index, res.reason
+        result.lift_height_reached, result.object_held = float(res.lift_height_reached), bool(res.object_held)
+        result.skipped_indices = [int(i) for i, _ in res.skipped]
+        result.skipped_reasons = [str(r) for _, r in res.skipped]
+        self.get_logger().info(f"execute_grasp: {'success' if res.success else 'failed'} with grasp "
+                               f"{res.grasp_index} in {time.perf_counter() - t0:.1f} s {res.reason}")
+        if res.cancelled:
+            goal_handle.canceled()
+        elif res.success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return result
+
+    def destroy_node(self) -> None:
+        self._server.destroy()
+        self.follow_client.destroy()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(UR5Executor, args, threads=6)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,123 @@
+"""Conversions for the robot side: joint trajectories and states, poses, static transforms
+(the one boundary for them). Quaternions (x, y, z, w); metres, radians, seconds."""
+from __future__ import annotations
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Pose, Transform, TransformStamped
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from gpnet_msgs.msg import TransformArray
+from gpnet_ros.trajectories.ruckig_motion import SampledTrajectory
+
+
+class TrajectoryFormatError(ValueError):
+    """A JointTrajectory that cannot be executed; the message says why."""
+
+
+def seconds_to_time(t: float) -> Time:
+    sec = int(np.floor(t))
+    return Time(sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+
+
+def time_to_seconds(t) -> float:
+    return float(t.sec) + float(t.nanosec) * 1e-9
+
+
+def to_joint_trajectory(traj: SampledTrajectory, joint_names, header: Header | None = None) -> JointTrajectory:
+    msg = JointTrajectory(header=header or Header(), joint_names=list(joint_names))
+    for t, q, v, a in zip(traj.times, traj.positions, traj.velocities, traj.accelerations):
+        sec = int(np.floor(t))
+        msg.points.append(JointTrajectoryPoint(
+            positions=[float(x) for x in q], velocities=[float(x) for x in v], accelerations=[float(x) for x in a],
+            time_from_start=Duration(sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)))
+    return msg
+
+
+def from_joint_trajectory(msg: JointTrajectory, joint_names) -> SampledTrajectory:
+    """The trajectory with its joints in ``joint_names`` order; clear errors for bad messages."""
+    names = list(msg.joint_names)
+    if sorted(names) != sorted(joint_names):
+        raise TrajectoryFormatError(f"joint_names {names} must be exactly {list(joint_names)}")
+    if not msg.points:
+        raise TrajectoryFormatError("trajectory has no points")
+    order = [names.index(n) for n in joint_names]
+    n = len(names)
+    pos, vel, acc, times = [], [], [], []
+    for i, pt in enumerate(msg.points):
+        if len(pt.positions) != n:
+            raise TrajectoryFormatError(f"point {i} has {len(pt.positions)} positions for {n} joints")
+        pos.append([pt.positions[j] for j in order])
+        vel.append([pt.velocities[j] for j in order] if len(pt.velocities) == n else [0.0] * n)
+        acc.append([pt.accelerations[j] for j in order] if len(pt.accelerations) == n else [0.0] * n)
+        times.append(pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9)
+    pos, vel, acc, times = (np.array(x, dtype=float) for x in (pos, vel, acc, times))
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)) and np.all(np.isfinite(acc))):
+        raise TrajectoryFormatError("trajectory has non-finite values")
+    if np.any(np.diff(times) <= 0):
+        raise TrajectoryFormatError("time_from_start must increase strictly")
+    return SampledTrajectory(times, pos, vel, acc)
+
+
+def joint_state(names, positions, velocities, stamp: Time) -> JointState:
+    return JointState(header=Header(stamp=stamp), name=list(names), position=[float(x) for x in positions],
+                      velocity=[float(x) for x in velocities])
+
+
+def pose_to_matrix(pose: Pose) -> np.ndarray:
+    T = np.eye(4)
+    q = pose.orientation
+    T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+    T[:3, 3] = (pose.position.x, pose.position.y, pose.position.z)
+    return T
+
+
+def matrix_to_pose(T: np.ndarray) -> Pose:
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in T[:3, 3])
+    q = Rotation.from_matrix(T[:3, :3]).as_quat()
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = (float(v) for v in q)
+    return pose
+
+
+def to_transform_array(transforms: dict[tuple[str, str], np.ndarray], stamp: Time) -> TransformArray:
+    """{(parent, child): T_parent_child} -> TransformArray."""
+    msg = TransformArray()
+    for (parent, child), T in transforms.items():
+        tr = Transform()
+        tr.translation.x, tr.translation.y, tr.translation.z = (float(v) for v in T[:3, 3])
+        q = Rotation.from_matrix(T[:3, :3]).as_quat()
+        tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w = (float(v) for v in q)
+        msg.transforms.append(TransformStamped(header=Header(frame_id=parent, stamp=stamp), child_frame_id=child,
+                                               transform=tr))
+    return msg
+
+
+def from_transform_array(msg: TransformArray) -> dict[tuple[str, str], np.ndarray]:
+    out = {}
+    for t in msg.transforms:
+        T = np.eye(4)
+        r = t.transform.rotation
+        T[:3, :3] = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix()
+        T[:3, 3] = (t.transform.translation.x, t.transform.translation.y, t.transform.translation.z)
+        out[(t.header.frame_id, t.child_frame_id)] = T
+    return out
+
+
+def frame_transform(transforms: dict[tuple[str, str], np.ndarray], target: str, source: str) -> np.ndarray | None:
+    """T_target_source through at most one intermediate frame (the cell has a star of static
+    transforms around ``world``); None when unknown."""
+    if target == source:
+        return np.eye(4)
+    known = dict(transforms)
+    for (a, b), T in list(transforms.items()):
+        known.setdefault((b, a), np.linalg.inv(T))
+    if (target, source) in known:
+        return known[(target, source)]
+    for (a, b), T in known.items():
+        if a == target and (b, source) in known:
+            return T @ known[(b, source)]
+    return None

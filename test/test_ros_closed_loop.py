@@ -1,0 +1,149 @@
+"""The closed loop over real processes: sim_robot, ur5_executor (and for the full trial
+segmentation_node, grasp_server, grasp_trial), each test on its own ROS_DOMAIN_ID."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from rclpy.callback_groups import ReentrantCallbackGroup
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+
+from conftest import spin_until
+from gpnet_msgs.action import ExecuteGrasp
+from gpnet_msgs.msg import Grasp, GraspArray
+from gpnet_msgs.srv import GetObjectState, ResetScene
+from gpnet_ros.launch.processes import NodeProcess, ros_environment
+from gpnet_ros.ros.action_client import ThreadSafeActionClient
+from gpnet_ros.ros.robot_messages import matrix_to_pose, pose_to_matrix
+
+pytestmark = pytest.mark.ros
+
+
+def _start(name, args, env, tmp_path):
+    return NodeProcess(name, args, env=env, log_path=tmp_path / f"{name}.log").start()
+
+
+def _call(node, client, request, timeout=60.0):
+    assert client.wait_for_service(timeout_sec=30.0), client.srv_name
+    future = client.call_async(request)
+    assert spin_until(node, future.done, timeout), f"{client.srv_name} timed out"
+    return future.result()
+
+
+def _run_goal(node, client, goal, cancel_when=None, timeout=120.0):
+    assert client.wait_for_server(timeout_sec=30.0)
+    feedback = []
+    send = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback))
+    assert spin_until(node, send.done, 30.0)
+    handle = send.result()
+    assert handle.accepted
+    result = handle.get_result_async()
+    cancelled = False
+    while not result.done():
+        if cancel_when and not cancelled and cancel_when(feedback):
+            handle.cancel_goal_async()
+            cancelled = True
+        spin_until(node, result.done, 0.05)
+        timeout -= 0.05
+        assert timeout > 0, "goal timed out"
+    return result.result(), feedback
+
+
+def _grasps(poses_widths, frame="world") -> GraspArray:
+    msg = GraspArray(header=Header(frame_id=frame))
+    for T, w in poses_widths:
+        msg.grasps.append(Grasp(pose=matrix_to_pose(T), width=float(w), score=1.0))
+    return msg
+
+
+@pytest.fixture
+def arm(ros_domain, tmp_path):
+    env = ros_environment(ros_domain)
+    sim = _start("sim_robot", ["-p", "camera_period:=0.0", "-p", "object:=soda_can:1001"], env, tmp_path)
+    ex = _start("ur5_executor", [], env, tmp_path)
+    yield sim, ex, env
+    ex.stop()
+    sim.stop()
+
+
+def test_reset_unreachable_cancel_and_restart(ros_node, arm, tmp_path):
+    sim, ex, env = arm
+    group = ReentrantCallbackGroup()
+    reset = ros_node.create_client(ResetScene, "sim_robot/reset_scene", callback_group=group)
+    state = ros_node.create_client(GetObjectState, "sim_robot/object_state", callback_group=group)
+    execute = ThreadSafeActionClient(ros_node, ExecuteGrasp, "execute_grasp", callback_group=group)
+    joints: list[JointState] = []
+    ros_node.create_subscription(JointState, "joint_states", joints.append, 10)
+
+    # reset twice in a row: both at rest on the table, different seeded poses
+    a = _call(ros_node, reset, ResetScene.Request(category="soda_can", seed=1001, pose_seed=1))
+    b = _call(ros_node, reset, ResetScene.Request(category="soda_can", seed=1001, pose_seed=2))
+    assert a.success and b.success, (a.message, b.message)
+    Ta, Tb = pose_to_matrix(a.pose), pose_to_matrix(b.pose)
+    assert not np.allclose(Ta, Tb) and 0 < Tb[2, 3] < 0.1
+    s = _call(ros_node, state, GetObjectState.Request())
+    assert s.valid and not s.held and np.allclose(pose_to_matrix(s.pose)[:3, 3], Tb[:3, 3], atol=0.005)
+    bad = _call(ros_node, reset, ResetScene.Request(category="spaceship", seed=0))
+    assert not bad.success and "unknown category" in bad.message
+
+    # only unreachable grasps: fails with the reason, per candidate
+    far = np.eye(4)
+    far[:3, 3] = (2.0, 0.0, 0.1)
+    result, _ = _run_goal(ros_node, execute, ExecuteGrasp.Goal(grasps=_grasps([(far, 0.05), (far, 0.06)]),
+                                                               lift_height=0.3, return_to_start=True))
+    r = result.result
+    assert not r.success and r.grasp_index == -1 and "no candidate" in r.reason
+    assert list(r.skipped_indices) == [0, 1] and all("IK" in why for why in r.skipped_reasons)
+    unknown, _ = _run_goal(ros_node, execute, ExecuteGrasp.Goal(grasps=_grasps([(far, 0.05)], frame="mars")))
+    assert "unknown frame 'mars'" in unknown.result.reason
+
+    # cancel mid-trajectory: a reachable grasp 15 cm above the can, cancelled during the approach
+    top = np.diag([1.0, -1.0, -1.0, 1.0])
+    top[:3, 3] = Tb[:3, 3] + (0.0, 0.0, 0.15)
+    result, feedback = _run_goal(
+        ros_node, execute, ExecuteGrasp.Goal(grasps=_grasps([(top, 0.07)]), lift_height=0.1, return_to_start=True),
+        cancel_when=lambda fb: any(f.phase == ExecuteGrasp.Feedback.PHASE_APPROACH for f in fb))
+    assert result.result.reason == "cancelled" and not result.result.success and result.result.grasp_index == 0
+    assert not any(f.phase == ExecuteGrasp.Feedback.PHASE_GRASP for f in feedback)
+    assert spin_until(ros_node, lambda: len(joints) > 5, 10)
+    n = len(joints)
+    assert spin_until(ros_node, lambda: len(joints) > n + 10, 10)
+    assert np.abs(np.array(joints[-1].velocity[:6])).max() < 0.05   # the arm came to rest
+
+    # the executor survives sim_robot restarting, and works with the new one
+    assert sim.stop() == 0
+    sim2 = _start("sim_robot", ["-p", "camera_period:=0.0", "-p", "object:=soda_can:1001"], env, tmp_path / "..")
+    try:
+        joints.clear()
+        assert spin_until(ros_node, lambda: len(joints) > 3, 60), sim2.log_text()
+        result, _ = _run_goal(ros_node, execute, ExecuteGrasp.Goal(grasps=_grasps([(far, 0.05)])))
+        assert "no candidate" in result.result.reason
+        assert ex.alive()
+    finally:
+        assert sim2.stop() == 0
+    assert ex.stop() == 0
+
+
+def test_one_full_trial_end_to_end(ros_domain, tmp_path):
+    env = ros_environment(ros_domain)
+    nodes = [_start("sim_robot", ["-p", "camera_period:=0.0"], env, tmp_path),
+             _start("segmentation_node", [], env, tmp_path),
+             _start("grasp_server", ["-p", "planner:=antipodal"], env, tmp_path),
+             _start("ur5_executor", ["-p", "use_sim_time:=true"], env, tmp_path)]
+    try:
+        trial = _start("grasp_trial", ["-p", "use_sim_time:=true", "-p", "objects:=['soda_can:1001']",
+                                       "-p", "trials:=1", "-p", f"out_dir:={tmp_path / 'out'}"], env, tmp_path)
+        trial.process.wait(300)
+        assert trial.process.returncode == 0, trial.log_text()
+        data = json.loads((tmp_path / "out" / "results.json").read_text())
+        rec = data["trials"]["antipodal"][0]
+        assert rec["success"], rec
+        assert rec["rise"] >= 0.30 and rec["object_held"]
+        assert rec["sim_time_s"] > 5 * rec["execution_s"], rec     # faster than real time
+        assert "| soda_can_1001 | 1/1 |" in (tmp_path / "out" / "results.md").read_text()
+        assert (tmp_path / "out" / "results_antipodal.png").stat().st_size > 10000
+    finally:
+        codes = [n.stop() for n in nodes]
+    assert codes == [0, 0, 0, 0]
