@@ -112,14 +112,18 @@ def test_reset_unreachable_cancel_and_restart(ros_node, arm, tmp_path):
     assert spin_until(ros_node, lambda: len(joints) > n + 10, 10)
     assert np.abs(np.array(joints[-1].velocity[:6])).max() < 0.05   # the arm came to rest
 
-    # the executor survives sim_robot restarting, and works with the new one
+    # the executor survives sim_robot restarting, and drives the new one
     assert sim.stop() == 0
     sim2 = _start("sim_robot", ["-p", "camera_period:=0.0", "-p", "object:=soda_can:1001"], env, tmp_path / "..")
     try:
-        joints.clear()
-        assert spin_until(ros_node, lambda: len(joints) > 3, 60), sim2.log_text()
-        result, _ = _run_goal(ros_node, execute, ExecuteGrasp.Goal(grasps=_grasps([(far, 0.05)])))
-        assert "no candidate" in result.result.reason
+        c = _call(ros_node, reset, ResetScene.Request(category="soda_can", seed=1001, pose_seed=2), timeout=90)
+        assert c.success, sim2.log_text()                 # answered by the new process
+        result, feedback = _run_goal(ros_node, execute, ExecuteGrasp.Goal(grasps=_grasps([(top, 0.07)]),
+                                                                          lift_height=0.1, return_to_start=True))
+        phases = {f.phase for f in feedback}
+        assert {ExecuteGrasp.Feedback.PHASE_APPROACH, ExecuteGrasp.Feedback.PHASE_GRASP,
+                ExecuteGrasp.Feedback.PHASE_CLOSE} <= phases, (result.result.reason, phases)
+        assert "without holding" in result.result.reason  # closed on air 15 cm above the can, then went back
         assert ex.alive()
     finally:
         assert sim2.stop() == 0

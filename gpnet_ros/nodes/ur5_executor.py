@@ -123,6 +123,7 @@ class UR5Executor(Node):
             grasp_force=fparam("grasp_force", 40.0, "finger force, N", 1.0, 200.0),
             limits=limits)
         self._joints: np.ndarray | None = None
+        self._joints_seq = 0
         self._transforms: dict = {}
         self._busy = threading.Lock()
         group = ReentrantCallbackGroup()
@@ -138,8 +139,18 @@ class UR5Executor(Node):
     def _on_joints(self, msg: JointState) -> None:
         try:
             self._joints = np.array([msg.position[list(msg.name).index(n)] for n in JOINT_NAMES])
+            self._joints_seq += 1
         except (ValueError, IndexError):
             pass
+
+    def wait_fresh_joints(self, timeout: float = 5.0) -> bool:
+        """Wait for a /joint_states message received after this call (the robot may have
+        restarted since the last one)."""
+        seq = self._joints_seq
+        end = time.monotonic() + timeout
+        while self._joints_seq == seq and time.monotonic() < end:
+            time.sleep(0.005)
+        return self._joints_seq != seq
 
     def _on_tf(self, msg: TransformArray) -> None:
         self._transforms = from_transform_array(msg)
@@ -181,8 +192,8 @@ class UR5Executor(Node):
         robot = RosRobot(self)
         executor = GraspExecutor(robot, cfg, on_feedback)
         robot.poll = lambda: executor.cancel() if goal_handle.is_cancel_requested else None
-        if self._joints is None:
-            result.reason = "no /joint_states from the robot"
+        if not self.wait_fresh_joints():
+            result.reason = "no fresh /joint_states from the robot"
             goal_handle.abort()
             return result
         t0 = time.perf_counter()
