@@ -128,3 +128,13 @@ def test_grasp_server_with_the_shipped_gpnet_model(ros_node, ros_domain, tmp_pat
         assert all(0.0 < g.width <= 0.085 for g in res.grasps.grasps)
     finally:
         assert proc.stop() == 0
+
+
+def test_broken_checkpoint_is_a_clear_fatal_error(ros_domain, tmp_path):
+    bad = tmp_path / "broken.pt"
+    bad.write_bytes(b"not a checkpoint")
+    proc = NodeProcess("grasp_server", ["-p", "planner:=gpnet", "-p", f"model_path:={bad}"],
+                       env=ros_environment(ros_domain), log_path=tmp_path / "log.txt").start()
+    proc.process.wait(60)
+    assert proc.process.returncode == 1
+    assert "failed to load" in proc.log_text() and str(bad) in proc.log_text()
