@@ -7,7 +7,7 @@ from scipy.spatial import cKDTree
 
 from gpnet_ros.planning.registry import object_frame
 from gpnet_ros.segmentation.tabletop import SegmentationConfig, SegmentationStatus, orient_plane, segment_tabletop
-from gpnet_ros.sim.scene_camera import CameraPose, procedural_scene
+from gpnet_ros.sim.scene_camera import procedural_scene
 
 
 @pytest.fixture(scope="module")

@@ -20,6 +20,8 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="folder for results.json, table.md, plot.png")
     p.add_argument("--title", default="")
+    p.add_argument("--model", type=Path, default=None,
+                   help="GPNet checkpoint for the gpnet / gpnet_filtered planners (default: the shipped model)")
     p.set_defaults(func=_run)
 
 
@@ -28,7 +30,10 @@ def _run(args: argparse.Namespace) -> int:
     from gpnet_ros.eval.report import markdown_table, write_report
     from gpnet_ros.planning.registry import available_planners
 
-    registry = available_planners()
+    if args.model is not None and not args.model.is_file():
+        print(f"error: --model {args.model} is not a file", file=sys.stderr)
+        return 2
+    registry = available_planners(str(args.model) if args.model else None)
     names = args.planner or ["random"]
     unknown = [n for n in names if n not in registry]
     if unknown:

@@ -59,7 +59,7 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
                                 env=env, log_path=logs / f"grasp_trial_{planner}.log").start()
             finished = wait_for(lambda: not trial.alive() or not all(n.alive() for n in nodes), 3600.0, period=0.5)
             if not finished or trial.alive():
-                code = trial.stop()
+                trial.stop()
                 print(f"[demo] a node died during the '{planner}' run; see {logs}", flush=True)
                 return 1
             if trial.process.returncode != 0 or not (run_out / "results.json").is_file():
