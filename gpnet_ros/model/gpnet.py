@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from gpnet_ros.model.pointnet2 import PointNet2Backbone, PointNet2Config
 from gpnet_ros.model.proposals import ProposalConfig
@@ -202,24 +203,40 @@ class GPNet(nn.Module):
         else:
             bins = self.direction_bin(ctx, pair_contact, towards) if bins is None else bins
             table = ctx.binned @ first.weight[:, :L].T                            # (C,D,H)
-            x = table[pair_contact, bins] + extra @ first.weight[:, L:].T + first.bias
+            x = table[pair_contact, bins] + F.linear(extra, first.weight[:, L:].contiguous(), first.bias)
         return head[1:](x)
 
     def _anchor_features(self, contact_xyz: torch.Tensor, anchor_xyz: torch.Tensor) -> torch.Tensor:
         return torch.cat([anchor_xyz / self.scale, (anchor_xyz - contact_xyz) / self.config.proposals.pair_max_distance], 1)
 
-    def propose(self, ctx: LocalContext, pair_contact: torch.Tensor, anchor_xyz: torch.Tensor):
-        """Antipodal logits (P,), offsets (P,3) in units of the positive radius, pitch (cos, sin)
-        (P,2) unit vectors, for proposals (contact index, anchor position (P,3))."""
+    def _proposal_inputs(self, ctx: LocalContext, pair_contact: torch.Tensor, anchor_xyz: torch.Tensor):
         if self.config.naive:
             extra = anchor_xyz.new_zeros((len(anchor_xyz), 0))
         else:
             extra = self._anchor_features(ctx.contact_xyz[pair_contact], anchor_xyz)
+        bins = None if ctx.binned is None else self.direction_bin(ctx, pair_contact, anchor_xyz)
+        return extra, bins
+
+    def antipodal_logits(self, ctx: LocalContext, pair_contact: torch.Tensor, anchor_xyz: torch.Tensor) -> torch.Tensor:
+        """Antipodal logits (P,) alone (inference scores every proposal with this head first)."""
+        extra, bins = self._proposal_inputs(ctx, pair_contact, anchor_xyz)
+        return self._head(self.ap_head, ctx, pair_contact, anchor_xyz, extra, bins).squeeze(1)
+
+    def regress(self, ctx: LocalContext, pair_contact: torch.Tensor, anchor_xyz: torch.Tensor):
+        """Offsets (P,3) in units of the positive radius and pitch (cos, sin) (P,2) unit vectors."""
+        extra, bins = self._proposal_inputs(ctx, pair_contact, anchor_xyz)
+        reg = self._head(self.reg_head, ctx, pair_contact, anchor_xyz, extra, bins)
+        pitch = reg[:, 3:5] / reg[:, 3:5].norm(dim=1, keepdim=True).clamp_min(1e-6)
+        return reg[:, :3], pitch
+
+    def propose(self, ctx: LocalContext, pair_contact: torch.Tensor, anchor_xyz: torch.Tensor):
+        """Antipodal logits (P,), offsets (P,3) in units of the positive radius, pitch (cos, sin)
+        (P,2) unit vectors, for proposals (contact index, anchor position (P,3))."""
+        extra, bins = self._proposal_inputs(ctx, pair_contact, anchor_xyz)
         if ctx.binned is None:  # pool once for both heads
             x = torch.cat([self.pooled(ctx, pair_contact, anchor_xyz), extra], 1)
             ap, reg = self.ap_head(x).squeeze(1), self.reg_head(x)
         else:
-            bins = self.direction_bin(ctx, pair_contact, anchor_xyz)
             ap = self._head(self.ap_head, ctx, pair_contact, anchor_xyz, extra, bins).squeeze(1)
             reg = self._head(self.reg_head, ctx, pair_contact, anchor_xyz, extra, bins)
         pitch = reg[:, 3:5] / reg[:, 3:5].norm(dim=1, keepdim=True).clamp_min(1e-6)

@@ -85,10 +85,11 @@ class GPNetPlanner:
         ctx = self.model.local_context(xyz, feats, torch.as_tensor(contact_idx, device=dev))
         pc_t = torch.as_tensor(pc, device=dev)
         anchor_t = torch.as_tensor(anchors[pa], dtype=torch.float32, device=dev)
-        ap, offset, pitch = self.model.propose(ctx, pc_t, anchor_t)
-        ap = torch.sigmoid(ap)
+        # antipodal head on every proposal, regression only on those it keeps
+        ap = torch.sigmoid(self.model.antipodal_logits(ctx, pc_t, anchor_t))
         keep = _threshold_or_top(ap, self.ap_threshold, self.min_keep)
-        pc_t, anchor_t, offset, pitch, ap = pc_t[keep], anchor_t[keep], offset[keep], pitch[keep], ap[keep]
+        pc_t, anchor_t, ap = pc_t[keep], anchor_t[keep], ap[keep]
+        offset, pitch = self.model.regress(ctx, pc_t, anchor_t)
         centre = self.model.centres(anchor_t, offset)
         contact = ctx.contact_xyz[pc_t]
         width = 2.0 * (centre - contact).norm(dim=1)
