@@ -269,10 +269,11 @@ class SimRobot(Node):
                 result.message = str(exc)
                 goal_handle.abort()
                 return result
-            q_now = self._run(lambda: self.cell.commanded_positions)[1]
-            gap = float(np.abs(traj.positions[0] - q_now).max())
+            ok, (q_set, q_now) = self._run(lambda: (self.cell.commanded_positions, self.cell.joint_positions()))
+            gap = float(min(np.abs(traj.positions[0] - q_set).max(), np.abs(traj.positions[0] - q_now).max()))
             if gap > 0.05:
-                result.message = f"trajectory starts {gap:.3f} rad away from the current setpoint (limit 0.05)"
+                result.message = (f"trajectory starts {gap:.3f} rad away from both the current setpoint and the "
+                                  "measured joints (limit 0.05)")
                 goal_handle.abort()
                 return result
             feedback = FollowTrajectory.Feedback()

@@ -119,7 +119,7 @@ class UR5Executor(Node):
             approach_speed=fparam("approach_speed", 0.25, "speed fraction for the final approach", 0.01, 1.0),
             lift_speed=fparam("lift_speed", 0.5, "speed fraction for the lift", 0.01, 1.0),
             table_z=fparam("table_z", 0.0, "table height in base_link, m", -2.0, 2.0),
-            max_tracking_error=fparam("max_tracking_error", 0.05, "rad before a motion fails", 0.001, 1.0),
+            max_tracking_error=fparam("max_tracking_error", 0.15, "rad of tracking error before a motion fails", 0.001, 1.0),
             grasp_force=fparam("grasp_force", 40.0, "finger force, N", 1.0, 200.0),
             limits=limits)
         self._joints: np.ndarray | None = None

@@ -61,7 +61,7 @@ class ExecutionConfig:
     return_speed: float = 0.5        # carrying the object back: slower than free motions
     table_z: float = 0.0
     table_clearance: float = 0.005
-    max_tracking_error: float = 0.05
+    max_tracking_error: float = 0.15  # rad; contact in the final approach deflects the arm (see README)
     max_line_deviation: float = 0.01
     grasp_force: float = 40.0
     return_to_start: bool = True
@@ -171,9 +171,9 @@ class GraspExecutor:
 
     def _move(self, q_goal: np.ndarray, phase: Phase, index: int, speed: float = 1.0) -> tuple[bool, str]:
         cfg = self.config
-        q0 = self.robot.joint_positions()
-        if self._commanded is not None and np.abs(self._commanded - q0).max() < cfg.max_tracking_error:
-            q0 = self._commanded  # continue from the last setpoint: the commanded motion stays continuous
+        # continue from the last setpoint (the controllers track setpoints: the commanded motion
+        # stays continuous even when contact has deflected the arm); the measured joints at first
+        q0 = self._commanded if self._commanded is not None else self.robot.joint_positions()
         limits = cfg.limits.scaled(speed, speed, speed)
         try:
             traj = plan_motion(q0, q_goal, limits, cfg.period)
