@@ -269,7 +269,12 @@ class SimRobot(Node):
                 result.message = str(exc)
                 goal_handle.abort()
                 return result
-            ok, (q_set, q_now) = self._run(lambda: (self.cell.commanded_positions, self.cell.joint_positions()))
+            ok, value = self._run(lambda: (self.cell.commanded_positions, self.cell.joint_positions()))
+            if not ok:
+                result.message = str(value)
+                goal_handle.abort()
+                return result
+            q_set, q_now = value
             gap = float(min(np.abs(traj.positions[0] - q_set).max(), np.abs(traj.positions[0] - q_now).max()))
             if gap > 0.05:
                 result.message = (f"trajectory starts {gap:.3f} rad away from both the current setpoint and the "
