@@ -236,6 +236,26 @@ def backproject(depth: np.ndarray, intrinsics: CameraIntrinsics) -> Tuple[np.nda
     return pts, np.stack([v, u], axis=1)
 
 
+def render_depth(client: int, T_world_camera: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
+    """Noise-free ``(H, W)`` float32 depth of PyBullet client ``client`` seen from the optical
+    frame ``T_world_camera`` (optical-axis z, metres; ``NaN`` = no hit), TinyRenderer."""
+    c = intrinsics
+    _, _, _, d_buf, seg = p.getCameraImage(
+        c.width,
+        c.height,
+        viewMatrix=opengl_view_matrix(T_world_camera),
+        projectionMatrix=opengl_projection_matrix(c),
+        shadow=0,
+        renderer=p.ER_TINY_RENDERER,
+        physicsClientId=client,
+    )
+    d = np.asarray(d_buf, dtype=np.float64).reshape(c.height, c.width)
+    seg = np.asarray(seg).reshape(c.height, c.width)
+    depth = c.far * c.near / (c.far - (c.far - c.near) * d)
+    depth[(d >= 1.0) | (seg < 0)] = np.nan
+    return depth.astype(np.float32)
+
+
 def _pose_to_pos_quat(T: np.ndarray) -> Tuple[list, list]:
     T = np.asarray(T, dtype=float)
     return T[:3, 3].tolist(), Rotation.from_matrix(T[:3, :3]).as_quat().tolist()  # (x, y, z, w)
@@ -310,21 +330,7 @@ class ViewRenderer:
 
     def render_depth(self, T_world_camera: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
         """Noise-free ``(H, W)`` float32 depth (optical-axis z, metres; ``NaN`` = no hit)."""
-        c = intrinsics
-        _, _, _, d_buf, seg = p.getCameraImage(
-            c.width,
-            c.height,
-            viewMatrix=opengl_view_matrix(T_world_camera),
-            projectionMatrix=opengl_projection_matrix(c),
-            shadow=0,
-            renderer=p.ER_TINY_RENDERER,
-            physicsClientId=self._client,
-        )
-        d = np.asarray(d_buf, dtype=np.float64).reshape(c.height, c.width)
-        seg = np.asarray(seg).reshape(c.height, c.width)
-        depth = c.far * c.near / (c.far - (c.far - c.near) * d)
-        depth[(d >= 1.0) | (seg < 0)] = np.nan
-        return depth.astype(np.float32)
+        return render_depth(self._client, T_world_camera, intrinsics)
 
     def render(
         self,

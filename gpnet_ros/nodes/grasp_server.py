@@ -28,7 +28,7 @@ from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -39,7 +39,7 @@ from gpnet_msgs.srv import PlanGrasps
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.core.latency_stats import LatencyStats
 from gpnet_ros.core.latest_worker import LatestWorker
-from gpnet_ros.nodes.node_runner import StartupError, run_node
+from gpnet_ros.nodes.node_runner import LATCHED, StartupError, run_node
 from gpnet_ros.planning.registry import PlanRequest, PlanStatus, available_planners, plan_grasps
 from gpnet_ros.ros.grasp_messages import to_grasp_array, to_markers, to_pose_array
 from gpnet_ros.ros.pointcloud2 import CloudFormatError, cloud_to_xyz
@@ -53,7 +53,6 @@ _STATUS_CODES = {
     PlanStatus.NO_GRASPS: PlanGrasps.Response.STATUS_NO_GRASPS,
     PlanStatus.INTERNAL_ERROR: PlanGrasps.Response.STATUS_INTERNAL_ERROR,
 }
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DEVICES = ("cpu", "cuda", "auto")
 
 

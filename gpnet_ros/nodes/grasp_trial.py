@@ -32,6 +32,7 @@ from gpnet_msgs.msg import GraspArray
 from gpnet_msgs.srv import GetObjectState, ResetScene
 from gpnet_ros.eval.protocol_report import markdown_table, write_report
 from gpnet_ros.nodes.node_runner import run_node
+from gpnet_ros.objects.loaders import parse_object_spec
 from gpnet_ros.nodes.ur5_executor import wait_future
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
 from gpnet_ros.ros.pointcloud2 import cloud_to_xyz
@@ -39,18 +40,6 @@ from gpnet_ros.ros.robot_messages import pose_to_matrix, time_to_seconds
 
 DEFAULT_OBJECTS = ["soda_can:1001", "mug:1002", "bottle:1003", "cuboid:1004", "bowl:1005", "tissue_box:1006",
                    "pybullet_data/objects/mug.urdf", "pybullet_data/duck_vhacd.urdf"]
-
-
-def resolve_object(spec: str) -> tuple[str, int, str]:
-    """(category, seed, path) of an ``objects`` entry."""
-    if spec.startswith("pybullet_data/"):
-        import pybullet_data
-
-        return "", 0, str(Path(pybullet_data.getDataPath()) / spec.split("/", 1)[1])
-    if ":" in spec and not Path(spec).exists():
-        cat, seed = spec.split(":", 1)
-        return cat, int(seed), ""
-    return "", 0, spec
 
 
 class GraspTrial(Node):
@@ -135,7 +124,7 @@ class GraspTrial(Node):
         return 0
 
     def _trial(self, spec: str, index: int, trial: int, pose_seed: int) -> dict:
-        category, seed, path = resolve_object(spec)
+        category, seed, path = parse_object_spec(spec)
         res = self._call(self._reset, ResetScene.Request(category=category, seed=seed, path=path, pose_seed=pose_seed))
         rec = {"object": res.object_name or spec, "trial": trial, "seed": pose_seed, "success": False, "reason": "",
                "grasp_index": -1, "planning_s": 0.0, "execution_s": 0.0, "sim_time_s": 0.0}

@@ -21,19 +21,18 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
 from gpnet_msgs.msg import TablePlane
 from gpnet_ros.core.latency_stats import LatencyStats
 from gpnet_ros.core.latest_worker import LatestWorker
-from gpnet_ros.nodes.node_runner import StartupError, run_node
+from gpnet_ros.nodes.node_runner import LATCHED, StartupError, run_node
 from gpnet_ros.ros.pointcloud2 import CloudFormatError, cloud_to_xyz, xyz_to_cloud
 from gpnet_ros.ros.segmentation_messages import diagnostics, to_table_plane
 from gpnet_ros.segmentation.tabletop import SegmentationConfig, segment_tabletop
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 # parameter name -> (description, range (low, high) or None); defaults from SegmentationConfig
 _PARAMS = {

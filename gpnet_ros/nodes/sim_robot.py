@@ -23,11 +23,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Header
@@ -37,33 +37,27 @@ from gpnet_msgs.action import FollowTrajectory
 from gpnet_msgs.msg import TransformArray
 from gpnet_msgs.srv import GetObjectState, GripperCommand, ResetScene
 from gpnet_ros.kinematics.ur5 import JOINT_NAMES
-from gpnet_ros.nodes.node_runner import StartupError, run_node
+from gpnet_ros.objects.loaders import parse_object_spec
+from gpnet_ros.nodes.node_runner import LATCHED, StartupError, declare_float, run_node
 from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
 from gpnet_ros.ros.robot_messages import (TrajectoryFormatError, from_joint_trajectory, matrix_to_pose, pose_to_matrix,
                                           seconds_to_time, to_transform_array)
 from gpnet_ros.sim.robot_world import CellConfig, RobotCell
 from gpnet_ros.sim.scene_camera import CameraPose
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 FINGER_NAMES = ("left_finger_joint", "right_finger_joint")
 CAMERA_FRAME = "camera_optical_frame"
-
-
-def _float_param(node: Node, name: str, default: float, text: str, low: float, high: float) -> float:
-    node.declare_parameter(name, default, ParameterDescriptor(
-        description=text, floating_point_range=[FloatingPointRange(from_value=low, to_value=high)]))
-    return float(node.get_parameter(name).value)
 
 
 class SimRobot(Node):
     def __init__(self) -> None:
         super().__init__("sim_robot")
-        rtf = _float_param(self, "real_time_factor", 10.0, "sim seconds per wall second (0 = unpaced)", 0.0, 1000.0)
-        self._camera_period = _float_param(self, "camera_period", 2.0,
+        rtf = declare_float(self, "real_time_factor", 10.0, "sim seconds per wall second (0 = unpaced)", 0.0, 1000.0)
+        self._camera_period = declare_float(self, "camera_period", 2.0,
                                            "sim seconds between camera clouds (0 = only right after a reset)", 0.0, 600.0)
-        self._noise = _float_param(self, "depth_noise", 0.001, "std of the depth noise, m", 0.0, 0.05)
-        self._state_period = 1.0 / _float_param(self, "joint_state_rate", 50.0, "joint state rate (sim Hz)", 1.0, 500.0)
-        cam = [_float_param(self, f"camera.{k}", v, f"camera {k}", lo, hi) for k, v, lo, hi in
+        self._noise = declare_float(self, "depth_noise", 0.001, "std of the depth noise, m", 0.0, 0.05)
+        self._state_period = 1.0 / declare_float(self, "joint_state_rate", 50.0, "joint state rate (sim Hz)", 1.0, 500.0)
+        cam = [declare_float(self, f"camera.{k}", v, f"camera {k}", lo, hi) for k, v, lo, hi in
                (("distance", 0.6, 0.1, 3.0), ("elevation_deg", 55.0, 5.0, 90.0), ("azimuth_deg", -90.0, -360.0, 360.0))]
         self.declare_parameter("gui", False, ParameterDescriptor(description="open the PyBullet window", read_only=True))
         self.declare_parameter("object", "soda_can:0", ParameterDescriptor(
@@ -99,7 +93,7 @@ class SimRobot(Node):
         self.create_service(GetObjectState, "~/object_state", self._on_object_state, callback_group=group)
         self.create_service(Trigger, "~/capture", self._on_capture, callback_group=group)
         start = str(self.get_parameter("object").value)
-        ok, message = self._run(lambda: self._reset(*self._parse_object(start), None, 0))
+        ok, message = self._run(lambda: self._reset(*parse_object_spec(start), None, 0))
         if not ok:
             raise StartupError(f"sim_robot: could not load the start object '{start}': {message}")
         self._thread = threading.Thread(target=self._loop, name="sim_robot-physics", daemon=True)
@@ -179,12 +173,6 @@ class SimRobot(Node):
         return True, done["value"]
 
     # -- scene ------------------------------------------------------------------------------
-    def _parse_object(self, spec: str) -> tuple[str, int, str]:
-        if ":" in spec and not Path(spec).exists():
-            cat, seed = spec.split(":", 1)
-            return cat, int(seed), ""
-        return "", 0, spec
-
     def _model(self, category: str, seed: int, path: str):
         from gpnet_ros.objects.loaders import load_object
         from gpnet_ros.objects.model import CATEGORIES

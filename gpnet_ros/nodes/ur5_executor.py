@@ -19,11 +19,10 @@ import time
 from dataclasses import replace
 
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
@@ -31,12 +30,11 @@ from gpnet_msgs.action import ExecuteGrasp, FollowTrajectory
 from gpnet_msgs.msg import TransformArray
 from gpnet_msgs.srv import GripperCommand
 from gpnet_ros.kinematics.ur5 import JOINT_NAMES, JointLimits
-from gpnet_ros.nodes.node_runner import run_node
+from gpnet_ros.nodes.node_runner import LATCHED, declare_float, run_node
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
 from gpnet_ros.ros.robot_messages import frame_transform, from_transform_array, pose_to_matrix, to_joint_trajectory
 from gpnet_ros.trajectories.grasp_execution import ExecutionConfig, GraspExecutor, Phase
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def wait_future(future, timeout: float) -> bool:
@@ -104,23 +102,18 @@ class UR5Executor(Node):
         self.declare_parameter("robot", "sim_robot", ParameterDescriptor(
             description="name of the robot node (its follow_trajectory action and gripper service)", read_only=True))
 
-        def fparam(name, default, text, low, high):
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=text, floating_point_range=[FloatingPointRange(from_value=low, to_value=high)]))
-            return float(self.get_parameter(name).value)
-
-        vs = fparam("velocity_scale", 1.0, "fraction of the UR5 joint velocity limit (180 deg/s)", 0.01, 1.0)
-        acc = fparam("max_acceleration", 3.0, "joint acceleration limit, rad/s^2", 0.1, 40.0)
-        jerk = fparam("max_jerk", 15.0, "joint jerk limit, rad/s^3", 0.5, 1000.0)
+        vs = declare_float(self, "velocity_scale", 1.0, "fraction of the UR5 joint velocity limit (180 deg/s)", 0.01, 1.0)
+        acc = declare_float(self, "max_acceleration", 3.0, "joint acceleration limit, rad/s^2", 0.1, 40.0)
+        jerk = declare_float(self, "max_jerk", 15.0, "joint jerk limit, rad/s^3", 0.5, 1000.0)
         base = JointLimits()
         limits = JointLimits(base.lower, base.upper, tuple(v * vs for v in base.velocity), (acc,) * 6, (jerk,) * 6)
         self._config = ExecutionConfig(
-            pre_grasp_distance=fparam("pre_grasp_distance", 0.10, "default back-off along -approach, m", 0.0, 0.5),
-            approach_speed=fparam("approach_speed", 0.25, "speed fraction for the final approach", 0.01, 1.0),
-            lift_speed=fparam("lift_speed", 0.5, "speed fraction for the lift", 0.01, 1.0),
-            table_z=fparam("table_z", 0.0, "table height in base_link, m", -2.0, 2.0),
-            max_tracking_error=fparam("max_tracking_error", 0.15, "rad of tracking error before a motion fails", 0.001, 1.0),
-            grasp_force=fparam("grasp_force", 40.0, "finger force, N", 1.0, 200.0),
+            pre_grasp_distance=declare_float(self, "pre_grasp_distance", 0.10, "default back-off along -approach, m", 0.0, 0.5),
+            approach_speed=declare_float(self, "approach_speed", 0.25, "speed fraction for the final approach", 0.01, 1.0),
+            lift_speed=declare_float(self, "lift_speed", 0.5, "speed fraction for the lift", 0.01, 1.0),
+            table_z=declare_float(self, "table_z", 0.0, "table height in base_link, m", -2.0, 2.0),
+            max_tracking_error=declare_float(self, "max_tracking_error", 0.15, "rad of tracking error before a motion fails", 0.001, 1.0),
+            grasp_force=declare_float(self, "grasp_force", 40.0, "finger force, N", 1.0, 200.0),
             limits=limits)
         self._joints: np.ndarray | None = None
         self._joints_seq = 0

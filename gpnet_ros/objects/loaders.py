@@ -344,3 +344,16 @@ def load_object(path: Path, out_dir: Path, **kwargs: object) -> ObjectModel:
         f"unsupported object file {path}: suffix {path.suffix!r}; expected .urdf, .json "
         f"or one of {MESH_SUFFIXES}"
     )
+
+
+def parse_object_spec(spec: str) -> tuple[str, int, str]:
+    """(category, seed, path) of an object given as ``category:seed`` (procedural), a mesh/URDF
+    path, or ``pybullet_data/<relative path>`` (the models inside pybullet_data)."""
+    if spec.startswith("pybullet_data/"):
+        import pybullet_data
+
+        return "", 0, str(Path(pybullet_data.getDataPath()) / spec.split("/", 1)[1])
+    if ":" in spec and not Path(spec).exists():
+        category, seed = spec.split(":", 1)
+        return category, int(seed), ""
+    return "", 0, spec

@@ -15,7 +15,7 @@ from typing import Callable, Optional
 import numpy as np
 import pybullet as p
 
-from gpnet_ros.data.views import CameraIntrinsics, backproject, opengl_projection_matrix, opengl_view_matrix
+from gpnet_ros.data.views import CameraIntrinsics, backproject, render_depth
 from gpnet_ros.kinematics.ur5 import JointLimits, forward_kinematics, ik_nearest, tcp_transform
 from gpnet_ros.sim.gripper import GripperSpec
 from gpnet_ros.sim.robot_model import JOINT_EFFORT, write_ur5_urdf
@@ -176,14 +176,7 @@ class RobotCell:
     def render_cloud(self, depth_noise_std: float = 0.0, rng: np.random.Generator | None = None) -> np.ndarray:
         """The camera's view as (N,3) float32 points in its optical frame (robot included)."""
         c = self.config.intrinsics
-        T = self.config.camera.matrix()
-        _, _, _, d_buf, seg = p.getCameraImage(c.width, c.height, viewMatrix=opengl_view_matrix(T),
-                                               projectionMatrix=opengl_projection_matrix(c), shadow=0,
-                                               renderer=p.ER_TINY_RENDERER, physicsClientId=self.client)
-        d = np.asarray(d_buf, dtype=np.float64).reshape(c.height, c.width)
-        seg = np.asarray(seg).reshape(c.height, c.width)
-        depth = (c.far * c.near / (c.far - (c.far - c.near) * d)).astype(np.float32)
-        depth[(d >= 1.0) | (seg < 0)] = np.nan
+        depth = render_depth(self.client, self.config.camera.matrix(), c)
         if depth_noise_std > 0:
             depth = depth + (rng or np.random.default_rng()).normal(0, depth_noise_std, depth.shape).astype(np.float32)
         return backproject(depth, c)[0].astype(np.float32)
