@@ -195,3 +195,26 @@ def test_binned_model_trains_and_round_trips(tmp_path):
     save_checkpoint(tmp_path / "b.pt", model, {})
     loaded, _ = load_model(tmp_path / "b.pt")
     assert loaded.config == BINNED
+
+
+def test_planner_ranking_and_table_check():
+    from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
+    from gpnet_ros.planning.gpnet_planner import GPNetPlanner
+
+    torch.manual_seed(3)
+    model = GPNet(SMALL).eval()
+    pts = _box_object().views[0]
+
+    def plan(**kw):
+        return GPNetPlanner(model, min_keep=200, **kw).plan(pts, np.random.default_rng(3))
+
+    by_score, by_product = plan(rank="score", table_check=False), plan(rank="product", table_check=False)
+    # the same grasps; the product multiplies in the antipodal probability (< 1)
+    assert len(by_score) > 50 and np.array_equal(by_score.centres, by_product.centres)
+    assert np.all(by_product.scores < by_score.scores) and np.all(by_product.scores > 0)
+    checked = plan(rank="product", table_check=True)
+    clear = AntipodalPlanner().clear_of_table(by_product)
+    assert 0 < clear.sum() < len(by_product)        # this cloud reaches the table: some go
+    assert np.array_equal(checked.centres, by_product.centres[clear])
+    with pytest.raises(ValueError, match="rank"):
+        GPNetPlanner(model, rank="best")

@@ -38,7 +38,11 @@ from gpnet_ros.ros.action_client import ThreadSafeActionClient
 from gpnet_ros.ros.pointcloud2 import cloud_to_xyz
 from gpnet_ros.ros.robot_messages import pose_to_matrix, time_to_seconds
 
-DEFAULT_OBJECTS = ["soda_can:1001", "mug:1002", "bottle:1003", "cuboid:1004", "bowl:1005", "tissue_box:1006",
+#: Procedural test objects (not in the dataset: its seeds are below 1000) and two pybullet_data
+#: models. Seeds from 1001 in list order; for the two box categories the first seed from there
+#: whose middle side is at most 75 mm (the 2F-85's 85 mm stroke less 10 mm): a box resting on a
+#: face can only be held across a horizontal side, and seeds 1004 / 1006 were 80 / 91 mm across.
+DEFAULT_OBJECTS = ["soda_can:1001", "mug:1002", "bottle:1003", "cuboid:1008", "bowl:1005", "tissue_box:1004",
                    "pybullet_data/objects/mug.urdf", "pybullet_data/duck_vhacd.urdf"]
 
 

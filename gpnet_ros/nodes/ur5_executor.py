@@ -112,6 +112,9 @@ class UR5Executor(Node):
             approach_speed=declare_float(self, "approach_speed", 0.25, "speed fraction for the final approach", 0.01, 1.0),
             lift_speed=declare_float(self, "lift_speed", 0.5, "speed fraction for the lift", 0.01, 1.0),
             table_z=declare_float(self, "table_z", 0.0, "table height in base_link, m", -2.0, 2.0),
+            table_clearance=declare_float(self, "table_clearance", 0.0,
+                                          "how far the arm links and the open gripper's bounding points stay above the table, m",
+                                          0.0, 0.2),
             max_tracking_error=declare_float(self, "max_tracking_error", 0.15, "rad of tracking error before a motion fails", 0.001, 1.0),
             grasp_force=declare_float(self, "grasp_force", 40.0, "finger force, N", 1.0, 200.0),
             limits=limits)

@@ -346,6 +346,17 @@ class AntipodalPlanner:
         poses = GraspPoses(centres[order], R[order], width[order])
         return GraspSet(poses, scores[order], "object")
 
+    def clear_of_table(self, grasps: GraspSet) -> np.ndarray:
+        """bool (G,): every corner of the gripper boxes, opened as this planner checks them, of
+        each grasp (object frame, table at ``z = 0``) lies at least ``table_clearance`` above
+        the table. Needs no cloud: for filtering other planners' grasps."""
+        if len(grasps) == 0:
+            return np.zeros(0, dtype=bool)
+        width = grasps.widths
+        opening = (np.full(len(width), self.open_width) if self.open_width is not None
+                   else np.minimum(width + self.pad_clearance, self.gripper.max_width))
+        return self._clear_of_table(grasps.centres, grasps.rotations, np.maximum(opening, width))
+
     def collision_free(self, points: np.ndarray, grasps: GraspSet) -> np.ndarray:
         """bool (G,): the grasps (object frame) pass this planner's gripper checks against the
         cloud (object frame): clear of the table, of the height-map solid and of the cloud,

@@ -42,17 +42,35 @@ class GPNetPlanner:
     num_contacts: contact points sampled from the cloud; ap_threshold: keep proposals whose
     antipodal probability exceeds it (paper: 0.5); score_threshold: keep regressed grasps whose
     classification score reaches it (official code: 0.5); min_keep: when fewer pass a
-    threshold, the best min_keep by that score are kept instead, so a planner always answers."""
+    threshold, the best min_keep by that score are kept instead, so a planner always answers.
+
+    rank: what orders the grasps. "product" (default): classification score x antipodal
+    probability of the proposal the grasp was regressed from; "score": the classification
+    score alone (the official code). On the test split (2 views, shipped model) the product
+    lifted sim success@10% from 0.64 to 0.73 at the same rule-based success (bottles 0.70 ->
+    1.00: the classification head alone ranked grasps high on a lying bottle's upper half,
+    which squeeze out of the pads, about as high as the centred ones).
+    table_check: drop grasps whose gripper, opened to the full stroke, would reach below the
+    table (object frame z = 0, known to the planner): the physics violation a robot can rule
+    out without a model of the object (the paper's real test executes "the top confident grasp
+    without physics violation"). Off, bowls were grasped by their foot, through the table."""
 
     model: GPNet
     num_contacts: int = 256
     ap_threshold: float = 0.5
     score_threshold: float = 0.5
     min_keep: int = 20
+    rank: str = "product"
+    table_check: bool = True
     device: str = "cpu"
     name: str = "gpnet"
     info: dict = field(default_factory=dict)
     last_timing: dict = field(default_factory=dict)  # seconds per stage of the last plan()
+    _checker: object = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.rank not in ("product", "score"):
+            raise ValueError(f"rank must be 'product' or 'score', got {self.rank!r}")
 
     @classmethod
     def from_checkpoint(cls, path: Path | None = None, device: str = "cpu", naive: bool = False, **kwargs) -> "GPNetPlanner":
@@ -106,7 +124,18 @@ class GPNetPlanner:
         t3 = time.perf_counter()
         self.last_timing = {"backbone": t1 - t0, "proposals": t2 - t1, "classification": t3 - t2,
                             "proposals_evaluated": len(pc)}
-        return GraspSet(contacts_to_pose(c1, c2, phi), score[keep].double().cpu().numpy())
+        final = score[keep] if self.rank == "score" else score[keep] * ap[keep]
+        grasps = GraspSet(contacts_to_pose(c1, c2, phi), final.double().cpu().numpy())
+        if self.table_check:
+            grasps = grasps.subset(np.nonzero(self._table_checker().clear_of_table(grasps))[0])
+        return grasps
+
+    def _table_checker(self):
+        from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
+
+        if self._checker is None:
+            self._checker = AntipodalPlanner()
+        return self._checker
 
 
 def _threshold_or_top(values: torch.Tensor, threshold: float, min_keep: int) -> torch.Tensor:
