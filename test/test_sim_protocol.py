@@ -73,3 +73,22 @@ def test_cancel_mid_motion_stops_smoothly(cell, can):
     cell.settle_arm(20)
     assert np.abs(cell.joint_velocities()).max() < 0.05                    # at rest
     assert np.abs(cell.joint_positions() - cell.q_home).max() > 0.05       # stopped part-way
+
+
+def test_protocol_command_writes_the_table(tmp_path, capsys):
+    import json
+
+    from gpnet_ros.cli.main import main
+
+    out = tmp_path / "proto"
+    assert main(["protocol", "--object", "soda_can:1001", "--trials", "2", "--planner", "antipodal",
+                 "--planner", "random", "--out", str(out)]) == 0
+    data = json.loads((out / "results.json").read_text())
+    assert [len(data["trials"][p]) for p in ("antipodal", "random")] == [2, 2]
+    assert data["summary"]["antipodal"]["successes"] == 2          # the baseline lifts the can
+    assert data["summary"]["random"]["successes"] == 0
+    assert (out / "results_antipodal.png").stat().st_size > 1000
+    assert "| soda_can_1001 | 2/2 | 0/2 |" in (out / "results.md").read_text()
+    assert main(["protocol", "--object", "nosuch:1", "--out", str(out)]) == 2
+    assert main(["protocol", "--planner", "nosuch", "--out", str(out)]) == 2
+    assert "unknown planner" in capsys.readouterr().out

@@ -35,13 +35,14 @@ def _cmd_version(_: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from gpnet_ros.cli import bench_cmd, data_cmd, demo_cmd, eval_cmd, train_cmd
+    from gpnet_ros.cli import bench_cmd, data_cmd, demo_cmd, eval_cmd, protocol_cmd, train_cmd
 
     parser = argparse.ArgumentParser(prog="gpnet", description="GPNet grasp planning without ROS, and demos.")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("version", help="print versions").set_defaults(func=_cmd_version)
     demo_cmd.add_parser(sub)
+    protocol_cmd.add_parser(sub)
     data_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
     eval_cmd.add_parser(sub)

@@ -37,7 +37,7 @@ from gpnet_msgs.action import FollowTrajectory
 from gpnet_msgs.msg import TransformArray
 from gpnet_msgs.srv import GetObjectState, GripperCommand, ResetScene
 from gpnet_ros.kinematics.ur5 import JOINT_NAMES
-from gpnet_ros.objects.loaders import parse_object_spec
+from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
 from gpnet_ros.nodes.node_runner import LATCHED, StartupError, declare_float, run_node
 from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
 from gpnet_ros.ros.robot_messages import (TrajectoryFormatError, from_joint_trajectory, matrix_to_pose, pose_to_matrix,
@@ -174,20 +174,9 @@ class SimRobot(Node):
 
     # -- scene ------------------------------------------------------------------------------
     def _model(self, category: str, seed: int, path: str):
-        from gpnet_ros.objects.loaders import load_object
-        from gpnet_ros.objects.model import CATEGORIES
-        from gpnet_ros.objects.procedural import generate_object
-
         key = (category, seed, path)
         if key not in self._models:
-            if path:
-                if not Path(path).is_file():
-                    raise FileNotFoundError(f"no such object file: {path}")
-                self._models[key] = load_object(Path(path), self._cache / "objects")
-            else:
-                if category not in CATEGORIES:
-                    raise ValueError(f"unknown category '{category}'; one of {sorted(CATEGORIES)}")
-                self._models[key] = generate_object(category, seed, self._cache / "objects")
+            self._models[key] = load_object_spec(category, seed, path, self._cache / "objects")
         return self._models[key]
 
     def _reset(self, category: str, seed: int, path: str, pose, pose_seed: int):

@@ -357,3 +357,19 @@ def parse_object_spec(spec: str) -> tuple[str, int, str]:
         category, seed = spec.split(":", 1)
         return category, int(seed), ""
     return "", 0, spec
+
+
+def load_object_spec(category: str, seed: int, path: str, cache_dir: Path):
+    """The ObjectModel of a parsed object spec (see :func:`parse_object_spec`): ``path`` set ->
+    that mesh/URDF file, else the procedural ``category`` with ``seed``. Raises
+    FileNotFoundError / ValueError with the reason."""
+    from gpnet_ros.objects.model import CATEGORIES
+    from gpnet_ros.objects.procedural import generate_object
+
+    if path:
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"no such object file: {path}")
+        return load_object(Path(path), Path(cache_dir))
+    if category not in CATEGORIES:
+        raise ValueError(f"unknown category '{category}'; one of {sorted(CATEGORIES)}")
+    return generate_object(category, seed, Path(cache_dir))

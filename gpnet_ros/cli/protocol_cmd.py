@@ -1,0 +1,75 @@
+"""``gpnet protocol``: the lift protocol in one process, without ROS (the in-process twin of
+``gpnet demo``: same cell, segmentation, planners, executor, objects and seeds; no DDS and no
+real-time pacing, so about 0.6 s a trial instead of about 8). For many trials per object."""
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("protocol", help="the lift protocol in one process, without ROS (fast; many trials)")
+    p.add_argument("--object", action="append", default=None, metavar="SPEC",
+                   help="object (repeatable): a mesh/URDF path, 'category:seed' or 'pybullet_data/<path>' "
+                        "(default: the objects of gpnet demo)")
+    p.add_argument("--trials", type=int, default=3, help="trials per object (paper: 3)")
+    p.add_argument("--planner", action="append", default=None,
+                   help="planner (repeatable; default: gpnet and antipodal)")
+    p.add_argument("--model", type=Path, default=None, help="GPNet checkpoint (default: the shipped model)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the resting poses (trial t of object i: "
+                                                       "seed*1000 + 10*i + t, as gpnet demo)")
+    p.add_argument("--out", type=Path, default=Path("out/protocol"), help="where results.json, results.md and PNGs go")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from gpnet_ros.eval.protocol_report import markdown_table, write_report
+    from gpnet_ros.nodes.grasp_trial import DEFAULT_OBJECTS
+    from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
+    from gpnet_ros.planning.registry import available_planners
+    from gpnet_ros.sim.grasp_protocol import run_trial
+    from gpnet_ros.sim.robot_world import RobotCell
+
+    if args.trials < 1:
+        print("gpnet protocol: --trials must be at least 1")
+        return 2
+    specs = args.object or DEFAULT_OBJECTS
+    factories = available_planners(str(args.model) if args.model else None)
+    names = args.planner or ["gpnet", "antipodal"]
+    unknown = [n for n in names if n not in factories]
+    if unknown:
+        print(f"gpnet protocol: unknown planner(s) {unknown}; one of {sorted(factories)}")
+        return 2
+    cache = Path(tempfile.mkdtemp(prefix="gpnet_protocol_"))
+    models = []
+    for spec in specs:
+        try:
+            models.append(load_object_spec(*parse_object_spec(spec), cache / "objects"))
+        except (OSError, ValueError) as exc:
+            print(f"gpnet protocol: object '{spec}': {exc}")
+            return 2
+    results: dict[str, list[dict]] = {}
+    with RobotCell(cache_dir=cache) as cell:
+        for name in names:
+            planner = factories[name]()
+            recs = results.setdefault(name, [])
+            bar = tqdm(total=len(models) * args.trials, desc=name, unit="trial", dynamic_ncols=True)
+            for i, model in enumerate(models):
+                for t in range(args.trials):
+                    rec, cloud = run_trial(cell, model, planner, t, args.seed * 1000 + 10 * i + t)
+                    row = rec.to_dict()
+                    row["object"] = row.pop("object_name")
+                    row["cloud_camera"] = cloud[:: max(1, len(cloud) // 20000)]   # for the PNG only
+                    if not rec.grasp_camera:
+                        row.pop("grasp_camera")
+                    recs.append(row)
+                    bar.set_postfix(success=f"{sum(r['success'] for r in recs)}/{len(recs)}")
+                    bar.update(1)
+            bar.close()
+    write_report(results, args.out, "Lift protocol in simulation, in one process (gpnet protocol)")
+    print(markdown_table(results))
+    print(f"results: {args.out / 'results.md'}, {args.out / 'results.json'}")
+    return 0
