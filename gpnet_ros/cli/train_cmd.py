@@ -12,6 +12,8 @@ def add_parser(sub) -> None:
     p.add_argument("--config", type=Path, default=None, help="YAML with model: and train: sections")
     p.add_argument("--out", type=Path, required=True, help="run folder (last.pt, best.pt, curves.png)")
     p.add_argument("--resume", action="store_true", help="continue from <out>/last.pt")
+    p.add_argument("--init", type=Path, default=None,
+                   help="start from this checkpoint's weights (same model config), fresh optimiser and schedule")
     p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N")
     p.add_argument("--naive", action="store_true", help="train GPNet-Naive")
     p.add_argument("--steps", type=int, default=None, help="override train.steps")
@@ -29,6 +31,10 @@ def _run(args: argparse.Namespace) -> int:
         train_config = replace(train_config, steps=args.steps)
     if args.threads is not None:
         train_config = replace(train_config, threads=args.threads)
-    best = train(args.data, args.out, model_config, train_config, device=args.device, resume=args.resume)
+    if args.init is not None and not args.init.is_file():
+        print(f"gpnet train: --init {args.init}: no such checkpoint")
+        return 2
+    best = train(args.data, args.out, model_config, train_config, device=args.device, resume=args.resume,
+                 init=args.init)
     print(f"best validation: {best}")
     return 0

@@ -161,9 +161,10 @@ def plot_curves(history: list[dict], png: Path) -> None:
 
 
 def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig, device: str = "cpu",
-          resume: bool = False, progress: bool = True) -> dict:
+          resume: bool = False, progress: bool = True, init: Path | None = None) -> dict:
     """Train (or resume) into ``out``: last.pt, best.pt, history.jsonl, curves.png. Returns the
-    best validation metrics."""
+    best validation metrics. ``init``: start from that checkpoint's weights (same model config)
+    with a fresh optimiser and schedule (fine-tuning); a resumable ``out/last.pt`` wins over it."""
     from tqdm import tqdm
 
     from gpnet_ros.eval.harness import dataset_objects
@@ -185,6 +186,15 @@ def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig,
     optim = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
     start, history, best = 0, [], {"success@10": -1.0}
     last = out / "last.pt"
+    init_info = None
+    if init is not None and not (resume and last.is_file()):
+        payload = read_checkpoint(Path(init), map_location=dev)
+        if payload["config"] != model_config.to_dict():
+            raise ValueError(f"--init {init} has another model config than the one given")
+        model.load_state_dict(payload["state_dict"])
+        init_info = {"path": str(init), "step": payload.get("step"), "metrics": payload.get("metrics", {}),
+                     "dataset": payload.get("dataset", {})}
+        log.info("initialised from %s (step %s)", init, payload.get("step"))
     if resume and last.is_file():
         payload = read_checkpoint(last, map_location=dev)
         if payload["config"] != model_config.to_dict():
@@ -192,6 +202,7 @@ def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig,
         model.load_state_dict(payload["state_dict"])
         optim.load_state_dict(payload["optimizer"])
         start, best = payload["step"], payload.get("best", best)
+        init_info = payload.get("init_from")
         history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()] \
             if (out / "history.jsonl").is_file() else []
         history = [h for h in history if h["step"] < start]
@@ -199,7 +210,7 @@ def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig,
     net = torch.nn.parallel.DistributedDataParallel(model) if distributed else model
     dataset_info = {"path": str(Path(data).resolve()), "manifest_id": manifest["manifest_id"],
                     "train_objects": len(objects)}
-    meta = {"dataset": dataset_info, "train_config": asdict(config)}
+    meta = {"dataset": dataset_info, "train_config": asdict(config), "init_from": init_info}
     bar = tqdm(range(start, config.steps), initial=start, total=config.steps, desc="train", disable=not progress or rank,
                dynamic_ncols=True)
     t0 = time.time()
