@@ -92,3 +92,27 @@ def test_protocol_command_writes_the_table(tmp_path, capsys):
     assert main(["protocol", "--object", "nosuch:1", "--out", str(out)]) == 2
     assert main(["protocol", "--planner", "nosuch", "--out", str(out)]) == 2
     assert "unknown planner" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("move, words", [(3, "slipped out of the gripper during the lift"),
+                                         (4, "dropped before the arm was back")])
+def test_losing_the_object_is_named_by_phase(cell, can, move, words):
+    """The object taken out of the closed gripper (as a slip would) at the start of the lift
+    (3rd move) or of the return (4th move): the reason names the phase."""
+    import pybullet as p
+
+    follow, calls = cell.follow, {"n": 0}
+
+    def follow_and_lose(traj, should_stop=None, on_sample=None):
+        calls["n"] += 1
+        if calls["n"] == move:
+            p.resetBasePositionAndOrientation(cell.world.object_id, (2.0, 2.0, 0.05), (0, 0, 0, 1),
+                                              physicsClientId=cell.client)
+        return follow(traj, should_stop, on_sample)
+
+    cell.follow = follow_and_lose
+    try:
+        rec, _ = run_trial(cell, can, AntipodalPlanner(), 0, 0)
+    finally:
+        del cell.follow
+    assert calls["n"] >= move and not rec.success and words in rec.reason, rec

@@ -242,6 +242,7 @@ class GraspExecutor:
         if not ok:
             res.reason, res.cancelled = why, why == "cancelled"
             return res
+        held_after_lift = self.robot.holding()
         ok, why = (self._move(q_start, Phase.RETURN, plan.index, self.config.return_speed)
                    if self.config.return_to_start else (True, ""))
         res.object_held = self.robot.holding()
@@ -250,5 +251,7 @@ class GraspExecutor:
             return res
         self._feedback(Phase.DONE, plan.index, 1.0)
         res.success = res.object_held
-        res.reason = "" if res.success else "object dropped before the arm was back at the start"
+        if not res.success:
+            res.reason = ("the object slipped out of the gripper during the lift" if not held_after_lift
+                          else "object dropped before the arm was back at the start")
         return res
