@@ -127,6 +127,26 @@ class GraspTrial(Node):
         self.get_logger().info(f"results in {out}/results.md")
         return 0
 
+    def _scene_cloud(self, stamp, ready: float, wait: float = 3.0) -> PointCloud2 | None:
+        """The camera cloud the grasps were planned on, for the picture. This node's own copy
+        of it may have been lost (best-effort QoS); the scene does not change before the
+        execution starts, so any cloud since the reset shows the same, and one capture more is
+        asked for when there is none."""
+        def find():
+            with self._lock:
+                exact = self._clouds.get((stamp.sec, stamp.nanosec))
+                later = [c for c in self._clouds.values() if time_to_seconds(c.header.stamp) >= ready - 1e-6]
+            return exact or (later[-1] if later else None)
+
+        cloud = find()
+        if cloud is None:
+            self._call(self._capture, Trigger.Request())
+            t0 = time.monotonic()
+            while cloud is None and time.monotonic() - t0 < wait:
+                time.sleep(0.02)
+                cloud = find()
+        return cloud
+
     def _trial(self, spec: str, index: int, trial: int, pose_seed: int) -> dict:
         category, seed, path = parse_object_spec(spec)
         res = self._call(self._reset, ResetScene.Request(category=category, seed=seed, path=path, pose_seed=pose_seed))
@@ -151,7 +171,7 @@ class GraspTrial(Node):
             return rec
         with self._lock:
             self._grasps = [g for g in self._grasps if time_to_seconds(g.header.stamp) > time_to_seconds(msg.header.stamp)]
-            cloud = self._clouds.get((msg.header.stamp.sec, msg.header.stamp.nanosec))
+        cloud = self._scene_cloud(msg.header.stamp, ready)
         if cloud is not None:
             rec["cloud_camera"] = cloud_to_xyz(cloud)
         rec["planning_s"] = float(msg.planning_time)
