@@ -208,8 +208,10 @@ class GraspTrial(Node):
             rec["reason"] = ""
         elif result.reason:
             rec["reason"] = result.reason
+        elif state.rise_max < height:
+            rec["reason"] = f"object rose only {state.rise_max:.3f} m (< {height} m)"
         else:
-            rec["reason"] = f"object rose {state.rise_max:.3f} m (< {height}), held {state.held}"
+            rec["reason"] = f"object rose {state.rise_max:.3f} m but was not held when the judge looked after the return"
         return rec
 
 
