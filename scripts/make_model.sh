@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Train the shipped models from scratch, resumably: dataset (regenerated from its seed if it is
-# missing), then GPNet and GPNet-Naive side by side (one thread each), then copy each run's best
-# checkpoint to models/. Re-running continues where it stopped. Logs: runs/*.log.
+# missing), then GPNet and GPNet-Naive side by side (one thread each), then GPNet fine-tuned from
+# its best checkpoint (config/gpnet_finetune.yaml: lr 5e-4, a fresh schedule; the shipped
+# models/gpnet.pt is that stage's best), then copy the best checkpoints to models/. Re-running
+# continues where it stopped. Logs: runs/*.log.
 # Usage: bash scripts/make_model.sh [STEPS]
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -17,6 +19,8 @@ p1=$!
   --resume --threads 1 "${extra[@]}" > runs/gpnet_naive.log 2>&1 &
 p2=$!
 wait $p1 $p2
-cp runs/gpnet/best.pt models/gpnet.pt
+"$GPNET" train --data data/gpnet_v1 --config config/gpnet_finetune.yaml --out runs/gpnet_finetune \
+  --init runs/gpnet/best.pt --resume --threads 2 "${extra[@]}" > runs/gpnet_finetune.log 2>&1
+cp runs/gpnet_finetune/best.pt models/gpnet.pt
 cp runs/gpnet_naive/best.pt models/gpnet_naive.pt
 echo "models/gpnet.pt and models/gpnet_naive.pt updated"
