@@ -61,7 +61,9 @@ def _grasps(poses_widths, frame="world") -> GraspArray:
 @pytest.fixture
 def arm(ros_domain, tmp_path):
     env = ros_environment(ros_domain)
-    sim = _start("sim_robot", ["-p", "camera_period:=0.0", "-p", "object:=soda_can:1001"], env, tmp_path)
+    # real time (not 10x): the approach below lasts long enough for the cancel to land in it
+    sim = _start("sim_robot", ["-p", "camera_period:=0.0", "-p", "object:=soda_can:1001",
+                               "-p", "real_time_factor:=1.0"], env, tmp_path)
     ex = _start("ur5_executor", [], env, tmp_path)
     yield sim, ex, env
     ex.stop()
