@@ -72,6 +72,9 @@ class GraspTrial(Node):
         self.create_subscription(GraspArray, "grasps/scored", self._on_grasps, 10, callback_group=group)
         self.create_subscription(PointCloud2, "camera/points", self._on_cloud, qos_profile_sensor_data,
                                  callback_group=group)
+        # the segmented object (reliable QoS, the camera cloud's stamp): the picture's fallback
+        self._objects: dict = {}
+        self.create_subscription(PointCloud2, "object_points", self._on_object_points, 10, callback_group=group)
         self.exit_code = 1
         self._thread = threading.Thread(target=self._protocol_thread, name="grasp_trial", daemon=True)
         self._thread.start()
@@ -82,10 +85,16 @@ class GraspTrial(Node):
             self._planner_seen = msg.planner
 
     def _on_cloud(self, msg: PointCloud2) -> None:
+        self._keep(self._clouds, msg)
+
+    def _on_object_points(self, msg: PointCloud2) -> None:
+        self._keep(self._objects, msg)
+
+    def _keep(self, store: dict, msg: PointCloud2) -> None:
         with self._lock:
-            self._clouds[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = msg
-            while len(self._clouds) > 8:
-                self._clouds.pop(next(iter(self._clouds)))
+            store[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = msg
+            while len(store) > 8:
+                store.pop(next(iter(store)))
 
     def _call(self, client, request, timeout: float = 120.0):
         if not client.wait_for_service(timeout_sec=60.0):
@@ -130,13 +139,14 @@ class GraspTrial(Node):
     def _scene_cloud(self, stamp, ready: float, wait: float = 3.0) -> PointCloud2 | None:
         """The camera cloud the grasps were planned on, for the picture. This node's own copy
         of it may have been lost (best-effort QoS); the scene does not change before the
-        execution starts, so any cloud since the reset shows the same, and one capture more is
-        asked for when there is none."""
+        execution starts, so any cloud since the reset shows the same; else the segmented
+        object of that cloud (reliable QoS); else one capture more is asked for."""
         def find():
             with self._lock:
                 exact = self._clouds.get((stamp.sec, stamp.nanosec))
                 later = [c for c in self._clouds.values() if time_to_seconds(c.header.stamp) >= ready - 1e-6]
-            return exact or (later[-1] if later else None)
+                segmented = self._objects.get((stamp.sec, stamp.nanosec))
+            return exact or (later[-1] if later else None) or segmented
 
         cloud = find()
         if cloud is None:
