@@ -7,15 +7,10 @@ from pathlib import Path
 
 
 def add_parser(sub) -> None:
+    from gpnet_ros.cli.protocol_cmd import add_protocol_arguments
+
     p = sub.add_parser("demo", help="the closed-loop lift protocol over ROS 2 processes (make demo)")
-    p.add_argument("--object", action="append", default=None, metavar="PATH",
-                   help="object to test (repeatable): a mesh/URDF path, 'category:seed' or 'pybullet_data/<path>' "
-                        "(default: six procedural test objects, pybullet_data's mug and duck)")
-    p.add_argument("--trials", type=int, default=3, help="trials per object (paper: 3)")
-    p.add_argument("--planner", action="append", default=None,
-                   help="planner to run the protocol with (repeatable; default: gpnet and antipodal)")
-    p.add_argument("--out", type=Path, default=Path("out/demo"), help="where results.json, results.md and PNGs go")
-    p.add_argument("--seed", type=int, default=0, help="seed of the resting poses")
+    add_protocol_arguments(p, Path("out/demo"))
     p.add_argument("--real-time-factor", type=float, default=10.0, help="sim speed (0 = as fast as possible)")
     p.add_argument("--gui", action="store_true", help="open the PyBullet window")
     p.add_argument("--perception", action="store_true", help="only the perception demo (scene -> grasps)")

@@ -8,18 +8,23 @@ import tempfile
 from pathlib import Path
 
 
-def add_parser(sub) -> None:
-    p = sub.add_parser("protocol", help="the lift protocol in one process, without ROS (fast; many trials)")
+def add_protocol_arguments(p, out_default: Path) -> None:
+    """The options gpnet demo and gpnet protocol share: objects, trials, planners, seed, out."""
     p.add_argument("--object", action="append", default=None, metavar="SPEC",
-                   help="object (repeatable): a mesh/URDF path, 'category:seed' or 'pybullet_data/<path>' "
-                        "(default: the objects of gpnet demo)")
+                   help="object to test (repeatable): a mesh/URDF path, 'category:seed' or 'pybullet_data/<path>' "
+                        "(default: six procedural test objects, pybullet_data's mug and duck)")
     p.add_argument("--trials", type=int, default=3, help="trials per object (paper: 3)")
     p.add_argument("--planner", action="append", default=None,
-                   help="planner (repeatable; default: gpnet and antipodal)")
-    p.add_argument("--model", type=Path, default=None, help="GPNet checkpoint (default: the shipped model)")
+                   help="planner to run the protocol with (repeatable; default: gpnet and antipodal)")
     p.add_argument("--seed", type=int, default=0, help="seed of the resting poses (trial t of object i: "
-                                                       "seed*1000 + 10*i + t, as gpnet demo)")
-    p.add_argument("--out", type=Path, default=Path("out/protocol"), help="where results.json, results.md and PNGs go")
+                                                       "seed*1000 + 10*i + t)")
+    p.add_argument("--out", type=Path, default=out_default, help="where results.json, results.md and PNGs go")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("protocol", help="the lift protocol in one process, without ROS (fast; many trials)")
+    add_protocol_arguments(p, Path("out/protocol"))
+    p.add_argument("--model", type=Path, default=None, help="GPNet checkpoint (default: the shipped model)")
     p.set_defaults(func=_run)
 
 
