@@ -326,9 +326,7 @@ class AntipodalPlanner:
         ok = np.isfinite(width)
         c1, axis, width, q_align, single, R = (a[ok] for a in (c1, axis, width, q_align, single, R))
         centres = c1 + 0.5 * width[:, None] * axis
-        opening = (np.full(len(width), self.open_width) if self.open_width is not None
-                   else np.minimum(width + self.pad_clearance, self.gripper.max_width))
-        opening = np.maximum(opening, width)
+        opening = self._opening(width)
 
         ok = self._clear_of_table(centres, R, opening)
         if self.use_heightmap:
@@ -352,10 +350,14 @@ class AntipodalPlanner:
         the table. Needs no cloud: for filtering other planners' grasps."""
         if len(grasps) == 0:
             return np.zeros(0, dtype=bool)
-        width = grasps.widths
+        return self._clear_of_table(grasps.centres, grasps.rotations, self._opening(grasps.widths))
+
+    def _opening(self, width: np.ndarray) -> np.ndarray:
+        """(G,) jaw opening at which the gripper is checked: ``open_width`` when set, else
+        ``width + pad_clearance`` within the stroke; never narrower than the grasp."""
         opening = (np.full(len(width), self.open_width) if self.open_width is not None
                    else np.minimum(width + self.pad_clearance, self.gripper.max_width))
-        return self._clear_of_table(grasps.centres, grasps.rotations, np.maximum(opening, width))
+        return np.maximum(opening, width)
 
     def collision_free(self, points: np.ndarray, grasps: GraspSet) -> np.ndarray:
         """bool (G,): the grasps (object frame) pass this planner's gripper checks against the
@@ -370,9 +372,7 @@ class AntipodalPlanner:
         spacing = float(np.median(tree.query(P, k=2)[0][:, 1]))
         hmap = HeightMap.build(P, self.heightmap_cell, close_radius=int(np.ceil(1.5 * spacing / self.heightmap_cell)))
         centres, R, width = grasps.centres, grasps.rotations, grasps.widths
-        opening = (np.full(len(width), self.open_width) if self.open_width is not None
-                   else np.minimum(width + self.pad_clearance, self.gripper.max_width))
-        opening = np.maximum(opening, width)
+        opening = self._opening(width)
         ok = self._clear_of_table(centres, R, opening)
         if self.use_heightmap and ok.any():
             ok[ok] = self._clear_of_heightmap(centres[ok], R[ok], opening[ok], hmap)
