@@ -22,9 +22,6 @@ def _run(args: argparse.Namespace) -> int:
         from gpnet_ros.launch.perception_demo import run_perception_demo
 
         return run_perception_demo(planner=(args.planner or ["gpnet"])[0])
-    if args.trials < 1:
-        print("gpnet demo: --trials must be at least 1")
-        return 2
     from gpnet_ros.launch.closed_loop_demo import run_closed_loop_demo
 
     return run_closed_loop_demo(args.object, args.trials, args.planner, args.out, seed=args.seed,

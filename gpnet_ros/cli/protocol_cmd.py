@@ -1,6 +1,6 @@
 """``gpnet protocol``: the lift protocol in one process, without ROS (the in-process twin of
 ``gpnet demo``: same cell, segmentation, planners, executor, objects and seeds; no DDS and no
-real-time pacing, so about 0.6 s a trial instead of about 8). For many trials per object."""
+real-time pacing, so about 0.7 s a trial instead of about 3.6 s over ROS). For many trials per object."""
 from __future__ import annotations
 
 import argparse
@@ -8,12 +8,22 @@ import tempfile
 from pathlib import Path
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def add_protocol_arguments(p, out_default: Path) -> None:
     """The options gpnet demo and gpnet protocol share: objects, trials, planners, seed, out."""
     p.add_argument("--object", action="append", default=None, metavar="SPEC",
                    help="object to test (repeatable): a mesh/URDF path, 'category:seed' or 'pybullet_data/<path>' "
                         "(default: six procedural test objects, pybullet_data's mug and duck)")
-    p.add_argument("--trials", type=int, default=3, help="trials per object (paper: 3)")
+    p.add_argument("--trials", type=_positive_int, default=3, help="trials per object (paper: 3)")
     p.add_argument("--planner", action="append", default=None,
                    help="planner to run the protocol with (repeatable; default: gpnet and antipodal)")
     p.add_argument("--seed", type=int, default=0, help="seed of the resting poses (trial t of object i: "
@@ -38,9 +48,6 @@ def _run(args: argparse.Namespace) -> int:
     from gpnet_ros.sim.grasp_protocol import run_trial
     from gpnet_ros.sim.robot_world import RobotCell
 
-    if args.trials < 1:
-        print("gpnet protocol: --trials must be at least 1")
-        return 2
     specs = args.object or DEFAULT_OBJECTS
     factories = available_planners(str(args.model) if args.model else None)
     names = args.planner or ["gpnet", "antipodal"]
