@@ -2,7 +2,7 @@
 #   ros2 run gpnet_ros grasp_server --ros-args --params-file config/grasp_server.yaml
 grasp_server:
   ros__parameters:
-    planner: gpnet         # gpnet (shipped model), gpnet_naive, gpnet_filtered, antipodal, random; settable at run time
+    planner: gpnet         # gpnet (shipped model), gpnet_naive, gpnet_table_only, antipodal, random; settable at run time
     model_path: ""         # GPNet checkpoint ("" = the installed shipped model)
     device: cpu            # cpu | cuda | auto
     max_grasps: 20         # publish at most this many grasps, best first

@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
-# The evaluation behind docs/results/: GPNet, GPNet-Naive, antipodal and random on the dataset's
-# test split and on pybullet_data objects, one table each (two processes side by side).
+# The evaluation behind docs/results/: GPNet, GPNet-Naive, GPNet with the table check alone (no
+# cloud checks), antipodal and random on the dataset's test split and on pybullet_data objects,
+# one table each (two processes side by side).
 # Usage: bash scripts/eval_all.sh [OUT=docs/results] [VIEWS=4]
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 OUT="${1:-docs/results}"; VIEWS="${2:-4}"
 GPNET=.venv/bin/gpnet
 PD=$(.venv/bin/python -c "import pybullet_data; print(pybullet_data.getDataPath())")
-PLANNERS=(--planner gpnet --planner gpnet_naive --planner antipodal --planner random)
+PLANNERS=(--planner gpnet --planner gpnet_naive --planner gpnet_table_only --planner antipodal --planner random)
 mkdir -p "$OUT"
 "$GPNET" eval "${PLANNERS[@]}" --data data/gpnet_v1 --split test --views "$VIEWS" \
   --out "$OUT/test_split" --title "Test split (40 unseen procedural objects)" > "$OUT/test_split.log" 2>&1 &

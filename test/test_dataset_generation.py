@@ -124,3 +124,27 @@ def test_harness_on_the_dataset_is_deterministic_and_writes_its_report(full_run,
     assert paths["plot"].stat().st_size > 5000
     with pytest.raises(ValueError, match="no objects in split 'test'"):
         dataset_objects(out, "test")
+
+
+def test_harness_reports_graspable_objects_apart(full_run, tmp_path):
+    """An object whose ground truth has no positive is left out of ``overall_graspable`` (not
+    out of ``overall``), and the table names it."""
+    import dataclasses
+
+    from gpnet_ros.eval.harness import EvalConfig, dataset_objects, evaluate
+    from gpnet_ros.eval.report import markdown_table
+    from gpnet_ros.planning.random_planner import RandomPlanner
+
+    out, _ = full_run
+    objects = dataset_objects(out, "train", views=1)
+    objects[0] = dataclasses.replace(objects[0], gt_centres=objects[0].gt_centres[:0],
+                                     gt_rotations=objects[0].gt_rotations[:0])
+    res = evaluate({"random": RandomPlanner()}, objects, EvalConfig(views_per_object=1, max_grasps=10, sim=False),
+                   progress=False)
+    r = res["planners"]["random"]
+    rows = [r["per_object"][o.name]["rule_success"][10] for o in objects]
+    assert rows[0] == 0.0
+    assert r["overall"]["rule_success"][10] == pytest.approx(np.mean(rows))
+    assert r["overall_graspable"]["rule_success"][10] == pytest.approx(np.mean(rows[1:]))
+    table = markdown_table(res)
+    assert f"without the 1 whose ground truth has no positive ({objects[0].name};" in table

@@ -99,8 +99,8 @@ def test_checkpoint_round_trip_gives_identical_outputs(tmp_path):
     from gpnet_ros.planning.gpnet_planner import GPNetPlanner
 
     pts = _box_object().views[0]
-    a = GPNetPlanner(model, min_keep=5).plan(pts, np.random.default_rng(3))
-    b = GPNetPlanner(loaded, min_keep=5).plan(pts, np.random.default_rng(3))
+    a = GPNetPlanner(model, min_keep=5, checks="none").plan(pts, np.random.default_rng(3))
+    b = GPNetPlanner(loaded, min_keep=5, checks="none").plan(pts, np.random.default_rng(3))
     assert len(a) >= 1 and np.array_equal(a.centres, b.centres) and np.all(a.widths <= 0.085)
 
 
@@ -197,7 +197,7 @@ def test_binned_model_trains_and_round_trips(tmp_path):
     assert loaded.config == BINNED
 
 
-def test_planner_ranking_and_table_check():
+def test_planner_ranking_and_gripper_checks():
     from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
     from gpnet_ros.planning.gpnet_planner import GPNetPlanner
 
@@ -208,13 +208,26 @@ def test_planner_ranking_and_table_check():
     def plan(**kw):
         return GPNetPlanner(model, min_keep=200, **kw).plan(pts, np.random.default_rng(3))
 
-    by_score, by_product = plan(rank="score", table_check=False), plan(rank="product", table_check=False)
+    by_score, by_product = plan(rank="score", checks="none"), plan(rank="product", checks="none")
     # the same grasps; the product multiplies in the antipodal probability (< 1)
     assert len(by_score) > 50 and np.array_equal(by_score.centres, by_product.centres)
     assert np.all(by_product.scores < by_score.scores) and np.all(by_product.scores > 0)
-    checked = plan(rank="product", table_check=True)
-    clear = AntipodalPlanner().clear_of_table(by_product)
+    checker = AntipodalPlanner()
+    on_table = plan(rank="product", checks="table")
+    clear = checker.clear_of_table(by_product)
     assert 0 < clear.sum() < len(by_product)        # this cloud reaches the table: some go
-    assert np.array_equal(checked.centres, by_product.centres[clear])
+    assert np.array_equal(on_table.centres, by_product.centres[clear])
+    # the cloud checks keep exactly the grasps the baseline's gripper model passes, in order
+    # (with the shipped model: an untrained one's grasps all fail them)
+    shipped = GPNetPlanner.from_checkpoint(min_keep=200)
+    by_product = replace(shipped, checks="none").plan(pts, np.random.default_rng(3))
+    on_cloud = shipped.plan(pts, np.random.default_rng(3))
+    clear = checker.clear_of_table(by_product)
+    free = checker.collision_free(pts, by_product)
+    assert 0 < free.sum() < clear.sum() and not np.any(free & ~clear)
+    assert np.array_equal(on_cloud.centres, by_product.centres[free])
+    assert np.array_equal(on_cloud.scores, by_product.scores[free])
+    with pytest.raises(ValueError, match="checks"):
+        GPNetPlanner(model, checks="physics")
     with pytest.raises(ValueError, match="rank"):
         GPNetPlanner(model, rank="best")

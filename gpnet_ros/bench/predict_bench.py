@@ -1,6 +1,6 @@
 """``gpnet bench predict``: latency of one GPNet prediction (model load excluded) on this
 machine: median and p95 over rendered clouds of 1024 and 2048 input points, peak memory, and
-the share of time per stage (backbone, proposals, classification, NMS)."""
+the share of time per stage (backbone, proposals, classification, gripper checks, NMS)."""
 from __future__ import annotations
 
 import copy
@@ -38,7 +38,7 @@ def run_predict_bench(model_path: Path | None = None, sizes=(1024, 2048), repeat
                 times.append(time.perf_counter() - t0)
                 stages.append(dict(planner.last_timing))
         times.sort()
-        stage_median = {k: statistics.median(s[k] for s in stages) for k in ("backbone", "proposals", "classification")}
+        stage_median = {k: statistics.median(s[k] for s in stages) for k in ("backbone", "proposals", "classification", "checks")}
         stage_median["rest (crop, NMS, poses)"] = max(statistics.median(times) - sum(stage_median.values()), 0.0)
         out["sizes"][n] = {"median_s": statistics.median(times), "p95_s": times[int(0.95 * (len(times) - 1))],
                            "runs": len(times), "stages_s": stage_median,

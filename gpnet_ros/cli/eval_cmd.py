@@ -21,7 +21,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", type=Path, required=True, help="folder for results.json, table.md, plot.png")
     p.add_argument("--title", default="")
     p.add_argument("--model", type=Path, default=None,
-                   help="GPNet checkpoint for the gpnet / gpnet_filtered planners (default: the shipped model)")
+                   help="GPNet checkpoint for the gpnet / gpnet_table_only planners (default: the shipped model)")
     p.set_defaults(func=_run)
 
 

@@ -8,7 +8,9 @@ frame from the cloud, NMS, best first, ``max_grasps``), then
   - simulation success rate@k%: each predicted grasp as a physics trial with the dataset's
     gripper and trial code (gpnet_ros.sim.trial), object in its stable pose.
 Per-object rates are means over views; reported rates are means over objects (the paper's
-protocol), also broken down by category.
+protocol), also broken down by category, and over the graspable objects alone (dataset
+objects whose ground truth has a positive: no sampled grasp of the others survived a trial,
+so every planner scores 0 there; the paper's test objects all have positives).
 """
 from __future__ import annotations
 
@@ -199,9 +201,12 @@ def summarise(planners, objects: list[EvalObject], per_object, config: EvalConfi
         def overall(rows):
             return {m: _mean_dicts([r[m] for r in rows]) for m in ("rule_success", "rule_coverage", "sim_success")}
 
+        graspable = [obj_rows[o.name] for o in objects if o.gt_centres is None or len(o.gt_centres) > 0]
         out["planners"][name] = {
             "config": planner_config(planner),
             "overall": overall(list(obj_rows.values())),
+            # the objects some grasp can lift: dataset objects whose sampled grasps include a success
+            "overall_graspable": overall(graspable),
             "by_category": {c: overall([r for r in obj_rows.values() if r["category"] == c]) for c in categories},
             "per_object": obj_rows,
             "counts": {"objects": len(objects), "views": int(sum(len(o.views) for o in objects)),

@@ -40,6 +40,15 @@ def markdown_table(results: dict, title: str = "") -> str:
         o = r["overall"]
         lines.append("| " + " | ".join([name] + [_fmt(o[m], k) for m, _ in METRICS for k in ks]) + " |")
     lines.append("")
+    ungraspable = [o["name"] for o in results.get("objects", []) if o.get("ground_truth_positives") == 0]
+    if ungraspable and results["planners"]:
+        lines += [f"Graspable objects only, without the {len(ungraspable)} whose ground truth has no positive "
+                  f"({', '.join(ungraspable)}; every planner scores 0 there):", "",
+                  "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for name, r in results["planners"].items():
+            o = r.get("overall_graspable") or r["overall"]
+            lines.append("| " + " | ".join([name] + [_fmt(o[m], k) for m, _ in METRICS for k in ks]) + " |")
+        lines.append("")
     cats = sorted({c for r in results["planners"].values() for c in r["by_category"]})
     if len(cats) > 1 or results["planners"]:
         lines += ["Per category (sim success@10% / rule-based success@10% / coverage@100%):", "",

@@ -265,8 +265,7 @@ class AntipodalPlanner:
     def preprocess(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Downsampled points (M, 3) and outward unit normals (M, 3), object frame, in a
         canonical (lexicographic) order so that results do not depend on Open3D's internals."""
-        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
-        pcd = pcd.voxel_down_sample(self.voxel_size)
+        pcd = self._voxel_cloud(points)
         if len(pcd.points) < 3:
             return np.zeros((0, 3)), np.zeros((0, 3))
         pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=self.normal_radius,
@@ -284,6 +283,10 @@ class AntipodalPlanner:
         norm = np.linalg.norm(nrm, axis=1, keepdims=True)
         good = norm[:, 0] > 0.5
         return pts[good], nrm[good] / norm[good]
+
+    def _voxel_cloud(self, points: np.ndarray) -> "o3d.geometry.PointCloud":
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
+        return pcd.voxel_down_sample(self.voxel_size)
 
     # ------------------------------------------------------------------
     def plan(self, points: np.ndarray, rng: np.random.Generator) -> GraspSet:
@@ -367,7 +370,10 @@ class AntipodalPlanner:
         pts = pts[np.all(np.isfinite(pts), axis=1)] if pts.ndim == 2 else np.zeros((0, 3))
         if len(grasps) == 0 or len(pts) < self.min_points:
             return np.zeros(len(grasps), dtype=bool)
-        P, _ = self.preprocess(pts)
+        P = np.asarray(self._voxel_cloud(pts).points)  # no normals needed here
+        P = P[np.lexsort((P[:, 2], P[:, 1], P[:, 0]))]
+        if len(P) < self.min_points:
+            return np.zeros(len(grasps), dtype=bool)
         tree = cKDTree(P)
         spacing = float(np.median(tree.query(P, k=2)[0][:, 1]))
         hmap = HeightMap.build(P, self.heightmap_cell, close_radius=int(np.ceil(1.5 * spacing / self.heightmap_cell)))

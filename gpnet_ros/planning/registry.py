@@ -131,7 +131,8 @@ def plan_grasps(planner: Planner, request: PlanRequest) -> PlanResult:
 def available_planners(model_path: str | None = None, device: str = "cpu") -> dict[str, Callable[[], Planner]]:
     """Planner factories by name (imports are lazy so a missing optional dependency only
     affects its own planner). ``model_path``: a GPNet checkpoint for ``gpnet`` and
-    ``gpnet_filtered`` (None: the shipped model); ``device``: cpu, cuda or auto (cuda when
+    ``gpnet_table_only`` (the gpnet planner with the table check alone, not the cloud checks;
+    None: the shipped model); ``device``: cpu, cuda or auto (cuda when
     available) for the GPNet planners."""
     from gpnet_ros.planning.random_planner import RandomPlanner
 
@@ -152,13 +153,14 @@ def available_planners(model_path: str | None = None, device: str = "cpu") -> di
 
         return GPNetPlanner.from_checkpoint(naive=True, device=torch_device())
 
-    def gpnet_filtered():
-        from gpnet_ros.planning.gpnet_planner import FilteredGPNetPlanner, GPNetPlanner
+    def gpnet_table_only():
+        from gpnet_ros.planning.gpnet_planner import GPNetPlanner
 
-        return FilteredGPNetPlanner(GPNetPlanner.from_checkpoint(model_path or None, device=torch_device(), min_keep=50))
+        return GPNetPlanner.from_checkpoint(model_path or None, device=torch_device(), checks="table", min_keep=20,
+                                            name="gpnet_table_only")
 
     planners: dict[str, Callable[[], Planner]] = {"random": RandomPlanner, "gpnet": gpnet, "gpnet_naive": gpnet_naive,
-                                                  "gpnet_filtered": gpnet_filtered}
+                                                  "gpnet_table_only": gpnet_table_only}
     try:
         from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
 
