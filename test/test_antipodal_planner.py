@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gpnet_ros.core.grasp_set import GraspSet
-from gpnet_ros.planning.antipodal_planner import AntipodalPlanner, HeightMap
+from gpnet_ros.planning.antipodal_planner import AntipodalPlanner, HeightMap, voxel_downsample
 from gpnet_ros.planning.nms import nms
 from gpnet_ros.sim.gripper import GripperSpec
 
@@ -226,6 +226,19 @@ def test_same_seed_same_output_other_seed_differs():
 def test_degenerate_inputs_give_an_empty_set(points):
     grasps = AntipodalPlanner().plan(points, np.random.default_rng(0))
     assert isinstance(grasps, GraspSet) and len(grasps) == 0
+
+
+@pytest.mark.parametrize("n", [1, 200, 5000])
+def test_voxel_downsample_gives_open3ds_points(n):
+    import open3d as o3d
+
+    pts = np.random.default_rng(n).uniform(-0.05, 0.05, (n, 3))
+    ref = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)).voxel_down_sample(0.003).points)
+    ours = voxel_downsample(pts, 0.003)
+    assert ours.shape == ref.shape and (n < 1000 or len(ours) < n)
+    order = lambda a: a[np.lexsort(a.T[::-1])]  # noqa: E731
+    np.testing.assert_allclose(order(ours), order(ref), rtol=0, atol=1e-12)
+    assert voxel_downsample(np.zeros((0, 3)), 0.003).shape == (0, 3)
 
 
 def test_heightmap_closes_holes_and_estimates_the_mass_centre():

@@ -231,3 +231,15 @@ def test_planner_ranking_and_gripper_checks():
         GPNetPlanner(model, checks="physics")
     with pytest.raises(ValueError, match="rank"):
         GPNetPlanner(model, rank="best")
+
+
+def test_predict_bench_measures_each_check_setting_in_one_run(capsys):
+    from gpnet_ros.bench.predict_bench import print_predict_bench, run_predict_bench
+
+    r = run_predict_bench(sizes=(1024,), repeats=1, threads=1, checks=("none", "cloud"))
+    none, cloud = r["sizes"][1024]["none"], r["sizes"][1024]["cloud"]
+    assert none["runs"] == cloud["runs"] == 6
+    assert none["stages_s"]["checks"] < 0.2 * cloud["stages_s"]["checks"]
+    assert none["proposals_evaluated"] == cloud["proposals_evaluated"] > 1000
+    print_predict_bench(r)
+    assert "checks=cloud" in capsys.readouterr().out

@@ -23,6 +23,8 @@ def add_parser(sub) -> None:
     p.add_argument("--naive", action="store_true", help="the shipped GPNet-Naive model")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--checks", action="append", choices=("cloud", "table", "none"), default=None,
+                   help="planner gripper checks to measure side by side (repeatable; default: none, the baseline, and cloud)")
     p.set_defaults(func=_predict)
     p = bsub.add_parser("server", help="scene cloud -> /grasps latency across processes (segmentation + grasp_server)")
     p.add_argument("--clouds", type=int, default=60)
@@ -48,7 +50,9 @@ def _planners(args: argparse.Namespace) -> int:
 def _predict(args: argparse.Namespace) -> int:
     from gpnet_ros.bench.predict_bench import print_predict_bench, run_predict_bench
 
-    print_predict_bench(run_predict_bench(args.model, repeats=args.repeats, threads=args.threads, naive=args.naive))
+    checks = tuple(args.checks) if args.checks else ("none", "cloud")
+    print_predict_bench(run_predict_bench(args.model, repeats=args.repeats, threads=args.threads, naive=args.naive,
+                                          checks=checks))
     return 0
 
 

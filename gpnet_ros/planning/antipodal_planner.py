@@ -177,6 +177,21 @@ class HeightMap:
         return np.array([(h * xs).sum() / total, (h * ys).sum() / total, 0.5 * (h * h).sum() / total])
 
 
+def voxel_downsample(points: np.ndarray, size: float) -> np.ndarray:
+    """The mean point (M, 3) of each occupied ``size`` voxel of ``points`` (N, 3), on the grid
+    Open3D's ``voxel_down_sample`` uses (cells from the points' minimum minus half a voxel), so
+    the same points come out, in another order."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        return np.zeros((0, 3))
+    lo = pts.min(axis=0) - 0.5 * size
+    idx = np.floor((pts - lo) / size).astype(np.int64)
+    _, inverse, counts = np.unique(idx, axis=0, return_inverse=True, return_counts=True)
+    sums = np.zeros((len(counts), 3))
+    np.add.at(sums, inverse.reshape(-1), pts)
+    return sums / counts[:, None]
+
+
 def _grid(lo, hi, counts) -> np.ndarray:
     """(prod(counts), 3) points on a regular grid spanning the box [lo, hi] (counts per axis;
     a count of 1 takes the middle)."""
@@ -285,8 +300,7 @@ class AntipodalPlanner:
         return pts[good], nrm[good] / norm[good]
 
     def _voxel_cloud(self, points: np.ndarray) -> "o3d.geometry.PointCloud":
-        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
-        return pcd.voxel_down_sample(self.voxel_size)
+        return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(voxel_downsample(points, self.voxel_size)))
 
     # ------------------------------------------------------------------
     def plan(self, points: np.ndarray, rng: np.random.Generator) -> GraspSet:
@@ -370,7 +384,7 @@ class AntipodalPlanner:
         pts = pts[np.all(np.isfinite(pts), axis=1)] if pts.ndim == 2 else np.zeros((0, 3))
         if len(grasps) == 0 or len(pts) < self.min_points:
             return np.zeros(len(grasps), dtype=bool)
-        P = np.asarray(self._voxel_cloud(pts).points)  # no normals needed here
+        P = voxel_downsample(pts, self.voxel_size)  # no normals needed here
         P = P[np.lexsort((P[:, 2], P[:, 1], P[:, 0]))]
         if len(P) < self.min_points:
             return np.zeros(len(grasps), dtype=bool)
@@ -469,9 +483,17 @@ class AntipodalPlanner:
                   side: np.ndarray) -> np.ndarray:
         """Grasp-frame points ``local`` (K, 3), moved ``side (K,) * opening / 2`` along x, in the
         parent frame for every grasp: (G, K, 3). One matrix product for the rotations."""
-        rot = (local @ R.transpose(2, 0, 1).reshape(3, -1)).reshape(len(local), len(R), 3)
-        shift = (0.5 * opening)[:, None, None] * side[None, :, None] * R[:, None, :, 0]
-        return centres[:, None, :] + rot.transpose(1, 0, 2) + shift
+        # torch's matrix product, not numpy's: numpy's BLAS threads go on spinning after the
+        # call and slowed the next torch call of a GPNet planner 4x (backbone 25 -> 100 ms)
+        import torch
+
+        def t(a):
+            return torch.tensor(np.asarray(a, dtype=np.float32))
+
+        Rt = t(R)
+        rot = (t(local) @ Rt.permute(2, 0, 1).reshape(3, -1)).reshape(len(local), len(R), 3).permute(1, 0, 2)
+        shift = (0.5 * t(opening))[:, None, None] * t(side)[None, :, None] * Rt[:, None, :, 0]
+        return (rot + shift + t(centres)[:, None, :]).numpy()
 
     def _samples(self, kind: str) -> tuple[np.ndarray, np.ndarray]:
         """Grasp-frame points (K, 3) and jaw sides (K,) on the gripper boxes: ``"corners"``
@@ -512,25 +534,28 @@ class AntipodalPlanner:
         pw, pl = g.pad_width / 2, g.pad_length / 2
         depth = max(g.pad_thickness, g.finger_setback + g.finger_thickness)
         px, py, _ = g.palm_size
+        import torch  # its matrix product, not numpy's: see _to_world
+
         hits = np.zeros(len(centres), dtype=int)
         support = np.zeros(len(centres), dtype=int)
-        Pf = P.astype(np.float32)
+        Pt = torch.from_numpy(np.ascontiguousarray(P, dtype=np.float32))
         for s0 in range(0, len(centres), _BLOCK):
             sl = slice(s0, s0 + _BLOCK)
-            Rb = R[sl].astype(np.float32)
+            Rb = torch.from_numpy(np.ascontiguousarray(R[sl], dtype=np.float32))
+            cb = torch.from_numpy(np.ascontiguousarray(centres[sl], dtype=np.float32))
             # loc[m, g] = (P[m] - c[g]) @ R[g], as one matrix product (M, 3) @ (3, G*3).
-            loc = (Pf @ Rb.transpose(1, 0, 2).reshape(3, -1)).reshape(len(Pf), -1, 3)
-            loc -= np.einsum("gi,gij->gj", centres[sl].astype(np.float32), Rb)[None]
-            ax, ay, z = np.abs(loc[..., 0]), np.abs(loc[..., 1]), loc[..., 2]
-            half = (0.5 * opening[sl]).astype(np.float32)[None]
+            loc = (Pt @ Rb.permute(1, 0, 2).reshape(3, -1)).reshape(len(Pt), -1, 3)
+            loc -= torch.einsum("gi,gij->gj", cb, Rb)[None]
+            ax, ay, z = loc[..., 0].abs(), loc[..., 1].abs(), loc[..., 2]
+            half = torch.from_numpy((0.5 * opening[sl]).astype(np.float32))[None]
             finger = ((ay <= pw + m) & (ax >= half - m) & (ax <= half + depth + m)
                       & (z >= -g.palm_offset - m) & (z <= pl + m))
             palm = ((z <= -g.palm_offset + m) & (z >= -g.tcp_depth - m)
                     & (ax <= px / 2 + m) & (ay <= py / 2 + m))
-            hits[sl] = np.count_nonzero(finger | palm, axis=0)
-            reach = (0.5 * width[sl] + 0.003).astype(np.float32)[None]
-            closing = (ax <= reach) & (ay <= pw) & (np.abs(z) <= pl)
-            support[sl] = np.count_nonzero(closing, axis=0)
+            hits[sl] = (finger | palm).sum(dim=0).numpy()
+            reach = torch.from_numpy((0.5 * width[sl] + 0.003).astype(np.float32))[None]
+            closing = (ax <= reach) & (ay <= pw) & (z.abs() <= pl)
+            support[sl] = closing.sum(dim=0).numpy()
         return hits, support
 
     def _score(self, centres, R, q_align, support, com) -> np.ndarray:
