@@ -280,7 +280,7 @@ class AntipodalPlanner:
     def preprocess(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Downsampled points (M, 3) and outward unit normals (M, 3), object frame, in a
         canonical (lexicographic) order so that results do not depend on Open3D's internals."""
-        pcd = self._voxel_cloud(points)
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(voxel_downsample(points, self.voxel_size)))
         if len(pcd.points) < 3:
             return np.zeros((0, 3)), np.zeros((0, 3))
         pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=self.normal_radius,
@@ -298,9 +298,6 @@ class AntipodalPlanner:
         norm = np.linalg.norm(nrm, axis=1, keepdims=True)
         good = norm[:, 0] > 0.5
         return pts[good], nrm[good] / norm[good]
-
-    def _voxel_cloud(self, points: np.ndarray) -> "o3d.geometry.PointCloud":
-        return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(voxel_downsample(points, self.voxel_size)))
 
     # ------------------------------------------------------------------
     def plan(self, points: np.ndarray, rng: np.random.Generator) -> GraspSet:

@@ -60,8 +60,8 @@ class GPNetPlanner:
       "cloud" (default): the gripper stays clear of the table, of the observed points and of
         the height-map solid under them, with points between the pads. Most failures of the
         network's top grasps in simulation were a finger landing on the object (a width or
-        centre off by a few mm); on the test split (4 views) this lifted sim success@10% from
-        0.738 to 0.819 at the same rule-based success;
+        centre off by a few mm); on the test split (4 views, shipped model, one run of
+        scripts/eval_all.sh) sim success@10% is 0.838 with them and 0.753 with "table";
       "table": only the table (object frame z = 0), which needs no cloud; without it bowls
         were grasped by their foot, through the table;
       "none": the network's grasps as they are.
