@@ -101,14 +101,17 @@ def test_reset_unreachable_cancel_and_restart(ros_node, arm, tmp_path):
     unknown, _ = _run_goal(ros_node, execute, ExecuteGrasp.Goal(grasps=_grasps([(far, 0.05)], frame="mars")))
     assert "unknown frame 'mars'" in unknown.result.reason
 
-    # cancel mid-trajectory: a reachable grasp 15 cm above the can, cancelled during the approach
+    # cancel mid-trajectory: a reachable grasp 15 cm above the can, cancelled once the approach starts
     top = np.diag([1.0, -1.0, -1.0, 1.0])
     top[:3, 3] = Tb[:3, 3] + (0.0, 0.0, 0.15)
     result, feedback = _run_goal(
         ros_node, execute, ExecuteGrasp.Goal(grasps=_grasps([(top, 0.07)]), lift_height=0.1, return_to_start=True),
         cancel_when=lambda fb: any(f.phase == ExecuteGrasp.Feedback.PHASE_APPROACH for f in fb))
     assert result.result.reason == "cancelled" and not result.result.success and result.result.grasp_index == 0
-    assert not any(f.phase == ExecuteGrasp.Feedback.PHASE_GRASP for f in feedback)
+    # it lands in a motion before the gripper closes: the approach, or (when the approach to this
+    # near pre-grasp ends before the cancel's round trip, as in a CI run) the slow descent after it
+    motions = (ExecuteGrasp.Feedback.PHASE_APPROACH, ExecuteGrasp.Feedback.PHASE_GRASP)
+    assert all(f.phase in motions for f in feedback if f.phase != ExecuteGrasp.Feedback.PHASE_PLANNING)
     assert spin_until(ros_node, lambda: len(joints) > 5, 10)
     n = len(joints)
     assert spin_until(ros_node, lambda: len(joints) > n + 10, 10)
