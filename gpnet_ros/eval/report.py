@@ -32,23 +32,26 @@ def _fmt(d: dict | None, k) -> str:
     return "–" if v is None else f"{v:.3f}"
 
 
-def markdown_table(results: dict, title: str = "") -> str:
+def _overall_table(results: dict, key: str) -> list[str]:
+    """Markdown rows (header first) of every planner's ``key`` rates (``overall`` or
+    ``overall_graspable``; results written before the latter existed fall back to the former)."""
     ks = results["config"]["ks"]
     head = ["planner"] + [f"{label}@{k}%" for _, label in METRICS for k in ks]
-    lines = [f"### {title}" if title else "", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, r in results["planners"].items():
-        o = r["overall"]
+        o = r.get(key) or r["overall"]
         lines.append("| " + " | ".join([name] + [_fmt(o[m], k) for m, _ in METRICS for k in ks]) + " |")
-    lines.append("")
+    return lines + [""]
+
+
+def markdown_table(results: dict, title: str = "") -> str:
+    ks = results["config"]["ks"]
+    lines = [f"### {title}" if title else "", ""] + _overall_table(results, "overall")
     ungraspable = [o["name"] for o in results.get("objects", []) if o.get("ground_truth_positives") == 0]
     if ungraspable and results["planners"]:
         lines += [f"Graspable objects only, without the {len(ungraspable)} whose ground truth has no positive "
-                  f"({', '.join(ungraspable)}; every planner scores 0 there):", "",
-                  "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        for name, r in results["planners"].items():
-            o = r.get("overall_graspable") or r["overall"]
-            lines.append("| " + " | ".join([name] + [_fmt(o[m], k) for m, _ in METRICS for k in ks]) + " |")
-        lines.append("")
+                  f"({', '.join(ungraspable)}; every planner scores 0 there):", ""]
+        lines += _overall_table(results, "overall_graspable")
     cats = sorted({c for r in results["planners"].values() for c in r["by_category"]})
     if len(cats) > 1 or results["planners"]:
         lines += ["Per category (sim success@10% / rule-based success@10% / coverage@100%):", "",
