@@ -313,10 +313,7 @@ class AntipodalPlanner:
         P, N = self.preprocess(pts)
         if len(P) < self.min_points:
             return GraspSet.empty()
-        tree = cKDTree(P)
-        spacing = float(np.median(tree.query(P, k=2)[0][:, 1]))
-        hmap = HeightMap.build(P, self.heightmap_cell,
-                               close_radius=int(np.ceil(1.5 * spacing / self.heightmap_cell)))
+        tree, hmap = self._height_map(P)
         com = hmap.mass_centre()
 
         c1, axis, width, q_align, single = self._contacts(P, N, tree, rng)
@@ -358,6 +355,14 @@ class AntipodalPlanner:
         poses = GraspPoses(centres[order], R[order], width[order])
         return GraspSet(poses, scores[order], "object")
 
+    def _height_map(self, P: np.ndarray) -> tuple[cKDTree, HeightMap]:
+        """KD-tree of the downsampled cloud ``P`` (M, 3) and its height map, whose gaps are
+        closed over 1.5 x the median point spacing (module docstring, step 2)."""
+        tree = cKDTree(P)
+        spacing = float(np.median(tree.query(P, k=2)[0][:, 1]))
+        return tree, HeightMap.build(P, self.heightmap_cell,
+                                     close_radius=int(np.ceil(1.5 * spacing / self.heightmap_cell)))
+
     def clear_of_table(self, grasps: GraspSet) -> np.ndarray:
         """bool (G,): every corner of the gripper boxes, opened as this planner checks them, of
         each grasp (object frame, table at ``z = 0``) lies at least ``table_clearance`` above
@@ -385,9 +390,7 @@ class AntipodalPlanner:
         P = P[np.lexsort((P[:, 2], P[:, 1], P[:, 0]))]
         if len(P) < self.min_points:
             return np.zeros(len(grasps), dtype=bool)
-        tree = cKDTree(P)
-        spacing = float(np.median(tree.query(P, k=2)[0][:, 1]))
-        hmap = HeightMap.build(P, self.heightmap_cell, close_radius=int(np.ceil(1.5 * spacing / self.heightmap_cell)))
+        _, hmap = self._height_map(P)
         centres, R, width = grasps.centres, grasps.rotations, grasps.widths
         opening = self._opening(width)
         ok = self._clear_of_table(centres, R, opening)
