@@ -243,3 +243,32 @@ def test_predict_bench_measures_each_check_setting_in_one_run(capsys):
     assert none["proposals_evaluated"] == cloud["proposals_evaluated"] > 1000
     print_predict_bench(r)
     assert "checks=cloud" in capsys.readouterr().out
+
+
+def test_loading_zeroes_tiny_weights_without_changing_the_grasps():
+    """The shipped model has weights of 1e-38..1e-35 (Adam's coupled decay on dead units);
+    load_model zeroes them (they slow CPU products ~20x) and the planner's grasps stay the same."""
+    from gpnet_ros.model.checkpoint import read_checkpoint
+    from gpnet_ros.model.tiny_weights import TINY, zero_tiny_weights
+    from gpnet_ros.planning.gpnet_planner import GPNetPlanner, default_model_path
+
+    payload = read_checkpoint(default_model_path())
+    raw = GPNet(GPNetConfig.from_dict(payload["config"]))
+    raw.load_state_dict(payload["state_dict"])
+    raw.eval()
+    loaded, _ = load_model(default_model_path())
+
+    def tiny(m):
+        return sum(int(((p.abs() < TINY) & (p != 0)).sum()) for p in m.parameters())
+
+    assert tiny(raw) > 1000 and tiny(loaded) == 0
+    for a, b in zip(raw.parameters(), loaded.parameters()):   # nothing else moved
+        big = a.abs() >= TINY
+        assert torch.equal(a[big], b[big]) and torch.all(b[~big] == 0)
+    pts = _box_object().views[0]
+    plans = [GPNetPlanner(m, checks="none").plan(pts, np.random.default_rng(3)) for m in (raw, loaded)]
+    assert len(plans[0]) > 100 and len(plans[0]) == len(plans[1])
+    np.testing.assert_allclose(plans[0].centres, plans[1].centres, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(plans[0].scores, plans[1].scores, rtol=0, atol=1e-7)
+    n = tiny(raw)
+    assert zero_tiny_weights(loaded) == 0 and zero_tiny_weights(raw) == n and tiny(raw) == 0

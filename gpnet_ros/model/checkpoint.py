@@ -10,6 +10,7 @@ from pathlib import Path
 import torch
 
 from gpnet_ros.model.gpnet import GPNet, GPNetConfig
+from gpnet_ros.model.tiny_weights import zero_tiny_weights
 
 FORMAT = "gpnet_ros.gpnet"
 VERSION = 1
@@ -54,13 +55,15 @@ def read_checkpoint(path: Path, map_location="cpu") -> dict:
 
 
 def load_model(path: Path, map_location="cpu") -> tuple[GPNet, dict]:
-    """The model rebuilt from the checkpoint's own config, weights loaded, in eval mode; and the
-    checkpoint payload (metrics, dataset, ...)."""
+    """The model rebuilt from the checkpoint's own config, weights loaded, in eval mode, with
+    weights below 1e-20 set to 0 (see gpnet_ros.model.tiny_weights: they change no output and
+    slow CPU inference up to 20x); and the checkpoint payload (metrics, dataset, ...)."""
     payload = read_checkpoint(path, map_location)
     try:
         model = GPNet(GPNetConfig.from_dict(payload["config"]))
         model.load_state_dict(payload["state_dict"])
     except (KeyError, TypeError, RuntimeError) as exc:
         raise CheckpointError(f"GPNet checkpoint {path} does not match this version of the model: {exc}") from exc
+    zero_tiny_weights(model)
     model.to(map_location if isinstance(map_location, (str, torch.device)) else "cpu").eval()
     return model, payload

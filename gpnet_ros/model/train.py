@@ -28,6 +28,7 @@ from gpnet_ros.model.checkpoint import read_checkpoint, save_checkpoint
 from gpnet_ros.model.gpnet import GPNet, GPNetConfig
 from gpnet_ros.model.losses import antipodal_loss, classification_loss, regression_loss
 from gpnet_ros.model.training_data import CloudSample, classification_labels, load_split, make_sample
+from gpnet_ros.model.tiny_weights import zero_tiny_weights
 
 log = logging.getLogger(__name__)
 
@@ -228,6 +229,7 @@ def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig,
             losses["total"].backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
             optim.step()
+            zero_tiny_weights(model)  # subnormal products slow CPU steps (gpnet_ros.model.tiny_weights)
             rec = {"step": step, **{k: (float(v.detach()) if k == "total" else v) for k, v in losses.items()},
                    "lr": _lr(step, config), "elapsed_s": time.time() - t0}
             history.append(rec)
