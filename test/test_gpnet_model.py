@@ -272,3 +272,14 @@ def test_loading_zeroes_tiny_weights_without_changing_the_grasps():
     np.testing.assert_allclose(plans[0].scores, plans[1].scores, rtol=0, atol=1e-7)
     n = tiny(raw)
     assert zero_tiny_weights(loaded) == 0 and zero_tiny_weights(raw) == n and tiny(raw) == 0
+
+
+def test_last_timing_describes_the_last_cloud_only():
+    from gpnet_ros.planning.gpnet_planner import GPNetPlanner
+
+    torch.manual_seed(0)
+    planner = GPNetPlanner(GPNet(SMALL).eval(), min_keep=5, checks="none")
+    planner.plan(_box_object().views[0], np.random.default_rng(0))
+    assert planner.last_timing["proposals_evaluated"] > 0 and planner.last_timing["backbone"] > 0
+    assert len(planner.plan(np.zeros((5, 3)), np.random.default_rng(0))) == 0   # too few points
+    assert planner.last_timing == {"proposals_evaluated": 0}

@@ -99,6 +99,7 @@ class GPNetPlanner:
     @torch.no_grad()
     def plan(self, points: np.ndarray, rng: np.random.Generator) -> GraspSet:
         cfg = self.model.config
+        self.last_timing = {"proposals_evaluated": 0}  # filled in as the stages run (early returns leave it short)
         pts = crop(np.asarray(points, dtype=float))
         if len(pts) < 16:
             return GraspSet.empty()
@@ -115,6 +116,7 @@ class GPNetPlanner:
         feats = self.model.encode(xyz[None])[0]
         t1 = time.perf_counter()
         ctx = self.model.local_context(xyz, feats, torch.as_tensor(contact_idx, device=dev))
+        self.last_timing.update(backbone=t1 - t0, proposals_evaluated=len(pc))
         pc_t = torch.as_tensor(pc, device=dev)
         anchor_t = torch.as_tensor(anchors[pa], dtype=torch.float32, device=dev)
         # antipodal head on every proposal, regression only on those it keeps
@@ -142,8 +144,7 @@ class GPNetPlanner:
             grasps = grasps.subset(np.nonzero(self._gripper_checker().collision_free(points, grasps))[0])
         elif self.checks == "table":
             grasps = grasps.subset(np.nonzero(self._gripper_checker().clear_of_table(grasps))[0])
-        self.last_timing = {"backbone": t1 - t0, "proposals": t2 - t1, "classification": t3 - t2,
-                            "checks": time.perf_counter() - t3, "proposals_evaluated": len(pc)}
+        self.last_timing.update(proposals=t2 - t1, classification=t3 - t2, checks=time.perf_counter() - t3)
         return grasps
 
     def _gripper_checker(self):
