@@ -89,3 +89,39 @@ def test_sim_success_known_good_is_one_and_mid_air_is_zero(tmp_path):
             GraspPoses(np.r_[good.centres, air.centres], np.r_[good.rotations, air.rotations],
                        np.r_[good.widths, air.widths]), [1.0, 0.5]))
         assert rates_at_k(labels == TrialLabel.SUCCESS) == {10: 1.0, 30: 1.0, 50: 1.0, 100: 0.5}
+
+
+def test_paired_difference_interval():
+    from gpnet_ros.eval.metrics import paired_difference
+
+    a = np.array([1.0, 0.5, 0.75, 1.0, 0.25, 0.5])
+    same = paired_difference(a, a)
+    assert same.mean == same.low == same.high == 0.0 and same.samples == 6
+    up = paired_difference(a + 0.1, a)       # the same shift on every object: no spread
+    assert up.mean == pytest.approx(0.1) and up.low == pytest.approx(0.1) and up.high == pytest.approx(0.1)
+    rng = np.random.default_rng(0)
+    noisy = paired_difference(rng.uniform(size=40), rng.uniform(size=40))
+    assert noisy.low < noisy.mean < noisy.high and noisy.low < 0 < noisy.high   # two draws of one law
+    assert paired_difference(rng.uniform(size=40), rng.uniform(size=40), seed=3) != paired_difference(
+        rng.uniform(size=40), rng.uniform(size=40), seed=4)
+    with pytest.raises(ValueError, match="non-empty"):
+        paired_difference([], [])
+
+
+def test_report_compares_each_planner_with_the_baseline_object_by_object():
+    from gpnet_ros.eval.report import markdown_table
+
+    def planner(sim10):
+        rows = {f"o{i}": {"category": "c", "rule_success": None, "rule_coverage": None,
+                          "sim_success": {"10": v}, "grasps_per_view": 1.0, "statuses": []} for i, v in enumerate(sim10)}
+        rates = {"rule_success": None, "rule_coverage": None, "sim_success": {"10": float(np.mean(sim10))}}
+        return {"overall": rates, "overall_graspable": rates, "by_category": {"c": rates}, "per_object": rows,
+                "counts": {"objects": len(sim10), "views": len(sim10), "grasps_evaluated": 1}, "latency_median_s": 0.1}
+
+    results = {"config": {"ks": [10]}, "planners": {"antipodal": planner([0.5, 0.5, 1.0, 0.0]),
+                                                    "gpnet": planner([1.0, 1.0, 1.0, 0.5])}}
+    table = markdown_table(results)
+    assert "Paired differences against antipodal" in table
+    assert "| gpnet | – | – | +0.375 [" in table                 # (0.5 + 0.5 + 0 + 0.5) / 4
+    del results["planners"]["antipodal"]
+    assert "Paired" not in markdown_table(results)

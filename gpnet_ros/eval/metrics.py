@@ -71,3 +71,26 @@ def rates_at_k(successes: np.ndarray, ks=KS) -> dict[int, float]:
     """Success rate@k% from per-prediction outcomes (bool, ranked best first)."""
     s = np.asarray(successes, dtype=bool)
     return {k: (float(s[:top_count(len(s), k)].mean()) if len(s) else 0.0) for k in ks}
+
+
+@dataclass(frozen=True)
+class PairedDifference:
+    """Mean of ``a - b`` over paired samples (objects), with a percentile bootstrap interval."""
+
+    mean: float
+    low: float
+    high: float
+    samples: int
+    level: float
+
+
+def paired_difference(a, b, resamples: int = 2000, level: float = 0.95, seed: int = 0) -> PairedDifference:
+    """``a``, ``b`` (n,): two planners' rates on the same n objects. The interval resamples
+    objects with replacement (objects, not views: an object's views are not independent)."""
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    if d.ndim != 1 or len(d) == 0:
+        raise ValueError(f"paired_difference needs two equal-length, non-empty 1-D sequences, got {d.shape}")
+    rng = np.random.default_rng(seed)
+    means = d[rng.integers(0, len(d), size=(resamples, len(d)))].mean(axis=1)
+    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return PairedDifference(float(d.mean()), float(lo), float(hi), len(d), level)

@@ -10,9 +10,12 @@ from pathlib import Path
 import numpy as np
 
 from gpnet_ros import __version__
+from gpnet_ros.eval.metrics import paired_difference
 from gpnet_ros.figures import pyplot, save_figure
 
 METRICS = (("rule_success", "success"), ("rule_coverage", "coverage"), ("sim_success", "sim success"))
+#: (metric, k) pairs of the paired comparison against the reference planner.
+PAIRED = (("rule_success", 10), ("rule_coverage", 100), ("sim_success", 10))
 
 
 def versions() -> dict:
@@ -26,9 +29,7 @@ def versions() -> dict:
 
 
 def _fmt(d: dict | None, k) -> str:
-    if d is None:
-        return "–"
-    v = d.get(k, d.get(str(k)))
+    v = _rate(d, k)
     return "–" if v is None else f"{v:.3f}"
 
 
@@ -64,6 +65,7 @@ def markdown_table(results: dict, title: str = "") -> str:
                              f"{_fmt(b.get('rule_coverage'), ks[-1])}")
             lines.append(f"| {c} | " + " | ".join(cells) + " |")
         lines.append("")
+    lines += _paired_lines(results)
     first = next(iter(results["planners"].values()), None)
     if first:
         c = first["counts"]
@@ -73,6 +75,37 @@ def markdown_table(results: dict, title: str = "") -> str:
                      + ", ".join(f"{n} {r['counts']['grasps_evaluated']}" for n, r in results["planners"].items())
                      + f"; median planning latency per view: {lat}.")
     return "\n".join(lines) + "\n"
+
+
+def _paired_lines(results: dict, reference: str = "antipodal") -> list[str]:
+    """Each other planner minus ``reference``, object by object (same objects, same views),
+    with a 95% bootstrap interval over objects: whether a difference is more than noise."""
+    planners = results["planners"]
+    if reference not in planners or len(planners) < 2:
+        return []
+    ref = planners[reference]["per_object"]
+    lines = [f"Paired differences against {reference} (mean over objects of planner - {reference}; "
+             "95% bootstrap interval over objects, 2000 resamples):", "",
+             "| planner | " + " | ".join(f"{label}@{k}%" for m, k in PAIRED for mm, label in METRICS if mm == m) + " |",
+             "|" + "---|" * (len(PAIRED) + 1)]
+    for name, r in planners.items():
+        if name == reference:
+            continue
+        cells = []
+        for m, k in PAIRED:
+            pairs = [(_rate(row[m], k), _rate(ref[o][m], k)) for o, row in r["per_object"].items() if o in ref]
+            pairs = [p for p in pairs if None not in p]
+            if not pairs:
+                cells.append("–")
+                continue
+            d = paired_difference(*zip(*pairs))
+            cells.append(f"{d.mean:+.3f} [{d.low:+.3f}, {d.high:+.3f}]")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def _rate(d: dict | None, k) -> float | None:
+    return None if d is None else d.get(k, d.get(str(k)))
 
 
 def plot(results: dict, png: Path, title: str = "") -> Path:
