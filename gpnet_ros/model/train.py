@@ -229,7 +229,8 @@ def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig,
             losses["total"].backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
             optim.step()
-            zero_tiny_weights(model)  # subnormal products slow CPU steps (gpnet_ros.model.tiny_weights)
+            if dev.type == "cpu":  # subnormal products slow CPU steps (gpnet_ros.model.tiny_weights)
+                zero_tiny_weights(model)
             rec = {"step": step, **{k: (float(v.detach()) if k == "total" else v) for k, v in losses.items()},
                    "lr": _lr(step, config), "elapsed_s": time.time() - t0}
             history.append(rec)
