@@ -169,6 +169,26 @@ def test_binned_pool_equals_exact_eq7_along_each_bin_direction():
     assert not torch.equal(ctx.binned[:, 0], ctx.binned[:, 5])   # the pool depends on the direction
 
 
+def test_binned_pool_values_and_gradients_equal_the_plain_masked_max():
+    """The gathered arg-max gives the plain masked max's values and, through the ReLU that
+    produces the neighbour features, its gradients."""
+    torch.manual_seed(0)
+    model = GPNet(BINNED)
+    rel = torch.randn(40, 24, 3) * 0.02
+    rel[:, 0] = 0.0
+    dist = rel.norm(dim=2)
+    x = torch.randn(40, 24, BINNED.local_dim, requires_grad=True)
+    keep = (rel @ model.directions.T).abs() + dist[..., None] <= BINNED.neighbourhood_eps
+    keep[:, 0, :] = True
+    assert 0 < keep.float().mean() < 1
+    plain = torch.where(keep.transpose(1, 2)[..., None], x.relu()[:, None], torch.tensor(float("-inf"))).amax(dim=2)
+    got = model._binned_pools(rel, dist, x.relu(), chunk=16)
+    w = torch.randn_like(plain)
+    want_grad, = torch.autograd.grad((plain * w).sum(), x)
+    got_grad, = torch.autograd.grad((got * w).sum(), x)
+    assert torch.equal(got, plain) and torch.equal(got_grad, want_grad) and got_grad.abs().sum() > 0
+
+
 def test_binned_heads_equal_the_unsplit_first_layer():
     """The split first layer (per contact/bin + per proposal) is the same linear map."""
     torch.manual_seed(1)

@@ -157,13 +157,26 @@ class GPNet(nn.Module):
         return LocalContext(xyz, knn, rel, dist, hidden, c_xyz, binned)
 
     def _binned_pools(self, rel: torch.Tensor, dist: torch.Tensor, hidden: torch.Tensor, chunk: int = 64) -> torch.Tensor:
-        """(C,D,L): max of ``hidden`` over the neighbours eq. (7) keeps for each direction bin."""
+        """(C,D,L): max of ``hidden`` over the neighbours eq. (7) keeps for each direction bin.
+
+        With autograd, the arg-max is found on the (C,D,k,L) masked tensor without a graph and
+        the maxima are gathered from ``hidden``: the same values and gradients (the max's
+        gradient goes to its arg-max), for a (C,D,L) scatter instead of the backward of ops on
+        (C,D,k,L) tensors, which was most of a training step's backward pass (0.7 -> 0.3 s)."""
         keep = (rel @ self.directions.T).abs() + dist[..., None] <= self.config.neighbourhood_eps  # (C,k,D)
         keep[:, 0, :] = True                                                                      # p_i itself
         keep = keep.transpose(1, 2)[..., None]                                                    # (C,D,k,1)
         neg = hidden.new_tensor(float("-inf"))
-        return torch.cat([torch.where(keep[s:s + chunk], hidden[s:s + chunk, None], neg).amax(dim=2)
-                          for s in range(0, len(hidden), chunk)])
+
+        def masked(h, s):                                                                         # (chunk,D,k,L)
+            return torch.where(keep[s:s + chunk], h[s:s + chunk, None], neg)
+
+        starts = range(0, len(hidden), chunk)
+        if not (torch.is_grad_enabled() and hidden.requires_grad):
+            return torch.cat([masked(hidden, s).amax(dim=2) for s in starts])
+        with torch.no_grad():
+            arg = torch.cat([masked(hidden.detach(), s).max(dim=2).indices for s in starts])      # (C,D,L) in [0,k)
+        return hidden.gather(1, arg)
 
     def direction_bin(self, ctx: LocalContext, pair_contact: torch.Tensor, towards: torch.Tensor) -> torch.Tensor:
         """(P,) the direction bin of each proposal's direction towards -> p."""
