@@ -102,10 +102,12 @@ def test_paired_difference_interval():
     rng = np.random.default_rng(0)
     noisy = paired_difference(rng.uniform(size=40), rng.uniform(size=40))
     assert noisy.low < noisy.mean < noisy.high and noisy.low < 0 < noisy.high   # two draws of one law
-    assert paired_difference(rng.uniform(size=40), rng.uniform(size=40), seed=3) != paired_difference(
-        rng.uniform(size=40), rng.uniform(size=40), seed=4)
-    with pytest.raises(ValueError, match="non-empty"):
-        paired_difference([], [])
+    x, y = rng.uniform(size=40), rng.uniform(size=40)
+    assert paired_difference(x, y, seed=3) == paired_difference(x, y, seed=3)      # seeded
+    assert paired_difference(x, y, seed=3) != paired_difference(x, y, seed=4)
+    for bad in (([], []), ([0.5], [0.5, 0.5])):                                      # no broadcasting
+        with pytest.raises(ValueError, match="equal-length, non-empty"):
+            paired_difference(*bad)
 
 
 def test_report_compares_each_planner_with_the_baseline_object_by_object():

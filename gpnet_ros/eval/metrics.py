@@ -87,9 +87,10 @@ class PairedDifference:
 def paired_difference(a, b, resamples: int = 2000, level: float = 0.95, seed: int = 0) -> PairedDifference:
     """``a``, ``b`` (n,): two planners' rates on the same n objects. The interval resamples
     objects with replacement (objects, not views: an object's views are not independent)."""
-    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
-    if d.ndim != 1 or len(d) == 0:
-        raise ValueError(f"paired_difference needs two equal-length, non-empty 1-D sequences, got {d.shape}")
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.ndim != 1 or a.shape != b.shape or len(a) == 0:
+        raise ValueError(f"paired_difference needs two equal-length, non-empty 1-D sequences, got {a.shape} and {b.shape}")
+    d = a - b
     rng = np.random.default_rng(seed)
     means = d[rng.integers(0, len(d), size=(resamples, len(d)))].mean(axis=1)
     lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])

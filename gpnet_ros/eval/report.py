@@ -86,7 +86,7 @@ def _paired_lines(results: dict, reference: str = "antipodal") -> list[str]:
     ref = planners[reference]["per_object"]
     lines = [f"Paired differences against {reference} (mean over objects of planner - {reference}; "
              "95% bootstrap interval over objects, 2000 resamples):", "",
-             "| planner | " + " | ".join(f"{label}@{k}%" for m, k in PAIRED for mm, label in METRICS if mm == m) + " |",
+             "| planner | " + " | ".join(f"{dict(METRICS)[m]}@{k}%" for m, k in PAIRED) + " |",
              "|" + "---|" * (len(PAIRED) + 1)]
     for name, r in planners.items():
         if name == reference:
