@@ -10,13 +10,24 @@ import pytest
 from gpnet_ros.launch.processes import ensure_ament_prefix
 
 ensure_ament_prefix()  # `pytest` run by hand in .venv: the venv is the ROS prefix
-_domains = itertools.count(1 + (os.getpid() % 20) * 5)
+
+
+def _domain_range() -> tuple[int, int]:
+    """ROS_DOMAIN_IDs this run may use: GPNET_TEST_DOMAINS="LO-HI" (two suites run side by side
+    on one machine each take their own range), else 1..101 (below 102 no participant port can
+    fall in Linux's ephemeral range)."""
+    lo, _, hi = os.environ.get("GPNET_TEST_DOMAINS", "1-101").partition("-")
+    return int(lo), int(hi or lo)
+
+
+_LO, _HI = _domain_range()
+_domains = itertools.count((os.getpid() % 20) * 5)
 
 
 @pytest.fixture
 def ros_domain() -> int:
-    """A ROS_DOMAIN_ID not used by any other test of this run (1..101)."""
-    return 1 + next(_domains) % 101
+    """A ROS_DOMAIN_ID not used by any other test of this run (in ``_domain_range()``)."""
+    return _LO + next(_domains) % (_HI - _LO + 1)
 
 
 @pytest.fixture
