@@ -17,7 +17,10 @@ so a slow planner never builds a backlog and never blocks the executor.
 
 Planning itself lives in the ROS-free core (gpnet_ros.planning); this node only converts
 messages at the boundary. Bad input never stops the node: it answers with an empty result and
-a reason.
+a reason. A ~/plan_grasps request whose table plane is marked valid must give it in the cloud's
+frame with 4 finite coefficients and a non-zero normal, else it is answered STATUS_BAD_FORMAT
+(not silently replaced by another table). Parameters out of their ranges are refused (rclpy
+checks the descriptors' ranges and types); stats_period is read at start-up, so read-only.
 """
 from __future__ import annotations
 
@@ -81,7 +84,7 @@ class GraspServer(Node):
         self.declare_parameter("seed", 0, ParameterDescriptor(
             description="seed of sampling planners", integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
         self.declare_parameter("stats_period", 1.0, ParameterDescriptor(
-            description="seconds between ~/stats messages",
+            description="seconds between ~/stats messages (read at start-up)", read_only=True,
             floating_point_range=[FloatingPointRange(from_value=0.05, to_value=60.0)]))
         device = self.get_parameter("device").value
         if device not in DEVICES:
@@ -209,10 +212,31 @@ class GraspServer(Node):
         level = "ok" if status is PlanStatus.OK else "warn"
         self._pub_diag.publish(diagnostics(self.get_name(), level, message or "grasps planned", values, cloud.header))
 
+    @staticmethod
+    def table_problem(table: TablePlane, frame: str) -> str:
+        """Why a request's table plane (marked valid) cannot be used for a cloud in ``frame``, or ""."""
+        if table.header.frame_id != frame:
+            return (f"table plane is in frame '{table.header.frame_id}' but the cloud is in '{frame}': "
+                    "give the plane in the cloud's frame (or valid = false)")
+        if from_table_plane(table) is None:
+            coefficients = [float(v) for v in table.coefficients]
+            return f"table plane must be 4 finite coefficients with a non-zero normal, got {coefficients}"
+        return ""
+
     def _on_service(self, request: PlanGrasps.Request, response: PlanGrasps.Response) -> PlanGrasps.Response:
         self._stats.count("service_calls")
         table = request.table if request.table.valid else None
-        grasps, status, message, elapsed, name, _ = self._plan(request.cloud, int(request.max_grasps), table)
+        frame = request.cloud.header.frame_id
+        why = self.table_problem(table, frame) if table is not None else ""
+        try:
+            if why:
+                grasps, status, message, elapsed, name = GraspSet.empty(frame), PlanStatus.BAD_FORMAT, why, 0.0, ""
+            else:
+                grasps, status, message, elapsed, name, _ = self._plan(request.cloud, int(request.max_grasps), table)
+        except Exception as exc:  # an unexpected failure answers the caller; the node keeps serving
+            self.get_logger().error(f"plan_grasps failed: {exc!r}")
+            grasps, status, message, elapsed, name = GraspSet.empty(frame), PlanStatus.INTERNAL_ERROR, \
+                f"internal error: {exc!r}", 0.0, ""
         response.status = _STATUS_CODES[status]
         response.message = message
         response.grasps = to_grasp_array(grasps, request.cloud.header, name, elapsed)

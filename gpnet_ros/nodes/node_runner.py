@@ -4,6 +4,7 @@ from __future__ import annotations
 from typing import Callable
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
@@ -13,10 +14,13 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def declare_float(node: Node, name: str, default: float, text: str, low: float, high: float) -> float:
-    """Declare a float parameter with a description and a range; return its value."""
+def declare_float(node: Node, name: str, default: float, text: str, low: float, high: float,
+                  read_only: bool = False) -> float:
+    """Declare a float parameter with a description and a range; return its value.
+    ``read_only``: for values read once at start-up (a change at run time is refused, not ignored)."""
     node.declare_parameter(name, float(default), ParameterDescriptor(
-        description=text, floating_point_range=[FloatingPointRange(from_value=float(low), to_value=float(high))]))
+        description=text, read_only=read_only,
+        floating_point_range=[FloatingPointRange(from_value=float(low), to_value=float(high))]))
     return float(node.get_parameter(name).value)
 
 
@@ -37,6 +41,12 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threa
     except StartupError as exc:
         # a clear fatal error (bad parameter, missing model): logged, non-zero exit, no traceback
         rclpy.logging.get_logger("gpnet_ros").fatal(str(exc))
+        code = 1
+    except ParameterException as exc:
+        if node is not None:
+            raise
+        # a parameter given out of its range or with the wrong type (-p name:=value): the same
+        rclpy.logging.get_logger("gpnet_ros").fatal(f"bad parameter: {exc}")
         code = 1
     except RuntimeError:
         if rclpy.ok():

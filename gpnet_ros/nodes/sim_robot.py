@@ -13,6 +13,13 @@ Serves:
   ~/reset_scene       gpnet_msgs/srv/ResetScene (procedural category + seed, or a mesh/URDF path)
   ~/object_state      gpnet_msgs/srv/GetObjectState (for judging only, never for planning)
   ~/capture           std_srvs/srv/Trigger: publish a camera cloud now
+
+Bad requests are answered with success = false and the reason, and change nothing (the scene,
+the gripper): reset_scene with neither category nor path, an unknown category, a missing,
+unsupported or corrupt file, a negative seed or pose_seed, a non-finite pose or one whose
+quaternion is zero or not of unit norm (tolerance 0.01); gripper commands with a non-finite
+width, a width beyond the 0.085 m stroke, or a force outside [0, 200] N. All parameters are
+read at start-up, so they are read-only (a change at run time is refused with the reason).
 """
 from __future__ import annotations
 
@@ -36,6 +43,7 @@ from std_srvs.srv import Trigger
 from gpnet_msgs.action import FollowTrajectory
 from gpnet_msgs.msg import TransformArray
 from gpnet_msgs.srv import GetObjectState, GripperCommand, ResetScene
+from gpnet_ros.core.request_checks import gripper_command_problem, pose_problem, seed_problem
 from gpnet_ros.kinematics.ur5 import JOINT_NAMES
 from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
 from gpnet_ros.nodes.node_runner import LATCHED, StartupError, declare_float, run_node
@@ -52,17 +60,22 @@ CAMERA_FRAME = "camera_optical_frame"
 class SimRobot(Node):
     def __init__(self) -> None:
         super().__init__("sim_robot")
-        rtf = declare_float(self, "real_time_factor", 10.0, "sim seconds per wall second (0 = unpaced)", 0.0, 1000.0)
+        ro = {"read_only": True}   # all read once at start-up
+        rtf = declare_float(self, "real_time_factor", 10.0, "sim seconds per wall second (0 = unpaced)", 0.0, 1000.0, **ro)
         self._camera_period = declare_float(self, "camera_period", 2.0,
-                                           "sim seconds between camera clouds (0 = only right after a reset)", 0.0, 600.0)
-        self._noise = declare_float(self, "depth_noise", 0.001, "std of the depth noise, m", 0.0, 0.05)
-        self._state_period = 1.0 / declare_float(self, "joint_state_rate", 50.0, "joint state rate (sim Hz)", 1.0, 500.0)
-        cam = [declare_float(self, f"camera.{k}", v, f"camera {k}", lo, hi) for k, v, lo, hi in
+                                           "sim seconds between camera clouds (0 = only right after a reset)", 0.0, 600.0,
+                                           **ro)
+        self._noise = declare_float(self, "depth_noise", 0.001, "std of the depth noise, m", 0.0, 0.05, **ro)
+        self._state_period = 1.0 / declare_float(self, "joint_state_rate", 50.0, "joint state rate (sim Hz)", 1.0, 500.0,
+                                                 **ro)
+        cam = [declare_float(self, f"camera.{k}", v, f"camera {k}", lo, hi, **ro) for k, v, lo, hi in
                (("distance", 0.6, 0.1, 3.0), ("elevation_deg", 55.0, 5.0, 90.0), ("azimuth_deg", -90.0, -360.0, 360.0))]
         self.declare_parameter("gui", False, ParameterDescriptor(description="open the PyBullet window", read_only=True))
         self.declare_parameter("object", "soda_can:0", ParameterDescriptor(
-            description="scene at start: 'category:seed' (procedural) or a mesh/URDF path"))
-        self.declare_parameter("cache_dir", "", ParameterDescriptor(description="where objects and URDFs are written"))
+            description="scene at start: 'category:seed' (procedural) or a mesh/URDF path (then: ~/reset_scene)",
+            read_only=True))
+        self.declare_parameter("cache_dir", "", ParameterDescriptor(description="where objects and URDFs are written",
+                                                                    read_only=True))
         self._cache = Path(self.get_parameter("cache_dir").value or tempfile.mkdtemp(prefix="gpnet_sim_"))
         self._rtf = rtf
         self._rng = np.random.default_rng(0)
@@ -186,9 +199,22 @@ class SimRobot(Node):
         self._publish_cloud()
         return model.name, T, self.cell.sim_time
 
-    def _on_reset(self, req: ResetScene.Request, res: ResetScene.Response) -> ResetScene.Response:
+    @staticmethod
+    def reset_problem(req: ResetScene.Request) -> str:
+        """Why a reset request is refused before anything is loaded, or ""."""
         if not req.path and not req.category:
-            res.success, res.message = False, "give a category (procedural object) or a path"
+            return "give a category (procedural object) or a path"
+        if req.use_pose:
+            p, q = req.pose.position, req.pose.orientation
+            if why := pose_problem((p.x, p.y, p.z), (q.x, q.y, q.z, q.w)):
+                return f"pose: {why}"
+        return ((seed_problem("seed", req.seed) if not req.path else "")
+                or (seed_problem("pose_seed", req.pose_seed) if not req.use_pose else ""))
+
+    def _on_reset(self, req: ResetScene.Request, res: ResetScene.Response) -> ResetScene.Response:
+        if why := self.reset_problem(req):   # refused: the current scene stays as it is
+            res.success, res.message = False, why
+            self.get_logger().warning(f"reset_scene refused: {why}")
             return res
         pose = pose_to_matrix(req.pose) if req.use_pose else None
         ok, value = self._run(lambda: self._reset(req.category, int(req.seed), req.path, pose, int(req.pose_seed)))
@@ -197,8 +223,9 @@ class SimRobot(Node):
             name, T, t = value
             res.object_name, res.pose, res.stamp = name, matrix_to_pose(T), seconds_to_time(t)
             res.message = f"{name} at rest"
-        else:
+        else:  # the model is loaded before the scene changes: a bad file leaves the old scene
             res.message = value
+            self.get_logger().warning(f"reset_scene failed: {value}")
         return res
 
     def _on_capture(self, _req, res: Trigger.Response) -> Trigger.Response:
@@ -218,8 +245,12 @@ class SimRobot(Node):
         return res
 
     def _on_gripper(self, req: GripperCommand.Request, res: GripperCommand.Response) -> GripperCommand.Response:
+        why = gripper_command_problem(req.width, req.force, self.cell.config.gripper.max_width)
+        if why:   # refused: the fingers do not move; the answer still reports their state
+            self.get_logger().warning(f"gripper command refused: {why}")
+
         def move():
-            if req.width >= 0:
+            if req.width >= 0 and not why:
                 self.cell.set_gripper(float(req.width), float(req.force) if req.force > 0 else None)
             return self.cell.gripper_width(), self.cell.holding()
 
@@ -228,6 +259,7 @@ class SimRobot(Node):
             res.width, res.holding = float(value[0]), bool(value[1])
         else:
             res.width, res.holding = -1.0, False
+        res.success, res.message = ok and not why, why or ("" if ok else str(value))
         return res
 
     # -- trajectories -------------------------------------------------------------------------

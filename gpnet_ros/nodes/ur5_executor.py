@@ -8,6 +8,13 @@ straight approach; the first candidate with a plan is executed with Ruckig motio
 ``follow_trajectory`` action; feedback by phase; cancel at any point stops the arm smoothly.
 A goal that arrives while another runs is REJECTED (the caller retries or waits).
 
+Bad goals get a result with a reason and the node keeps serving (gpnet_ros.core.request_checks):
+no candidates, a non-finite or negative lift_height / pre_grasp_distance, or an unknown frame
+abort the goal; a bad candidate (non-finite position, a zero or non-finite quaternion, one whose
+norm is more than 0.01 away from 1, a width outside the 2F-85 stroke [0, 0.085] m) is skipped
+with its reason in skipped_indices / skipped_reasons, like an IK failure, and the others are
+still tried. Quaternions within 0.01 of unit norm are normalised (the same rotation).
+
 Robot side: /joint_states, <robot>/follow_trajectory (gpnet_msgs/action/FollowTrajectory),
 <robot>/gripper (gpnet_msgs/srv/GripperCommand), /static_transforms (latched,
 gpnet_msgs/TransformArray: where base_link and the camera are). ``robot`` parameter: sim_robot.
@@ -29,6 +36,7 @@ from std_msgs.msg import Header
 from gpnet_msgs.action import ExecuteGrasp, FollowTrajectory
 from gpnet_msgs.msg import TransformArray
 from gpnet_msgs.srv import GripperCommand
+from gpnet_ros.core.request_checks import execute_goal_problem, grasp_candidate_problem
 from gpnet_ros.kinematics.ur5 import JOINT_NAMES, JointLimits
 from gpnet_ros.nodes.node_runner import LATCHED, declare_float, run_node
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
@@ -167,6 +175,11 @@ class UR5Executor(Node):
     def _run_goal(self, goal_handle):
         goal = goal_handle.request
         result = ExecuteGrasp.Result(grasp_index=-1)
+        if why := execute_goal_problem(len(goal.grasps.grasps), goal.lift_height, goal.pre_grasp_distance):
+            self.get_logger().warning(f"execute_grasp: goal refused: {why}")
+            result.reason = why
+            goal_handle.abort()
+            return result
         frame = goal.grasps.header.frame_id or "world"
         T_base_frame = frame_transform(self._transforms, "base_link", frame)
         if T_base_frame is None:
@@ -174,7 +187,14 @@ class UR5Executor(Node):
                              "(from /static_transforms)")
             goal_handle.abort()
             return result
-        cands = [(T_base_frame @ pose_to_matrix(g.pose), float(g.width)) for g in goal.grasps.grasps]
+        refused, cands = {}, []
+        for i, g in enumerate(goal.grasps.grasps):   # bad candidates are skipped, the rest still tried
+            p, q = g.pose.position, g.pose.orientation
+            if why := grasp_candidate_problem((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), g.width):
+                refused[i] = f"invalid candidate: {why}"
+                cands.append((np.eye(4), float(g.width)))   # placeholder, never read
+            else:
+                cands.append((T_base_frame @ pose_to_matrix(g.pose), float(g.width)))
         cfg = replace(self._config, lift_height=goal.lift_height or self._config.lift_height,
                       pre_grasp_distance=goal.pre_grasp_distance or self._config.pre_grasp_distance,
                       return_to_start=bool(goal.return_to_start))
@@ -194,7 +214,7 @@ class UR5Executor(Node):
             return result
         t0 = time.perf_counter()
         try:
-            res = executor.execute(cands)
+            res = executor.execute(cands, refused=refused)
         except Exception as exc:  # robot gone, trajectory refused: a result with the reason, node lives
             self.get_logger().error(f"execute_grasp failed: {exc}")
             result.reason = f"robot error: {exc}"

@@ -63,6 +63,12 @@ class SegmentationConfig:
         for name in ("voxel_size", "max_range", "plane_distance", "max_object_height", "cluster_eps"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("crop_min", "crop_max", "target_point"):
+            value = getattr(self, name)
+            if value is not None and (len(value) != 3 or not np.all(np.isfinite(np.asarray(value, dtype=float)))):
+                raise ValueError(f"{name} must be 3 finite numbers, got {value}")
+        if self.crop_min is not None and self.crop_max is not None and np.any(np.greater(self.crop_min, self.crop_max)):
+            raise ValueError(f"crop_min {self.crop_min} must not exceed crop_max {self.crop_max} on any axis")
 
 
 @dataclass

@@ -15,6 +15,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from gpnet_ros.core.request_checks import width_problem
 from gpnet_ros.kinematics.ur5 import JointLimits, forward_kinematics, ik_nearest, tcp_transform
 from gpnet_ros.sim.gripper import GripperSpec
 from gpnet_ros.sim.robot_model import LINK_RADII
@@ -148,6 +149,10 @@ class GraspExecutor:
         T = np.asarray(T_base_grasp, dtype=float)
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
             return None, "grasp pose is not a finite 4x4 transform"
+        if not np.allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-4) or np.linalg.det(T[:3, :3]) < 0:
+            return None, "grasp pose rotation is not a proper rotation matrix"
+        if why := width_problem(width, cfg.gripper.max_width):
+            return None, why
         back = np.eye(4)
         back[2, 3] = -cfg.pre_grasp_distance
         T_pre = T @ back
@@ -197,24 +202,33 @@ class GraspExecutor:
             return False, f"{phase.name.lower()}: tracking error {err:.3f} rad over {cfg.max_tracking_error}"
         return True, ""
 
-    def execute(self, grasps: list[tuple[np.ndarray, float]], measure_lift: Callable[[], float] | None = None
-                ) -> ExecutionResult:
+    def execute(self, grasps: list[tuple[np.ndarray, float]], measure_lift: Callable[[], float] | None = None,
+                refused: dict[int, str] | None = None) -> ExecutionResult:
         """Try the candidates (T_base_grasp, width) in order; execute the first that has a motion
         plan. ``measure_lift()`` (optional) returns how high the object has risen (m), for the
-        result (default: the TCP's rise above the grasp); the protocol judge lives outside."""
+        result (default: the TCP's rise above the grasp); the protocol judge lives outside.
+        ``refused``: indices the caller already found invalid (bad quaternion, ...) -> reason;
+        they are skipped with that reason and their entries in ``grasps`` are not read."""
         self._cancel = False
         self._commanded = None
+        refused = refused or {}
         res = ExecutionResult()
         q_start = self.robot.joint_positions()
         self._feedback(Phase.PLANNING, -1, 0.0)
         plan = None
         for i, (T, w) in enumerate(grasps):
-            plan, why = self.plan_grasp(i, T, w, q_start)
+            plan, why = (None, refused[i]) if i in refused else self.plan_grasp(i, T, w, q_start)
             if plan is not None:
                 break
             res.skipped.append((i, why))
         if plan is None:
-            res.reason = "no candidate has a motion plan" + (f" ({len(grasps)} tried)" if grasps else " (no grasps given)")
+            if not grasps:
+                res.reason = "no candidate has a motion plan (no grasps given)"
+            elif len(refused) >= len(grasps):
+                res.reason = f"no valid candidate: all {len(grasps)} refused (see skipped reasons)"
+            else:
+                res.reason = f"no candidate has a motion plan ({len(grasps)} tried" + \
+                    (f", {len(refused)} of them refused as invalid)" if refused else ")")
             return res
         res.grasp_index = plan.index
         t0 = time.perf_counter()
