@@ -62,3 +62,32 @@ def test_latency_stats_percentiles():
     snap = s.snapshot()
     assert snap["a"] == 2 and snap["latency_samples"] == 100
     assert snap["latency_p50_ms"] == 150.5 and snap["latency_max_ms"] == 200.0
+
+
+def test_state_counts_every_item_once():
+    """submitted == handled + dropped + pending + busy in every snapshot, failures counted."""
+    gate, started = threading.Event(), threading.Event()
+
+    def handle(x):
+        if x == 0:
+            started.set()
+            gate.wait(5)
+        if x == "bad":
+            raise RuntimeError("boom")
+
+    w = LatestWorker(handle)
+    w.submit(0)
+    assert started.wait(5)
+    for i in range(1, 6):
+        w.submit(i)
+    s = w.state()
+    assert (s.submitted, s.handled, s.dropped, s.pending, s.busy) == (6, 0, 4, 1, 1) and s.in_flight == 2
+    gate.set()
+    assert _wait(lambda: w.state().handled == 2)
+    w.submit("bad")
+    assert _wait(lambda: w.idle() and w.state().handled == 3)
+    s = w.state()
+    assert s.submitted == s.handled + s.dropped + s.in_flight == 7 and s.failed == 1
+    assert w.state().counters("clouds") == {"clouds_received": 7, "clouds_dropped_stale": 4, "clouds_answered": 2,
+                                            "clouds_failed": 1, "clouds_pending": 0, "clouds_in_progress": 0}
+    w.stop()

@@ -101,8 +101,7 @@ class GraspServer(Node):
         self._pub_markers = self.create_publisher(MarkerArray, "grasps/markers", 10)
         self._pub_stats = self.create_publisher(DiagnosticArray, "~/stats", 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._worker = LatestWorker(self._on_cloud_worker, lambda: self._stats.count("clouds_dropped_stale"),
-                                    name="grasp_server-planner")
+        self._worker = LatestWorker(self._on_cloud_worker, name="grasp_server-planner")  # counts clouds itself
         group = ReentrantCallbackGroup()
         self.create_subscription(PointCloud2, "object_points", self._on_cloud, qos_profile_sensor_data,
                                  callback_group=group)
@@ -190,7 +189,6 @@ class GraspServer(Node):
         return result.grasps, result.status, result.message, elapsed, name, timings
 
     def _on_cloud(self, cloud: PointCloud2) -> None:
-        self._stats.count("clouds_received")
         self._worker.submit(cloud)
 
     def _on_table(self, msg: TablePlane) -> None:
@@ -243,7 +241,8 @@ class GraspServer(Node):
         return response
 
     def _publish_stats(self) -> None:
-        snap = {"planner": self._planner_name, **self._stats.snapshot()}
+        counts = self._worker.state().counters("clouds")  # received = answered + dropped + in flight
+        snap = {"planner": self._planner_name, **counts, **self._stats.snapshot()}
         header = Header(stamp=self.get_clock().now().to_msg())
         self._pub_stats.publish(diagnostics(self.get_name(), "ok", "grasp planning statistics", snap, header))
 

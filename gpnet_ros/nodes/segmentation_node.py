@@ -94,8 +94,7 @@ class SegmentationNode(Node):
         self._pub_table = self.create_publisher(TablePlane, "table_plane", LATCHED)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._pub_stats = self.create_publisher(DiagnosticArray, "~/stats", 10)
-        self._worker = LatestWorker(self._segment, lambda: self._stats.count("clouds_dropped_stale"),
-                                    name="segmentation-worker")
+        self._worker = LatestWorker(self._segment, name="segmentation-worker")  # counts clouds itself
         self.create_subscription(PointCloud2, "camera/points", self._on_cloud, qos_profile_sensor_data,
                                  callback_group=ReentrantCallbackGroup())
         self.create_timer(1.0, self._publish_stats, callback_group=MutuallyExclusiveCallbackGroup())
@@ -127,7 +126,6 @@ class SegmentationNode(Node):
         return SetParametersResult(successful=True)
 
     def _on_cloud(self, cloud: PointCloud2) -> None:
-        self._stats.count("clouds_received")
         self._worker.submit(cloud)
 
     def _segment(self, cloud: PointCloud2) -> None:
@@ -161,8 +159,9 @@ class SegmentationNode(Node):
 
     def _publish_stats(self) -> None:
         header = Header(stamp=self.get_clock().now().to_msg())
+        counts = self._worker.state().counters("clouds")  # received = answered + dropped + in flight
         self._pub_stats.publish(diagnostics(self.get_name(), "ok", "segmentation statistics",
-                                            self._stats.snapshot(), header))
+                                            {**counts, **self._stats.snapshot()}, header))
 
     def destroy_node(self) -> None:
         self._worker.stop()
