@@ -30,6 +30,15 @@ def add_parser(sub) -> None:
     p.add_argument("--clouds", type=int, default=60)
     p.add_argument("--points", type=int, default=20000, help="points per scene cloud")
     p.add_argument("--planner", default="gpnet")
+    p.add_argument("--rate", type=float, default=None,
+                   help="flood mode: publish organised camera clouds at this rate (Hz) instead of one at a time; "
+                        "prints received / dropped / answered per node, end-to-end percentiles and RSS")
+    p.add_argument("--duration", type=float, default=60.0, help="flood mode: seconds of flooding")
+    p.add_argument("--width", type=int, default=640, help="flood mode: camera image width (points per row)")
+    p.add_argument("--height", type=int, default=480, help="flood mode: camera image height (rows)")
+    p.add_argument("--sample-period", type=float, default=5.0, help="flood mode: seconds between RSS samples")
+    p.add_argument("--json", type=Path, default=None, help="flood mode: also write every figure and the RSS "
+                                                            "timeline to this JSON file")
     p.set_defaults(func=_server)
 
 
@@ -57,7 +66,29 @@ def _predict(args: argparse.Namespace) -> int:
 
 
 def _server(args: argparse.Namespace) -> int:
+    if args.rate is not None:
+        return _server_flood(args)
     from gpnet_ros.bench.server_bench import print_server_bench, run_server_bench
 
     print_server_bench(run_server_bench(args.clouds, args.points, args.planner))
+    return 0
+
+
+def _server_flood(args: argparse.Namespace) -> int:
+    import json
+    import sys
+
+    from gpnet_ros.bench.load_bench import LoadConfig, print_load_bench, run_load_bench
+
+    if args.rate <= 0 or args.duration <= 0 or args.width <= 0 or args.height <= 0 or args.sample_period <= 0:
+        print("gpnet bench server: --rate, --duration, --width, --height and --sample-period must be positive",
+              file=sys.stderr)
+        return 2
+    config = LoadConfig(rate_hz=args.rate, duration_s=args.duration, width=args.width, height=args.height,
+                        planner=args.planner, sample_period_s=args.sample_period)
+    result = run_load_bench(config, progress=lambda text: print(f"[bench] {text}", file=sys.stderr, flush=True))
+    print_load_bench(result)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result.to_json(), indent=1) + "\n")
     return 0
