@@ -61,3 +61,39 @@ def spin_until(node, predicate, timeout: float) -> bool:
             return True
         node.executor_for_test.spin_once(timeout_sec=0.05)
     return bool(predicate())
+
+
+def call_service(node, client, request, timeout: float = 60.0, attempts: int = 1):
+    """Call a service from ``node``'s test executor, sending the request up to ``attempts``
+    times ``timeout`` s apart; fails the test when it does not answer."""
+    assert client.wait_for_service(timeout_sec=30.0), client.srv_name
+    for _ in range(attempts):
+        future = client.call_async(request)
+        if spin_until(node, future.done, timeout):
+            return future.result()
+        client.remove_pending_request(future)
+    raise AssertionError(f"{client.srv_name} timed out")
+
+
+def run_goal(node, client, goal, cancel_when=None, on_feedback=None, timeout: float = 120.0):
+    """Send an action goal and spin until its result: (result, feedback list). ``cancel_when
+    (feedback list)`` true cancels the goal once; ``on_feedback(feedback list)`` is called while
+    waiting (a fault test kills a process there)."""
+    assert client.wait_for_server(timeout_sec=30.0)
+    feedback: list = []
+    send = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback))
+    assert spin_until(node, send.done, 30.0)
+    handle = send.result()
+    assert handle.accepted
+    result = handle.get_result_async()
+    cancelled = False
+    while not result.done():
+        if cancel_when and not cancelled and cancel_when(feedback):
+            handle.cancel_goal_async()
+            cancelled = True
+        if on_feedback is not None:
+            on_feedback(feedback)
+        spin_until(node, result.done, 0.05)
+        timeout -= 0.05
+        assert timeout > 0, "goal timed out"
+    return result.result(), feedback

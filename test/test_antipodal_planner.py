@@ -2,8 +2,6 @@
 real PyBullet grasp trials. Object frame: table at z = 0, z up, metres."""
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -255,14 +253,16 @@ def test_heightmap_closes_holes_and_estimates_the_mass_centre():
     np.testing.assert_allclose(hm.mass_centre(), [0.01, -0.02, 0.025], atol=0.004)
 
 
-def test_latency():
-    """Loose guard only (measured figures: the planner module docstring): one plan on 4096 points."""
+def test_same_seed_same_grasps_other_seed_other_samples():
+    """A plan is a function of the cloud and the seed (speed: ``gpnet bench planners``)."""
     pts = box_faces(BOX, ("top", "+x", "+y"), 4096, np.random.default_rng(13))
     planner = AntipodalPlanner()
-    planner.plan(pts, np.random.default_rng(0))
-    t0 = time.perf_counter()
-    planner.plan(pts, np.random.default_rng(1))
-    assert time.perf_counter() - t0 < 2.0
+    a, b = planner.plan(pts, np.random.default_rng(1)), planner.plan(pts, np.random.default_rng(1))
+    c = planner.plan(pts, np.random.default_rng(2))
+    assert len(a) > 0 and len(a) == len(b)
+    np.testing.assert_array_equal(a.centres, b.centres)
+    np.testing.assert_array_equal(a.scores, b.scores)
+    assert len(c) != len(a) or not np.array_equal(c.centres, a.centres)
 
 
 # --------------------------------------------------------------------------

@@ -59,13 +59,23 @@ def markdown_table(results: dict[str, list[dict]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_report(results: dict[str, list[dict]], out_dir: Path, title: str = "Lift protocol in simulation") -> dict:
-    """results.json, results.md, and results_<planner>.png in ``out_dir``; returns the summaries."""
+def write_results_json(results: dict[str, list[dict]], out_dir: Path, complete: bool = True) -> dict:
+    """``out_dir/results.json`` (summaries and records without clouds), written atomically, so a
+    run that is killed keeps every trial written before; ``complete`` False marks a partial run.
+    Returns the summaries."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     sums = {p: summarize(r) for p, r in results.items()}
     plain = {p: [{k: v for k, v in rec.items() if k != "cloud_camera"} for rec in recs] for p, recs in results.items()}
-    atomic_write_text(out_dir / "results.json", json.dumps({"summary": sums, "trials": plain}, indent=1, default=_jsonable))
+    atomic_write_text(out_dir / "results.json", json.dumps({"summary": sums, "trials": plain, "complete": complete},
+                                                           indent=1, default=_jsonable))
+    return sums
+
+
+def write_report(results: dict[str, list[dict]], out_dir: Path, title: str = "Lift protocol in simulation") -> dict:
+    """results.json, results.md, and results_<planner>.png in ``out_dir``; returns the summaries."""
+    out_dir = Path(out_dir)
+    sums = write_results_json(results, out_dir)
     md = [f"# {title}\n", markdown_table(results)]
     for p, s in sums.items():
         md.append(f"\n{p}: median planning {s['median_planning_s']:.2f} s, median execution {s['median_execution_s']:.2f} s "

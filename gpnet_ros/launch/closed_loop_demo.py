@@ -5,8 +5,11 @@ stopped by this project-owned launcher (``ros2 launch`` is not on PyPI):
   grasp_trial -> execute_grasp -> ur5_executor -> sim_robot (follow_trajectory, gripper)
 
 For each planner, grasp_trial runs the lift protocol (objects x trials) and exits; the other
-nodes stay up. Then every node is stopped with SIGINT and the combined table is written to
-``out/results.md`` (and printed), with ``results.json`` and one PNG per planner.
+nodes stay up, and one that dies is respawned (at most ``max_restarts`` times each, as ROS
+launch's ``respawn``): the trial it interrupted is recorded as failed with the reason, and the
+run goes on. Then every node is stopped with SIGINT and the combined table is written to
+``out/results.md`` (and printed), with ``results.json`` and one PNG per planner. grasp_trial
+writes its results.json after every trial, so a run that stops early keeps what it finished.
 """
 from __future__ import annotations
 
@@ -15,7 +18,7 @@ import os
 import time
 from pathlib import Path
 
-from gpnet_ros.launch.processes import NodeProcess, ros_environment, wait_for
+from gpnet_ros.launch.processes import NodeProcess, Supervisor, ros_environment
 from gpnet_ros.nodes.grasp_trial import DEFAULT_OBJECTS
 
 
@@ -23,9 +26,42 @@ def _yaml_list(items: list[str]) -> str:
     return "[" + ", ".join("'" + s.replace("'", "''") + "'" for s in items) + "]"
 
 
+class _TrialLines:
+    """Prints grasp_trial's per-trial log lines as they are written."""
+
+    def __init__(self, path: Path) -> None:
+        self._path, self._offset = path, 0
+
+    def print_new(self) -> bool:
+        """Print the complete new trial lines; always False (to chain in a predicate)."""
+        try:
+            with open(self._path, "rb") as fh:
+                fh.seek(self._offset)
+                chunk = fh.read()
+        except OSError:
+            return False
+        end = chunk.rfind(b"\n") + 1
+        self._offset += end
+        for line in chunk[:end].decode(errors="replace").splitlines():
+            if " trial " in line and ("SUCCESS" in line or "fail" in line):
+                print("  " + line.split("]: ", 1)[-1], flush=True)
+        return False
+
+
+def _read_trials(run_out: Path, planner: str) -> list[dict] | None:
+    """The records grasp_trial wrote for ``planner`` (all of them, or those of a run cut short)."""
+    path = run_out / "results.json"
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())["trials"][planner]
+    except (ValueError, KeyError):
+        return None
+
+
 def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, planners: list[str] | None = None,
                          out_dir: Path = Path("out/demo"), domain_id: int | None = None, seed: int = 0,
-                         real_time_factor: float = 10.0, gui: bool = False) -> int:
+                         real_time_factor: float = 10.0, gui: bool = False, max_restarts: int = 3) -> int:
     from gpnet_ros.eval.protocol_report import markdown_table, write_report
 
     objects = list(objects or DEFAULT_OBJECTS)
@@ -47,9 +83,10 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
     t_start = time.monotonic()
     results: dict[str, list[dict]] = {}
     codes: list[int] = []
+    supervisor = Supervisor(nodes, max_restarts=max_restarts, prefix="[demo]")
+    complete = False
     try:
-        for n in nodes:
-            n.start()
+        supervisor.start()
         for planner in planners:
             print(f"[demo] protocol with planner '{planner}': {len(objects)} objects x {trials} trials", flush=True)
             run_out = out_dir / planner
@@ -57,21 +94,33 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
                                                 "-p", f"trials:={trials}", "-p", f"seed:={seed}",
                                                 "-p", f"planner:={planner}", "-p", f"out_dir:={run_out}"],
                                 env=env, log_path=logs / f"grasp_trial_{planner}.log").start()
-            finished = wait_for(lambda: not trial.alive() or not all(n.alive() for n in nodes), 3600.0, period=0.5)
-            if not finished or trial.alive():
+            follower = _TrialLines(trial.log_path)
+            finished = supervisor.wait_while(lambda: follower.print_new() or trial.alive(), 3600.0)
+            if not finished:
                 trial.stop()
-                print(f"[demo] a node died during the '{planner}' run; see {logs}", flush=True)
-                return 1
-            if trial.process.returncode != 0 or not (run_out / "results.json").is_file():
+            follower.print_new()
+            partial = _read_trials(run_out, planner)
+            if partial is not None:
+                results[planner] = partial
+            if not finished:
+                print(f"[demo] stopped during the '{planner}' run: "
+                      + (f"{', '.join(supervisor.given_up)} kept dying" if supervisor.given_up else "time limit")
+                      + f"; {len(partial or [])} finished trials kept; see {logs}", flush=True)
+                break
+            if trial.process.returncode != 0 or partial is None:
                 print(f"[demo] grasp_trial failed for '{planner}':\n{trial.log_text()[-3000:]}", flush=True)
-                return 1
-            results[planner] = json.loads((run_out / "results.json").read_text())["trials"][planner]
-            for line in trial.log_text().splitlines():
-                if "trial" in line and ("SUCCESS" in line or "fail" in line):
-                    print("  " + line.split("]: ", 1)[-1], flush=True)
+                break
+        else:
+            complete = True
     finally:
-        codes = [n.stop() for n in nodes]
-        print(f"[demo] nodes stopped, exit codes {codes}", flush=True)
+        codes = supervisor.stop()
+        respawned = {k: v for k, v in supervisor.restarts.items() if v}
+        print(f"[demo] nodes stopped, exit codes {codes}"
+              + (f"; respawned {respawned}" if respawned else ""), flush=True)
+    if not complete:
+        if results:
+            write_report(results, out_dir, "Lift protocol in simulation (UR5 + 2F-85, PyBullet), incomplete")
+        return 1
     for planner in planners:  # pictures: reuse each run's PNG
         src = out_dir / planner / f"results_{planner}.png"
         if src.is_file():

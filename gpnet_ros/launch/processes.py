@@ -1,6 +1,6 @@
 """A small project-owned launcher: start installed gpnet_ros executables as processes, found
-through the ament index exactly as ``ros2 run gpnet_ros <name>`` finds them, and stop them
-with SIGINT (``ros2 launch`` is not available from pip).
+through the ament index exactly as ``ros2 run gpnet_ros <name>`` finds them, stop them with
+SIGINT, and respawn the ones that die (``ros2 launch`` and its ``respawn`` are not on PyPI).
 """
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 
@@ -71,15 +72,32 @@ class NodeProcess:
     env: dict[str, str] | None = None
     log_path: Path | None = None
     process: subprocess.Popen | None = None
+    starts: int = 0
 
     def start(self) -> "NodeProcess":
+        """Start the executable; a second start (a respawn) appends to the same log."""
         cmd = [str(executable_path(self.name))]
         if self.ros_args:
             cmd += ["--ros-args", *self.ros_args]
-        out = open(self.log_path, "w") if self.log_path else subprocess.DEVNULL
-        self.process = subprocess.Popen(cmd, env=self.env or ros_environment(), stdout=out,
-                                        stderr=subprocess.STDOUT, start_new_session=True)
+        out = open(self.log_path, "a" if self.starts else "w") if self.log_path else subprocess.DEVNULL
+        try:
+            self.process = subprocess.Popen(cmd, env=self.env or ros_environment(), stdout=out,
+                                            stderr=subprocess.STDOUT, start_new_session=True)
+        finally:
+            if out is not subprocess.DEVNULL:
+                out.close()  # the child holds its own descriptor
+        self.starts += 1
         return self
+
+    @property
+    def pid(self) -> int | None:
+        return None if self.process is None else self.process.pid
+
+    def kill(self) -> None:
+        """SIGKILL, as a crash would end it (for fault tests)."""
+        if self.alive():
+            self.process.kill()
+            self.process.wait()
 
     def alive(self) -> bool:
         return self.process is not None and self.process.poll() is None
@@ -105,6 +123,58 @@ class NodeProcess:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+class Supervisor:
+    """Keeps long-running nodes up, as ROS launch's ``respawn=True`` does: a node that exits while
+    it should run is started again, each at most ``max_restarts`` times, with a log line.
+
+    ``poll()`` does the checking; call it periodically (``wait_while`` does) from one thread.
+    """
+
+    def __init__(self, nodes: list[NodeProcess], max_restarts: int = 3,
+                 log: Callable[[str], None] = lambda line: print(line, flush=True), prefix: str = "[launch]") -> None:
+        self.nodes = list(nodes)
+        self.max_restarts = max_restarts
+        self.restarts: dict[str, int] = {n.name: 0 for n in self.nodes}
+        self.given_up: list[str] = []
+        self._log, self._prefix = log, prefix
+
+    def start(self) -> "Supervisor":
+        for n in self.nodes:
+            n.start()
+        return self
+
+    def poll(self) -> bool:
+        """Respawn the dead nodes that have restarts left; False once one has none left."""
+        for n in self.nodes:
+            if n.alive() or n.name in self.given_up:
+                continue
+            code = n.process.returncode if n.process is not None else None
+            if self.restarts[n.name] >= self.max_restarts:
+                self.given_up.append(n.name)
+                self._log(f"{self._prefix} {n.name} exited (code {code}); {self.max_restarts} restarts used, "
+                          f"not respawning (log: {n.log_path})")
+                continue
+            self.restarts[n.name] += 1
+            self._log(f"{self._prefix} {n.name} exited (code {code}); respawning "
+                      f"({self.restarts[n.name]}/{self.max_restarts})")
+            n.start()
+        return not self.given_up
+
+    def wait_while(self, busy: Callable[[], bool], timeout: float, period: float = 0.5) -> bool:
+        """Poll (respawning) while ``busy()``; True when it ended, False on timeout or when a node
+        ran out of restarts."""
+        end = time.monotonic() + timeout
+        while busy():
+            if not self.poll() or time.monotonic() > end:
+                return False
+            time.sleep(period)
+        return True
+
+    def stop(self) -> list[int]:
+        """Stop every node (SIGINT, then SIGKILL); their exit codes, in order."""
+        return [n.stop() for n in self.nodes]
 
 
 def wait_for(predicate, timeout: float, period: float = 0.05) -> bool:

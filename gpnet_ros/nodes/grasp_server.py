@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import threading
 import time
+from pathlib import Path
 
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -66,7 +67,8 @@ class GraspServer(Node):
         self.declare_parameter("planner", "gpnet", ParameterDescriptor(
             description=f"planner name, one of {self._planner_names}; may be changed at run time"))
         self.declare_parameter("model_path", "", ParameterDescriptor(
-            description="GPNet checkpoint for the gpnet planners ('' = the installed shipped model)", read_only=True))
+            description="GPNet checkpoint for the gpnet planners ('' = the installed shipped model); may be "
+                        "changed at run time (a file that does not load is refused, the running planner stays)"))
         self.declare_parameter("device", "cpu", ParameterDescriptor(
             description="torch device of the GPNet planners: cpu, cuda or auto (cuda when available)", read_only=True))
         self.declare_parameter("max_grasps", 20, ParameterDescriptor(
@@ -89,6 +91,7 @@ class GraspServer(Node):
         device = self.get_parameter("device").value
         if device not in DEVICES:
             raise StartupError(f"grasp_server: device must be one of {DEVICES}, got '{device}'")
+        self._device = device
         self._factories = available_planners(self.get_parameter("model_path").value or None, device)
         self._plan_lock = threading.Lock()
         self._planner_name, self._planner = self._load(self.get_parameter("planner").value, StartupError)
@@ -124,28 +127,50 @@ class GraspServer(Node):
             raise error(f"grasp_server: planner '{name}' failed to load: {exc}") from exc
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        for p in params:
-            if p.name == "planner":
-                if not isinstance(p.value, str):
-                    return SetParametersResult(successful=False, reason="planner must be a string")
-                try:
-                    name, planner = self._load(p.value)
-                except ValueError as exc:
-                    return SetParametersResult(successful=False, reason=str(exc))
-                with self._plan_lock:
-                    self._planner_name, self._planner = name, planner
-                self.get_logger().info(f"planner switched to '{name}'")
+        """A new planner and/or model_path is loaded first and swapped in only when it loaded:
+        a refused change leaves the running planner serving."""
+        changes = {p.name: p.value for p in params if p.name in ("planner", "model_path")}
+        if not changes:
+            return SetParametersResult(successful=True)
+        if not all(isinstance(v, str) for v in changes.values()):
+            return SetParametersResult(successful=False, reason="planner and model_path must be strings")
+        factories, loaded = self._factories, {}
+        if "model_path" in changes:
+            path = changes["model_path"]
+            if path and not Path(path).is_file():
+                return SetParametersResult(successful=False, reason=f"model_path: no such file '{path}'")
+            factories = available_planners(path or None, self._device)
+            try:  # a model that does not load is refused now, not at the next switch to it
+                loaded["gpnet"] = factories["gpnet"]()
+            except Exception as exc:
+                return SetParametersResult(successful=False, reason=f"model_path '{path}' does not load: {exc}")
+        name = changes.get("planner", self._planner_name)
+        if name not in factories:
+            return SetParametersResult(successful=False, reason=f"grasp_server: unknown planner '{name}'; "
+                                                                f"available: {self._planner_names}")
+        if "planner" in changes or name.startswith("gpnet"):
+            try:
+                planner = loaded.get(name) or factories[name]()
+            except Exception as exc:  # missing / broken checkpoint, missing dependency
+                return SetParametersResult(successful=False, reason=f"grasp_server: planner '{name}' failed to load: {exc}")
+        else:
+            planner = self._planner  # a new model for a planner that does not use one
+        with self._plan_lock:
+            self._factories, self._planner_name, self._planner = factories, name, planner
+        self.get_logger().info(f"planner '{name}'" + (f", model '{changes['model_path'] or 'shipped'}'"
+                                                      if "model_path" in changes else ""))
         return SetParametersResult(successful=True)
 
     # -- planning ------------------------------------------------------------------------
     def _table_for(self, header: Header, override: TablePlane | None = None, wait: bool = False):
-        """The plane (4,) to build the object frame from, or None (then ``table_height``)."""
+        """(the plane (4,) to build the object frame from, or None (then ``table_height``); where
+        it came from: "request", "plane of this cloud", "latest plane" or "table_height")."""
         if override is not None and override.header.frame_id == header.frame_id:
             parsed = from_table_plane(override)
             if parsed is not None:
-                return parsed[0]
+                return parsed[0], "request"
         if not self.get_parameter("use_table_plane").value:
-            return None
+            return None, "table_height"
 
         def same_stamp() -> bool:
             return self._table is not None and self._table.header.stamp == header.stamp
@@ -158,20 +183,21 @@ class GraspServer(Node):
         if msg is not None and msg.header.frame_id == header.frame_id:
             parsed = from_table_plane(msg)
             if parsed is not None:
-                return parsed[0]
-        return None
+                return parsed[0], "plane of this cloud" if msg.header.stamp == header.stamp else "latest plane"
+        return None, "table_height"
 
     def _plan(self, cloud: PointCloud2, max_grasps: int, table: TablePlane | None = None, wait: bool = False):
-        """(grasps, status, message, seconds, planner name, timings in ms)."""
+        """(grasps, status, message, seconds, planner name, timings in ms, table source)."""
         t0 = time.perf_counter()
         try:
             points = cloud_to_xyz(cloud)
         except CloudFormatError as exc:
             elapsed = time.perf_counter() - t0
-            return GraspSet.empty(cloud.header.frame_id), PlanStatus.BAD_FORMAT, str(exc), elapsed, "", {}
+            return GraspSet.empty(cloud.header.frame_id), PlanStatus.BAD_FORMAT, str(exc), elapsed, "", {}, ""
         t1 = time.perf_counter()
+        plane, table_source = self._table_for(cloud.header, table, wait)
         request = PlanRequest(points=points, table_height=float(self.get_parameter("table_height").value),
-                              table_plane=self._table_for(cloud.header, table, wait),
+                              table_plane=plane,
                               max_grasps=max_grasps or int(self.get_parameter("max_grasps").value),
                               frame=cloud.header.frame_id, seed=int(self.get_parameter("seed").value))
         t2 = time.perf_counter()
@@ -186,7 +212,7 @@ class GraspServer(Node):
                    **{f"{k}_ms": v * 1e3 for k, v in result.timings_s.items()},
                    **{f"planner_{k}_ms": v * 1e3 for k, v in stages.items() if isinstance(v, float)},
                    "total_ms": elapsed * 1e3}
-        return result.grasps, result.status, result.message, elapsed, name, timings
+        return result.grasps, result.status, result.message, elapsed, name, timings, table_source
 
     def _on_cloud(self, cloud: PointCloud2) -> None:
         self._worker.submit(cloud)
@@ -197,7 +223,7 @@ class GraspServer(Node):
             self._table_cond.notify_all()
 
     def _on_cloud_worker(self, cloud: PointCloud2) -> None:
-        grasps, status, message, elapsed, name, timings = self._plan(cloud, 0, wait=True)
+        grasps, status, message, elapsed, name, timings, table_source = self._plan(cloud, 0, wait=True)
         stamp = f"{cloud.header.stamp.sec}.{cloud.header.stamp.nanosec:09d}"
         if status is not PlanStatus.OK:
             self.get_logger().warning(f"no grasps for cloud at {stamp}: {message}")
@@ -205,7 +231,7 @@ class GraspServer(Node):
         self._pub_poses.publish(to_pose_array(grasps, cloud.header))
         self._pub_scored.publish(to_grasp_array(grasps, cloud.header, name, elapsed))
         self._pub_markers.publish(to_markers(grasps, cloud.header))
-        values = {"planner": name, "status": status.value, "grasps": len(grasps),
+        values = {"planner": name, "status": status.value, "grasps": len(grasps), "table": table_source,
                   **{k: round(v, 2) for k, v in timings.items()}}
         level = "ok" if status is PlanStatus.OK else "warn"
         self._pub_diag.publish(diagnostics(self.get_name(), level, message or "grasps planned", values, cloud.header))
@@ -230,7 +256,7 @@ class GraspServer(Node):
             if why:
                 grasps, status, message, elapsed, name = GraspSet.empty(frame), PlanStatus.BAD_FORMAT, why, 0.0, ""
             else:
-                grasps, status, message, elapsed, name, _ = self._plan(request.cloud, int(request.max_grasps), table)
+                grasps, status, message, elapsed, name, _, _ = self._plan(request.cloud, int(request.max_grasps), table)
         except Exception as exc:  # an unexpected failure answers the caller; the node keeps serving
             self.get_logger().error(f"plan_grasps failed: {exc!r}")
             grasps, status, message, elapsed, name = GraspSet.empty(frame), PlanStatus.INTERNAL_ERROR, \

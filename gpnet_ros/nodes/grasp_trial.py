@@ -7,7 +7,13 @@ then judge with sim_robot/object_state: success when the object rose at least
 ``success_height`` (0.30 m) during the lift and is still held after the arm is back. Writes
 results.json, results.md (per object k/n, overall %) and results_<planner>.png (one camera frame
 per trial with the executed grasp) into ``out_dir``, then shuts down (exit code 0 when the
-protocol ran, 1 when it could not).
+protocol ran, 1 when it could not). results.json is rewritten after every trial ("complete":
+false until the last), so a run that is killed loses no finished trial.
+
+A node that dies mid-trial fails that trial with the reason, and the protocol goes on with the
+next (a launcher may have respawned the node meanwhile): grasp_server killed while planning
+("grasp_server restarted while planning"), ur5_executor killed while executing, or no answer
+within ``grasps_timeout`` / ``execute_timeout``.
 
 ``objects`` entries: ``category:seed`` (procedural), a mesh/URDF path, or
 ``pybullet_data/<relative path>`` for the models inside pybullet_data.
@@ -30,11 +36,12 @@ from std_srvs.srv import Trigger
 from gpnet_msgs.action import ExecuteGrasp
 from gpnet_msgs.msg import GraspArray
 from gpnet_msgs.srv import GetObjectState, ResetScene
-from gpnet_ros.eval.protocol_report import markdown_table, write_report
+from gpnet_ros.eval.protocol_report import markdown_table, write_report, write_results_json
 from gpnet_ros.nodes.node_runner import run_node
 from gpnet_ros.objects.loaders import parse_object_spec
 from gpnet_ros.nodes.ur5_executor import wait_future
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
+from gpnet_ros.ros.endpoint_watch import EndpointWatch
 from gpnet_ros.ros.pointcloud2 import cloud_to_xyz
 from gpnet_ros.ros.robot_messages import pose_to_matrix, time_to_seconds
 
@@ -59,6 +66,8 @@ class GraspTrial(Node):
         self.declare_parameter("success_height", 0.30, ParameterDescriptor(description="lift the object this high, m"))
         self.declare_parameter("lift_height", 0.32, ParameterDescriptor(description="TCP lift sent to the executor, m"))
         self.declare_parameter("grasps_timeout", 60.0, ParameterDescriptor(description="wall s to wait for grasps"))
+        self.declare_parameter("execute_timeout", 600.0, ParameterDescriptor(
+            description="wall s to wait for execute_grasp's result"))
         group = ReentrantCallbackGroup()
         self._reset = self.create_client(ResetScene, "sim_robot/reset_scene", callback_group=group)
         self._state = self.create_client(GetObjectState, "sim_robot/object_state", callback_group=group)
@@ -120,21 +129,30 @@ class GraspTrial(Node):
                 name="planner", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=planner))]))
             if not res.results[0].successful:
                 raise RuntimeError(f"grasp_server refused planner '{planner}': {res.results[0].reason}")
+        if not self._wait_for_publisher("grasps/scored", 60.0):
+            self.get_logger().warning("no publisher of grasps/scored (is grasp_server running?); waiting per trial")
         objects = list(self.get_parameter("objects").value)
         trials, seed = int(self.get_parameter("trials").value), int(self.get_parameter("seed").value)
         records = []
+        out = Path(str(self.get_parameter("out_dir").value))
         for i, spec in enumerate(objects):
             for t in range(trials):
                 rec = self._trial(spec, i, t, seed * 1000 + i * 10 + t)
                 records.append(rec)
                 self.get_logger().info(f"{rec['object']} trial {t + 1}/{trials}: "
                                        f"{'SUCCESS' if rec['success'] else 'fail'} {rec['reason']}")
+                write_results_json({planner or self._planner_seen or "planner": records}, out, complete=False)
         name = planner or self._planner_seen or "planner"
-        out = Path(str(self.get_parameter("out_dir").value))
         write_report({name: records}, out)
         print(markdown_table({name: records}), flush=True)
         self.get_logger().info(f"results in {out}/results.md")
         return 0
+
+    def _wait_for_publisher(self, topic: str, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while self.count_publishers(self.resolve_topic_name(topic)) == 0 and time.monotonic() < end:
+            time.sleep(0.05)
+        return self.count_publishers(self.resolve_topic_name(topic)) > 0
 
     def _scene_cloud(self, stamp, ready: float, wait: float = 3.0) -> PointCloud2 | None:
         """The camera cloud the grasps were planned on, for the picture. This node's own copy
@@ -168,10 +186,14 @@ class GraspTrial(Node):
         ready = time_to_seconds(res.stamp)
         t0 = time.monotonic()
         timeout = float(self.get_parameter("grasps_timeout").value)
+        planner = EndpointWatch(self, "grasps/scored")
         msg, asked = None, time.monotonic()
         while time.monotonic() - t0 < timeout and msg is None:
             with self._lock:
                 msg = next((g for g in self._grasps if time_to_seconds(g.header.stamp) >= ready - 1e-6), None)
+            if msg is None and (lost := planner.lost()):
+                rec["reason"] = f"{lost.lstrip('/')} while planning"
+                return rec
             if msg is None and time.monotonic() - asked > 5.0:  # a cloud may be lost (best-effort QoS)
                 self._call(self._capture, Trigger.Request())
                 asked = time.monotonic()
@@ -194,14 +216,20 @@ class GraspTrial(Node):
                                  return_to_start=True)
         t1 = time.monotonic()
         sim0 = self.get_clock().now().nanoseconds * 1e-9
+        executor = EndpointWatch(self, "execute_grasp/_action/status")
         send = self._exec.send_goal_async(goal)
         if not wait_future(send, 30.0) or not send.result().accepted:
             rec["reason"] = "execute_grasp rejected the goal"
             return rec
         result_future = send.result().get_result_async()
-        if not wait_future(result_future, 600.0):
-            rec["reason"] = "execute_grasp timed out"
-            return rec
+        end = t1 + float(self.get_parameter("execute_timeout").value)
+        while not wait_future(result_future, 0.25):
+            if lost := executor.lost():
+                rec["reason"] = f"{lost.lstrip('/')} while executing"
+                return rec
+            if time.monotonic() > end:
+                rec["reason"] = "execute_grasp timed out"
+                return rec
         result = result_future.result().result
         rec["execution_s"] = time.monotonic() - t1
         rec["sim_time_s"] = self.get_clock().now().nanoseconds * 1e-9 - sim0

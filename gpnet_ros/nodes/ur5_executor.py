@@ -6,7 +6,10 @@ within-limits branch nearest the current joints for the pre-grasp, grasp and lif
 straight approach; the first candidate with a plan is executed with Ruckig motions
 (time-optimal, jerk-limited, within the joint limits), streamed to the robot's
 ``follow_trajectory`` action; feedback by phase; cancel at any point stops the arm smoothly.
-A goal that arrives while another runs is REJECTED (the caller retries or waits).
+A goal that arrives while another runs is REJECTED (the caller retries or waits). A robot
+process that dies mid-trajectory aborts the goal with "robot error: ..." (its feedback stops for
+``robot_timeout`` s, or a new process takes its name); the next goal drives the new process.
+Parameters are read once at start (read-only).
 
 Bad goals get a result with a reason and the node keeps serving (gpnet_ros.core.request_checks):
 no candidates, a non-finite or negative lift_height / pre_grasp_distance, or an unknown frame
@@ -40,6 +43,7 @@ from gpnet_ros.core.request_checks import execute_goal_problem, grasp_candidate_
 from gpnet_ros.kinematics.ur5 import JOINT_NAMES, JointLimits
 from gpnet_ros.nodes.node_runner import LATCHED, declare_float, run_node
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
+from gpnet_ros.ros.endpoint_watch import EndpointWatch
 from gpnet_ros.ros.robot_messages import frame_transform, from_transform_array, pose_to_matrix, to_joint_trajectory
 from gpnet_ros.trajectories.grasp_execution import ExecutionConfig, GraspExecutor, Phase
 
@@ -71,18 +75,28 @@ class RosRobot:
         goal = FollowTrajectory.Goal(trajectory=to_joint_trajectory(trajectory, JOINT_NAMES, Header()))
         if not node.follow_client.wait_for_server(timeout_sec=10.0):
             raise RuntimeError("the robot's follow_trajectory action is not available")
-        send = node.follow_client.send_goal_async(goal)
+        robot = EndpointWatch(node, f"{node.robot_name}/follow_trajectory/_action/status")
+        heard = [time.monotonic()]     # the robot's last feedback: it sends some every few samples
+        send = node.follow_client.send_goal_async(goal, feedback_callback=lambda _f: heard.__setitem__(0, time.monotonic()))
         if not wait_future(send, 10.0) or not send.result().accepted:
             raise RuntimeError("the robot rejected the trajectory (busy?)")
         handle = send.result()
         result = handle.get_result_async()
         cancelled = False
+        heard[0] = time.monotonic()
         while not result.done():
             self.poll()
             if not cancelled and should_stop is not None and should_stop():
                 handle.cancel_goal_async()   # the robot brakes smoothly (Ruckig) and reports
                 cancelled = True
-            wait_future(result, 0.02)
+            if wait_future(result, 0.02):
+                break
+            # a killed robot never answers: its endpoints leave the graph (or a new process takes
+            # its name), and its feedback stops
+            if lost := robot.lost():
+                raise RuntimeError(f"{lost.lstrip('/')} during a trajectory")
+            if time.monotonic() - heard[0] > node.robot_timeout:
+                raise RuntimeError(f"no feedback from the robot for {node.robot_timeout:g} s during a trajectory")
         res = result.result().result
         if not res.success and not cancelled and res.points_executed == 0:
             raise RuntimeError(f"the robot refused the trajectory: {res.message}")
@@ -110,28 +124,32 @@ class UR5Executor(Node):
         self.declare_parameter("robot", "sim_robot", ParameterDescriptor(
             description="name of the robot node (its follow_trajectory action and gripper service)", read_only=True))
 
-        vs = declare_float(self, "velocity_scale", 1.0, "fraction of the UR5 joint velocity limit (180 deg/s)", 0.01, 1.0)
-        acc = declare_float(self, "max_acceleration", 3.0, "joint acceleration limit, rad/s^2", 0.1, 40.0)
-        jerk = declare_float(self, "max_jerk", 15.0, "joint jerk limit, rad/s^3", 0.5, 1000.0)
+        self.transform_timeout = declare_float(self, "transform_timeout", 5.0,
+                                               "wall s a goal waits for its frame in /static_transforms", 0.0, 60.0, read_only=True)
+        self.robot_timeout = declare_float(self, "robot_timeout", 10.0,
+                                           "wall s without feedback from the robot before a trajectory fails", 0.5, 600.0, read_only=True)
+        vs = declare_float(self, "velocity_scale", 1.0, "fraction of the UR5 joint velocity limit (180 deg/s)", 0.01, 1.0, read_only=True)
+        acc = declare_float(self, "max_acceleration", 3.0, "joint acceleration limit, rad/s^2", 0.1, 40.0, read_only=True)
+        jerk = declare_float(self, "max_jerk", 15.0, "joint jerk limit, rad/s^3", 0.5, 1000.0, read_only=True)
         base = JointLimits()
         limits = JointLimits(base.lower, base.upper, tuple(v * vs for v in base.velocity), (acc,) * 6, (jerk,) * 6)
         self._config = ExecutionConfig(
-            pre_grasp_distance=declare_float(self, "pre_grasp_distance", 0.10, "default back-off along -approach, m", 0.0, 0.5),
-            approach_speed=declare_float(self, "approach_speed", 0.25, "speed fraction for the final approach", 0.01, 1.0),
-            lift_speed=declare_float(self, "lift_speed", 0.5, "speed fraction for the lift", 0.01, 1.0),
-            table_z=declare_float(self, "table_z", 0.0, "table height in base_link, m", -2.0, 2.0),
+            pre_grasp_distance=declare_float(self, "pre_grasp_distance", 0.10, "default back-off along -approach, m", 0.0, 0.5, read_only=True),
+            approach_speed=declare_float(self, "approach_speed", 0.25, "speed fraction for the final approach", 0.01, 1.0, read_only=True),
+            lift_speed=declare_float(self, "lift_speed", 0.5, "speed fraction for the lift", 0.01, 1.0, read_only=True),
+            table_z=declare_float(self, "table_z", 0.0, "table height in base_link, m", -2.0, 2.0, read_only=True),
             table_clearance=declare_float(self, "table_clearance", 0.0,
                                           "how far the arm links and the open gripper's bounding points stay above the table, m",
-                                          0.0, 0.2),
-            max_tracking_error=declare_float(self, "max_tracking_error", 0.15, "rad of tracking error before a motion fails", 0.001, 1.0),
-            grasp_force=declare_float(self, "grasp_force", 40.0, "finger force, N", 1.0, 200.0),
+                                          0.0, 0.2, read_only=True),
+            max_tracking_error=declare_float(self, "max_tracking_error", 0.15, "rad of tracking error before a motion fails", 0.001, 1.0, read_only=True),
+            grasp_force=declare_float(self, "grasp_force", 40.0, "finger force, N", 1.0, 200.0, read_only=True),
             limits=limits)
         self._joints: np.ndarray | None = None
         self._joints_seq = 0
         self._transforms: dict = {}
         self._busy = threading.Lock()
         group = ReentrantCallbackGroup()
-        robot = str(self.get_parameter("robot").value)
+        robot = self.robot_name = str(self.get_parameter("robot").value)
         self.follow_client = ThreadSafeActionClient(self, FollowTrajectory, f"{robot}/follow_trajectory", callback_group=group)
         self.gripper_client = self.create_client(GripperCommand, f"{robot}/gripper", callback_group=group)
         self.create_subscription(JointState, "joint_states", self._on_joints, 10, callback_group=group)
@@ -159,6 +177,14 @@ class UR5Executor(Node):
     def _on_tf(self, msg: TransformArray) -> None:
         self._transforms = from_transform_array(msg)
 
+    def _lookup(self, target: str, source: str) -> np.ndarray | None:
+        """T_target_source from /static_transforms, waiting up to ``transform_timeout`` s for it
+        (a goal may arrive before the robot's latched transforms, as tf2 lookups wait)."""
+        end = time.monotonic() + self.transform_timeout
+        while (T := frame_transform(self._transforms, target, source)) is None and time.monotonic() < end:
+            time.sleep(0.02)
+        return T
+
     def latest_joints(self) -> np.ndarray | None:
         return None if self._joints is None else self._joints.copy()
 
@@ -181,7 +207,7 @@ class UR5Executor(Node):
             goal_handle.abort()
             return result
         frame = goal.grasps.header.frame_id or "world"
-        T_base_frame = frame_transform(self._transforms, "base_link", frame)
+        T_base_frame = self._lookup("base_link", frame)
         if T_base_frame is None:
             result.reason = (f"unknown frame '{frame}': known {sorted({f for k in self._transforms for f in k})} "
                              "(from /static_transforms)")
