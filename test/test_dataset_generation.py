@@ -1,12 +1,22 @@
-"""Dataset generation end to end on a tiny seeded object set: storage, resume, manifest, inspect."""
+"""Dataset generation end to end on a tiny seeded object set: storage, resume (also after
+SIGKILL), corruption found and repaired, generation on a local Ray cluster, manifest, inspect."""
 from __future__ import annotations
 
+import dataclasses
+import fcntl
+import io
 import json
+import os
 import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from cli_runs import REPO, free_port, gpnet, kill_when, run
 from gpnet_ros.data.generate import GenerateConfig, generate_dataset
 from gpnet_ros.data.inspect import describe_record, draw_record
 from gpnet_ros.data.storage import DatasetError, read_manifest, read_record, split_objects, verify_dataset
@@ -14,6 +24,10 @@ from gpnet_ros.objects.procedural import generate_objects
 from gpnet_ros.sim.trial import TrialLabel
 
 CONFIG = GenerateConfig(grasps_per_object=60, views=3, seed=3)
+# the same parameters on the command line (the others are the CLI's defaults = GenerateConfig's)
+CLI_CONFIG = ("--grasps-per-object", "60", "--views", "3", "--seed", "3")
+# The manifest records each object file's path relative to the dataset folder, so runs compared
+# here write to folders at the same depth as full_run's (tmp_path, not a subfolder of it).
 
 
 @pytest.fixture(scope="module")
@@ -63,6 +77,124 @@ def test_interrupted_generation_resumes_to_the_same_manifest(objects_dir, full_r
     resumed = generate_dataset(objects_dir, tmp_path, CONFIG, workers=1, progress=False)
     assert resumed["manifest_id"] == manifest["manifest_id"]
     assert json.dumps(resumed["objects"], sort_keys=True) == json.dumps(manifest["objects"], sort_keys=True)
+
+
+def test_killed_generation_resumes_to_the_same_manifest(objects_dir, full_run, tmp_path):
+    """`gpnet data generate` killed with SIGKILL once the first object file exists (the second
+    object is then being generated), then run again: the manifest of an uninterrupted run."""
+    _, manifest = full_run
+    grasps = tmp_path / "grasps"
+    kill_when(gpnet("data", "generate", "--objects", objects_dir, "--out", tmp_path, "--workers", "1", *CLI_CONFIG),
+              lambda: grasps.is_dir() and len(list(grasps.glob("*.npz"))) >= 1)
+    assert len(list(grasps.glob("*.npz"))) < 3 and not (tmp_path / "manifest.json").exists()
+    rerun = run(gpnet("data", "generate", "--objects", objects_dir, "--out", tmp_path, "--workers", "1", *CLI_CONFIG))
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    assert f"manifest id {manifest['manifest_id']}" in rerun.stdout
+    assert read_manifest(tmp_path)["manifest_id"] == manifest["manifest_id"]
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def _rewrite_npz(path, **changes) -> None:
+    """Replace some arrays of an object file: still a readable record, but not the generated one."""
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays.update(changes)
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    path.write_bytes(buf.getvalue())
+
+
+def test_verify_finds_damaged_files_and_the_next_run_regenerates_them(objects_dir, full_run, tmp_path):
+    """A truncated file and a readable but altered one: `gpnet data verify` names both (exit 1),
+    `gpnet data generate` regenerates exactly those two, and the dataset verifies again."""
+    out, manifest = full_run
+    copy = tmp_path
+    shutil.copytree(out, copy, dirs_exist_ok=True)
+    truncated, altered, intact = (copy / e["file"] for e in manifest["objects"])
+    original = {p.name: p.read_bytes() for p in (truncated, altered, intact)}
+    truncated.write_bytes(original[truncated.name][: len(original[truncated.name]) // 2])
+    with np.load(altered) as z:
+        labels = z["grasp_labels"].copy()
+    labels[0] = (labels[0] + 1) % 4
+    _rewrite_npz(altered, grasp_labels=labels)
+    intact_mtime = intact.stat().st_mtime_ns
+
+    verify = run(gpnet("data", "verify", copy))
+    assert verify.returncode == 1, verify.stdout
+    assert truncated.name in verify.stdout and altered.name in verify.stdout and intact.name not in verify.stdout
+    assert "2 problem(s)" in verify.stdout
+
+    rerun = run(gpnet("data", "generate", "--objects", objects_dir, "--out", copy, "--workers", "1", *CLI_CONFIG))
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    assert rerun.stderr.count("regenerating it") == 2, rerun.stderr[-3000:]
+    assert read_manifest(copy)["manifest_id"] == manifest["manifest_id"]
+    assert {p.name: p.read_bytes() for p in (truncated, altered, intact)} == original
+    assert intact.stat().st_mtime_ns == intact_mtime, "an intact file was generated again"
+    verify = run(gpnet("data", "verify", copy))
+    assert verify.returncode == 0 and verify.stdout.strip().endswith("OK"), verify.stdout
+
+
+def test_generation_refuses_a_folder_of_other_parameters_or_in_use(objects_dir, full_run, tmp_path):
+    out, _ = full_run
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    def state():  # every file but the lock, which each attempt opens
+        return sorted((p.name, p.stat().st_mtime_ns) for p in copy.rglob("*") if p.name != ".generate.lock")
+
+    before = state()
+    with pytest.raises(DatasetError, match=r"other parameters \(seed differ"):
+        generate_dataset(objects_dir, copy, dataclasses.replace(CONFIG, seed=4), workers=1, progress=False)
+    rc = run(gpnet("data", "generate", "--objects", objects_dir, "--out", copy, "--views", "4", "--seed", "3",
+                   "--grasps-per-object", "60"))
+    assert rc.returncode == 2 and "other parameters (views differ)" in rc.stderr
+    with open(copy / ".generate.lock", "w") as lock:  # as a running generation holds it
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        with pytest.raises(DatasetError, match="another `gpnet data generate` is writing"):
+            generate_dataset(objects_dir, copy, CONFIG, workers=1, progress=False)
+    assert state() == before
+
+
+# Ray kept on this machine: no usage report, and ray's switch for a loopback-only cluster (without
+# it ray replaces `--node-ip-address 127.0.0.1` by the machine's outward address).
+RAY_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+
+
+@pytest.fixture
+def ray_cluster():
+    """A Ray cluster on 127.0.0.1: the head and 2 worker processes (``--num-cpus 2``), every
+    port it listens on chosen free; ``ray stop`` at the end. Yields its address."""
+    ray = str(Path(sys.executable).parent / "ray")
+    temp = tempfile.mkdtemp(prefix="gpnet_ray_", dir="/tmp")  # short: ray's socket paths have a length limit
+    env = {**os.environ, **RAY_ENV}
+    port = free_port()
+    try:
+        started = subprocess.run(
+            [ray, "start", "--head", "--port", str(port), "--node-ip-address", "127.0.0.1", "--num-cpus", "2",
+             "--include-dashboard=false", "--dashboard-port", str(free_port()),
+             "--dashboard-agent-listen-port", str(free_port()), "--disable-usage-stats", "--temp-dir", temp],
+            env=env, capture_output=True, text=True, timeout=180)
+        assert started.returncode == 0, started.stdout[-3000:] + started.stderr[-3000:]
+        yield f"127.0.0.1:{port}"
+    finally:
+        subprocess.run([ray, "stop", "--grace-period", "10"], env=env, capture_output=True, timeout=180)
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def test_generation_on_a_local_ray_cluster_gives_the_same_manifest(objects_dir, full_run, ray_cluster, tmp_path):
+    """`gpnet data generate --ray ADDRESS`: every object generated by a Ray worker process (not
+    the command's own), and the manifest of the local run."""
+    _, manifest = full_run
+    proc = subprocess.Popen(gpnet("data", "generate", "--objects", objects_dir, "--out", tmp_path, "--ray", ray_cluster,
+                                  *CLI_CONFIG), cwd=REPO, env={**os.environ, **RAY_ENV}, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr[-3000:]
+    assert read_manifest(tmp_path)["manifest_id"] == manifest["manifest_id"]
+    rows = [json.loads(line) for line in (tmp_path / "generation_log.jsonl").read_text().splitlines()]
+    assert len(rows) == 3 and all(r["pid"] != proc.pid for r in rows)
+    bad = run(gpnet("data", "generate", "--objects", objects_dir, "--out", tmp_path / "x", "--ray",
+                    f"127.0.0.1:{free_port()}", *CLI_CONFIG), env=RAY_ENV)
+    assert bad.returncode == 2 and "cannot connect to the Ray cluster" in bad.stderr, bad.stderr[-3000:]
 
 
 def test_corrupt_file_is_detected_and_named(full_run, tmp_path):

@@ -29,7 +29,9 @@ def add_parser(sub) -> None:
     p.add_argument("--test-fraction", type=float, default=0.2)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=2, help="parallel processes")
-    p.add_argument("--ray", metavar="ADDRESS", default=None, help="run on a Ray cluster instead")
+    p.add_argument("--ray", metavar="ADDRESS", default=None,
+                   help="run on a Ray cluster instead (HOST:PORT of its head, or 'auto'); every node must see "
+                        "--objects and --out at the same paths")
     p.set_defaults(func=_generate)
 
     p = dsub.add_parser("inspect", help="draw an object's grasps and one view; print label shares")
@@ -61,11 +63,16 @@ def _objects(args: argparse.Namespace) -> int:
 
 def _generate(args: argparse.Namespace) -> int:
     from gpnet_ros.data.generate import GenerateConfig, generate_dataset
+    from gpnet_ros.data.storage import DatasetError
 
     config = GenerateConfig(grasps_per_object=args.grasps_per_object, views=args.views,
                             pitch_per_pair=args.pitch_per_pair, depth_noise_std=args.depth_noise,
                             test_fraction=args.test_fraction, seed=args.seed)
-    manifest = generate_dataset(args.objects, args.out, config, workers=args.workers, ray_address=args.ray)
+    try:
+        manifest = generate_dataset(args.objects, args.out, config, workers=args.workers, ray_address=args.ray)
+    except (DatasetError, FileNotFoundError, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     c = manifest["counts"]
     print(f"dataset {args.out}: {c['objects']} objects ({c['train']} train / {c['test']} test), "
           f"{c['grasps']} grasps, {c['views']} views; manifest id {manifest['manifest_id']}")

@@ -14,15 +14,21 @@ Per object, following the paper's appendix "The Dataset Acquisition Framework":
      (data.views);
   7. one atomic .npz per object (data.storage).
 All arrays are in the OBJECT frame (DESIGN.md). Everything depends only on the seeds: an
-interrupted run resumes and ends with the same manifest as an uninterrupted one.
+interrupted run (even one killed with SIGKILL) resumes and ends with the same manifest as an
+uninterrupted one, whatever the worker count or engine (processes or Ray). Every file is written
+atomically; on resume a file that cannot be read, or that differs from the checksum an earlier
+manifest gave it, is generated again. One run at a time writes to a dataset folder (a lock file).
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import logging
 import math
 import os
+import socket
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
@@ -32,8 +38,9 @@ from pathlib import Path
 import numpy as np
 
 from gpnet_ros import __version__
-from gpnet_ros.data.storage import (FORMAT_VERSION, DatasetError, read_record, sha256_file, split_objects,
-                                    write_manifest, write_record)
+from gpnet_ros.core.atomic_io import atomic_write_text
+from gpnet_ros.data.storage import (FORMAT_VERSION, DatasetError, canonical_json, read_record, sha256_file,
+                                    split_objects, write_manifest, write_record)
 from gpnet_ros.sim.trial import TrialConfig, TrialLabel
 
 log = logging.getLogger(__name__)
@@ -153,18 +160,65 @@ def _object_task(object_json: str, out_file: str, config: GenerateConfig) -> dic
     arrays, stats = generate_object_arrays(Path(object_json), config)
     write_record(Path(out_file), arrays)
     stats["seconds"] = time.perf_counter() - t0
+    stats["pid"] = os.getpid()  # which process did it (a pool or Ray worker, or the main one)
     return stats
 
 
-def _is_complete(path: Path) -> bool:
+def _is_complete(path: Path, expected_sha256: str | None = None) -> bool:
+    """Whether ``path`` holds a usable record: it reads in full (zip CRCs checked) and, when an
+    earlier manifest listed it, still has that manifest's checksum."""
     if not path.is_file():
         return False
     try:
-        read_record(path)
+        read_record(path, expected_sha256)
         return True
     except DatasetError as exc:
         log.warning("%s; regenerating it", exc)
         return False
+
+
+def _previous_checksums(out_dir: Path) -> dict[str, str]:
+    """file -> sha256 from an earlier run's manifest (empty when there is none or it is unreadable)."""
+    path = out_dir / "manifest.json"
+    if not path.is_file():
+        return {}
+    try:
+        return {e["file"]: e["sha256"] for e in json.loads(path.read_text())["objects"]}
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        log.warning("%s is unreadable (%s); it will be rewritten", path, exc)
+        return {}
+
+
+@contextlib.contextmanager
+def _claimed_out_dir(out_dir: Path, config: GenerateConfig):
+    """Hold ``<out>/.generate.lock`` for the run (the kernel drops it when the process dies, even
+    by SIGKILL), remove temporary files that killed writes left, and refuse a folder that holds
+    a dataset generated with other parameters (mixing them would give a wrong manifest)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / ".generate.lock", "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise DatasetError(f"another `gpnet data generate` is writing to {out_dir}") from None
+        for stale in [*out_dir.glob(".*.tmp"), *(out_dir / "grasps").glob(".*.tmp")]:
+            stale.unlink()
+        record = out_dir / "generate_config.json"
+        wanted = json.loads(canonical_json(config.to_dict()))
+        previous = wanted
+        try:
+            if record.is_file():
+                previous = json.loads(record.read_text())
+            elif (out_dir / "manifest.json").is_file():  # datasets from before the record existed
+                previous = json.loads((out_dir / "manifest.json").read_text())["generator"]["config"]
+        except (json.JSONDecodeError, KeyError, TypeError) as exc:
+            raise DatasetError(f"{out_dir}: cannot tell which parameters generated it ({exc}); "
+                               f"give another --out") from exc
+        if previous != wanted:
+            changed = sorted(k for k in set(previous) | set(wanted) if previous.get(k) != wanted.get(k))
+            raise DatasetError(f"{out_dir} holds a dataset generated with other parameters ({', '.join(changed)} "
+                               f"differ); give another --out or the same parameters")
+        atomic_write_text(record, canonical_json(wanted))
+        yield
 
 
 def list_object_files(objects_dir: Path) -> list[Path]:
@@ -185,12 +239,22 @@ def generate_dataset(objects_dir: Path, out_dir: Path, config: GenerateConfig, w
 
     objects_dir, out_dir = Path(objects_dir), Path(out_dir)
     files = list_object_files(objects_dir)
+    with _claimed_out_dir(out_dir, config):
+        return _generate_claimed(files, objects_dir, out_dir, config, workers, ray_address, progress, limit)
+
+
+def _generate_claimed(files: list[Path], objects_dir: Path, out_dir: Path, config: GenerateConfig, workers: int,
+                      ray_address: str | None, progress: bool, limit: int | None) -> dict:
+    from tqdm import tqdm
+
     grasp_dir = out_dir / "grasps"
     grasp_dir.mkdir(parents=True, exist_ok=True)
-    todo = [f for f in files if not _is_complete(grasp_dir / f"{f.stem}.npz")]
+    previous = _previous_checksums(out_dir)
+    todo = [f for f in files if not _is_complete(grasp_dir / f"{f.stem}.npz", previous.get(f"grasps/{f.stem}.npz"))]
     if limit is not None:
         todo = todo[:limit]
-    log.info("%d objects, %d to generate, %d workers", len(files), len(todo), workers)
+    log.info("%d objects, %d to generate, %s", len(files), len(todo),
+             f"Ray cluster {ray_address}" if ray_address else f"{workers} workers")
     bar = tqdm(total=len(files), initial=len(files) - len(todo), unit="obj", disable=not progress,
                desc="generate", dynamic_ncols=True)
     total_trials, t_start = 0, time.perf_counter()
@@ -202,16 +266,16 @@ def generate_dataset(objects_dir: Path, out_dir: Path, config: GenerateConfig, w
         rate = total_trials / max(time.perf_counter() - t_start, 1e-9)
         bar.set_postfix_str(f"{rate:.0f} trials/s")
         bar.update(1)
-        with open(log_path, "a") as fh:
+        with open(log_path, "a") as fh:  # timings only: nothing reads it back
             fh.write(json.dumps(stats) + "\n")
 
     try:
-        if ray_address:
+        if ray_address and todo:
             _run_on_ray(ray_address, todo, grasp_dir, config, done)
         elif workers <= 1:
             for f in todo:
                 done(_object_task(str(f), str(grasp_dir / f"{f.stem}.npz"), config))
-        else:
+        elif todo:
             with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
                 futures = [pool.submit(_object_task, str(f), str(grasp_dir / f"{f.stem}.npz"), config)
                            for f in todo]
@@ -225,17 +289,32 @@ def generate_dataset(objects_dir: Path, out_dir: Path, config: GenerateConfig, w
 
 
 def _run_on_ray(address: str, todo: list[Path], grasp_dir: Path, config: GenerateConfig, done) -> None:
+    """One Ray task per object (one CPU each). The workers read the object files and write the
+    records themselves, so every node must see ``objects_dir`` and ``out`` at the same paths
+    (a shared filesystem) and have gpnet_ros installed in the Python that runs Ray."""
     try:
         import ray
     except ImportError as exc:
-        raise RuntimeError("--ray needs the 'ray' package: .venv/bin/pip install ray") from exc
-    ray.init(address=address)
-    task = ray.remote(_object_task)
-    pending = [task.remote(str(f), str(grasp_dir / f"{f.stem}.npz"), config) for f in todo]
-    while pending:
-        ready, pending = ray.wait(pending)
-        for r in ready:
-            done(ray.get(r))
+        raise RuntimeError("--ray needs the 'ray' package (in requirements.txt: run `make setup`)") from exc
+    host, _, port = address.rpartition(":")
+    if host and port.isdigit():  # HOST:PORT: fail at once, ray.init would retry for minutes
+        try:
+            socket.create_connection((host, int(port)), timeout=10).close()
+        except OSError as exc:
+            raise RuntimeError(f"cannot connect to the Ray cluster at {address}: {exc}") from exc
+    try:
+        ray.init(address=address, log_to_driver=False)
+    except (ConnectionError, ValueError, RuntimeError) as exc:
+        raise RuntimeError(f"cannot connect to the Ray cluster at {address}: {exc}") from exc
+    try:
+        task = ray.remote(num_cpus=1)(_object_task)
+        pending = [task.remote(str(f), str(grasp_dir / f"{f.stem}.npz"), config) for f in todo]
+        while pending:
+            ready, pending = ray.wait(pending)
+            for r in ready:
+                done(ray.get(r))
+    finally:
+        ray.shutdown()
 
 
 def label_shares(labels: np.ndarray) -> dict[str, float]:
