@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -12,12 +13,17 @@ def add_parser(sub) -> None:
     p = sub.add_parser("demo", help="the closed-loop lift protocol over ROS 2 processes (make demo)")
     add_protocol_arguments(p, Path("out/demo"))
     p.add_argument("--real-time-factor", type=float, default=10.0, help="sim speed (0 = as fast as possible)")
+    p.add_argument("--max-restarts", type=int, default=3,
+                   help="a node that dies is respawned at most this many times (the trial it interrupted fails)")
     p.add_argument("--gui", action="store_true", help="open the PyBullet window")
     p.add_argument("--perception", action="store_true", help="only the perception demo (scene -> grasps)")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.max_restarts < 0:
+        print("gpnet demo: --max-restarts must be 0 or more", file=sys.stderr)
+        return 2
     if args.perception:
         from gpnet_ros.launch.perception_demo import run_perception_demo
 
@@ -25,4 +31,5 @@ def _run(args: argparse.Namespace) -> int:
     from gpnet_ros.launch.closed_loop_demo import run_closed_loop_demo
 
     return run_closed_loop_demo(args.object, args.trials, args.planner, args.out, seed=args.seed,
-                                real_time_factor=args.real_time_factor, gui=args.gui)
+                                real_time_factor=args.real_time_factor, gui=args.gui,
+                                max_restarts=args.max_restarts)
