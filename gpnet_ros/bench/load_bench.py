@@ -82,6 +82,7 @@ class LoadResult:
     server_table_wait_ms: dict[str, float]  # grasp_server's wait for the matching /table_plane
     work_ms: dict[str, dict[str, float]]  # node -> p50/p95/max of its own time per answered cloud
     max_in_flight: dict[str, int]    # largest pending + in_progress in any ~/stats message
+    rss_before_first_cloud_mb: dict[str, float]  # node up (model loaded), no cloud handled yet
     rss_mb: dict[str, dict[str, float]]  # node -> {start, end, growth, max, first_third, last_third}
     rss_timeline: list[tuple[float, float, float]]  # (t, segmentation_node MB, grasp_server MB)
     loadavg: list[tuple[float, float]]  # (t, 1-min load average of this machine)
@@ -275,6 +276,10 @@ def run_load_bench(config: LoadConfig = LoadConfig(), progress=None) -> LoadResu
         say(f"rendering {config.scenes} organised {config.width}x{config.height} scenes while the nodes start")
         scenes = organised_scenes(config.width, config.height, config.scenes, config.seed)
         say("waiting for the first answer (discovery, model load)")
+        # both nodes constructed (model loaded) once their ~/stats arrive: RSS before any cloud
+        if not wait_for(lambda: all(heard.stats_count()[s] > 0 for s in STAGES), config.start_timeout_s, 0.1):
+            raise RuntimeError(f"no ~/stats from the nodes within {config.start_timeout_s:.0f} s; logs in {logs}")
+        rss_idle = {s: rss_mb(pids[s]) for s in STAGES}
         warm = message(0, 1)
         ok = wait_for(lambda: (pub.publish(warm), answered((1, 0)))[1], config.start_timeout_s, period=0.5)
         if not ok:
@@ -370,7 +375,8 @@ def run_load_bench(config: LoadConfig = LoadConfig(), progress=None) -> LoadResu
         answers_after_flood=sum(1 for _, t in answers if t > t_end),
         last_sent_answered=last in set(stamps), newest_object_answered=bool(objects) and max(objects) in set(stamps),
         end_to_end_ms=_percentiles([(t - sent_at[k]) * 1e3 for k, t in answers]),
-        server_table_wait_ms=_percentiles(waits), work_ms=work, max_in_flight=max_in_flight, rss_mb=rss,
+        server_table_wait_ms=_percentiles(waits), work_ms=work, max_in_flight=max_in_flight,
+        rss_before_first_cloud_mb=rss_idle, rss_mb=rss,
         rss_timeline=timeline, loadavg=loads, quiet_after_s=quiet_after, alive=alive, probe_answered=probe_ok,
         exit_codes=codes, logs=str(logs), notes=notes)
 
@@ -402,11 +408,14 @@ def print_load_bench(r: LoadResult) -> None:
           f"max {w['max']:.1f} ms")
     for s in STAGES:
         m = r.rss_mb[s]
-        print(f"  RSS {s:17s} start (idle) {m['start']:6.1f} MB  end (idle) {m['end']:6.1f} MB  growth {m['growth']:+6.1f} MB  "
+        print(f"  RSS {s:17s} start (idle, after the warm-up) {m['start']:6.1f} MB  end (idle) {m['end']:6.1f} MB  "
+              f"growth {m['growth']:+6.1f} MB  "
               f"max {m['max']:6.1f} MB; median while flooding, first third {m['first_third']:6.1f} MB, "
               f"last third {m['last_third']:6.1f} MB")
-    print(f"  quiet (nothing in flight in two ~/stats messages) {r.quiet_after_s:.1f} s after the flood; alive {r.alive}; a fresh cloud answered: "
-          f"{r.probe_answered}; exit codes {r.exit_codes}")
+    print("  RSS before the first (warm-up) cloud: " + ", ".join(
+        f"{s} {v:.1f} MB" for s, v in r.rss_before_first_cloud_mb.items()))
+    print(f"  quiet (nothing in flight in two ~/stats messages) {r.quiet_after_s:.1f} s after the flood; "
+          f"alive {r.alive}; a fresh cloud answered: {r.probe_answered}; exit codes {r.exit_codes}")
     loads = [v for _, v in r.loadavg]
     print(f"  this machine's 1-min load average during the run: median {float(np.nanmedian(loads)):.2f}, "
           f"max {float(np.nanmax(loads)):.2f} ({os.cpu_count()} CPUs)")
