@@ -135,3 +135,40 @@ def test_broken_checkpoint_is_a_clear_fatal_error(ros_domain, tmp_path):
     proc.process.wait(60)
     assert proc.process.returncode == 1
     assert "failed to load" in proc.log_text() and str(bad) in proc.log_text()
+
+
+def test_a_cloud_is_planned_on_its_own_table_plane_when_a_newer_one_came_first(ros_node, server):
+    """Planes are kept by stamp: a cloud stamped 5 uses the plane stamped 5 even after plane 6."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from gpnet_msgs.msg import TablePlane
+    from gpnet_ros.nodes.node_runner import LATCHED
+
+    answers: list[tuple[int, str]] = []
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name == "grasp_server":
+                answers.append((msg.header.stamp.sec, {kv.key: kv.value for kv in st.values}.get("table", "")))
+
+    ros_node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    planes = ros_node.create_publisher(TablePlane, "table_plane", LATCHED)
+    clouds = ros_node.create_publisher(PointCloud2, "object_points", qos_profile_sensor_data)
+
+    def header(sec):
+        h = Header(frame_id="table_frame")
+        h.stamp.sec = sec
+        return h
+
+    def answered(sec):
+        n = len(answers)
+        cloud = xyz_to_cloud(box_cloud(seed=sec), header(sec))
+        assert spin_until(ros_node, lambda: (clouds.publish(cloud), any(s == sec for s, _ in answers[n:]))[1], 60)
+        return next(t for s, t in answers[n:] if s == sec)
+
+    for sec in (5, 6):
+        planes.publish(TablePlane(header=header(sec), valid=True, coefficients=[0.0, 0.0, 1.0, 0.0]))
+        # (its first answers may come before grasp_server has the plane: send until one used it)
+        assert spin_until(ros_node, lambda s=sec: answered(s) == "plane of this cloud", 60), answers
+    assert answered(5) == "plane of this cloud"     # plane 6 is the newest, plane 5 is still known
+    assert server.alive()

@@ -95,7 +95,8 @@ class GraspServer(Node):
         self._factories = available_planners(self.get_parameter("model_path").value or None, device)
         self._plan_lock = threading.Lock()
         self._planner_name, self._planner = self._load(self.get_parameter("planner").value, StartupError)
-        self._table: TablePlane | None = None
+        self._table: TablePlane | None = None                 # the newest plane
+        self._recent_tables: dict[tuple[str, int, int], TablePlane] = {}   # by (frame, stamp)
         self._table_cond = threading.Condition()
         self._stats = LatencyStats()
 
@@ -172,14 +173,13 @@ class GraspServer(Node):
         if not self.get_parameter("use_table_plane").value:
             return None, "table_height"
 
-        def same_stamp() -> bool:
-            return self._table is not None and self._table.header.stamp == header.stamp
-
+        key = (header.frame_id, header.stamp.sec, header.stamp.nanosec)
         timeout = float(self.get_parameter("table_wait").value)
         if wait and timeout > 0 and self.count_publishers(self._table_topic) > 0:
             with self._table_cond:  # segmentation publishes the plane just before the cloud
-                self._table_cond.wait_for(same_stamp, timeout)
-        msg = self._table
+                self._table_cond.wait_for(lambda: key in self._recent_tables, timeout)
+        with self._table_cond:  # this cloud's own plane, even when a newer one came in meanwhile
+            msg = self._recent_tables.get(key, self._table)
         if msg is not None and msg.header.frame_id == header.frame_id:
             parsed = from_table_plane(msg)
             if parsed is not None:
@@ -220,6 +220,9 @@ class GraspServer(Node):
     def _on_table(self, msg: TablePlane) -> None:
         with self._table_cond:
             self._table = msg
+            self._recent_tables[(msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec)] = msg
+            while len(self._recent_tables) > 16:
+                self._recent_tables.pop(next(iter(self._recent_tables)))
             self._table_cond.notify_all()
 
     def _on_cloud_worker(self, cloud: PointCloud2) -> None:
