@@ -1,19 +1,24 @@
 """`gpnet_ros.model.train.train` end to end on a tiny seeded dataset: checkpoints, history,
-curves, validation, resume, fine-tuning from --init, and the tiny-weight zeroing."""
+curves, validation, resume (also after SIGKILL), fine-tuning from --init, the tiny-weight
+zeroing, and DDP with torchrun (2 processes, gloo on CPU)."""
 from __future__ import annotations
 
+import fcntl
 import json
-from dataclasses import replace
+import sys
+from dataclasses import asdict, replace
 
 import pytest
 import torch
+import yaml
 
+from cli_runs import free_port, gpnet, kill_when, run
 from gpnet_ros.data.generate import GenerateConfig, generate_dataset
-from gpnet_ros.model.checkpoint import read_checkpoint, save_checkpoint
+from gpnet_ros.model.checkpoint import load_model, read_checkpoint, save_checkpoint
 from gpnet_ros.model.gpnet import GPNet, GPNetConfig
 from gpnet_ros.model.pointnet2 import PointNet2Config
 from gpnet_ros.model.tiny_weights import TINY
-from gpnet_ros.model.train import TrainConfig, train
+from gpnet_ros.model.train import TrainConfig, TrainingError, train
 from gpnet_ros.objects.procedural import generate_objects
 
 SMALL = GPNetConfig(num_points=256, neighbours=16, local_dim=32, head_hidden=32,
@@ -70,3 +75,135 @@ def test_fine_tuning_zeroes_tiny_weights(dataset, tmp_path):
     train(dataset, tmp_path / "ft", SMALL, replace(CONFIG, steps=2), init=init, progress=False)
     tuned = read_checkpoint(tmp_path / "ft" / "last.pt")
     assert tuned["init_from"]["path"] == str(init) and _tiny_count(tuned["state_dict"]) == 0
+
+
+def _write_config(path, model: GPNetConfig, config: TrainConfig):
+    """The YAML that `gpnet train --config` reads, for these configs."""
+    path.write_text(yaml.safe_dump({"model": json.loads(json.dumps(model.to_dict())), "train": asdict(config)}))
+    return path
+
+
+def _history(path) -> list[dict]:
+    """history.jsonl's complete rows (a line being written when the file is read is skipped)."""
+    rows = []
+    for line in path.read_text().splitlines() if path.is_file() else []:
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            pass
+    return rows
+
+
+def _timeless(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k != "elapsed_s"} for r in rows]
+
+
+KILL = replace(CONFIG, steps=8, checkpoint_every=3, val_every=100)  # validation at the end only
+
+
+def test_killed_training_resumes_with_each_row_once(dataset, tmp_path):
+    """`gpnet train` killed with SIGKILL once the row of step 4 is written (rows 3 and 4 are then
+    past the last checkpoint, of step 3; steps 5-7 and the checkpoint of step 6 are still to come)
+    and resumed: the history of an uninterrupted run, row for row, each step once, and the same
+    final weights."""
+    ref = tmp_path / "ref"
+    train(dataset, ref, SMALL, KILL, progress=False)
+    cfg = _write_config(tmp_path / "cfg.yaml", SMALL, KILL)
+    out = tmp_path / "run"
+    hist = out / "history.jsonl"
+    kill_when(gpnet("train", "--data", dataset, "--config", cfg, "--out", out),
+              lambda: any(r["step"] == 4 and "total" in r for r in _history(hist)))
+    ckpt = read_checkpoint(out / "last.pt")["step"]
+    written = [r["step"] for r in _history(hist) if "total" in r]
+    assert ckpt < KILL.steps and max(written) >= ckpt, "rows past the checkpoint, for the resume to drop"
+
+    resumed = run(gpnet("train", "--data", dataset, "--config", cfg, "--out", out, "--resume"))
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert f"resumed from {out / 'last.pt'} at step {ckpt}" in resumed.stderr
+    rows = _history(hist)
+    assert len(rows) == len(hist.read_text().splitlines())
+    assert [r["step"] for r in rows if "total" in r] == list(range(KILL.steps))
+    assert [r["step"] for r in rows if "success@10" in r] == [KILL.steps]
+    assert _timeless(rows) == _timeless(_history(ref / "history.jsonl"))
+    model, payload = load_model(out / "last.pt")
+    assert payload["step"] == KILL.steps
+    expected = read_checkpoint(ref / "last.pt")["state_dict"]
+    assert all(torch.equal(v, expected[k]) for k, v in payload["state_dict"].items())
+    assert not list(out.glob(".*.tmp"))
+
+
+def test_history_rows_past_the_checkpoint_are_dropped_on_resume(dataset, tmp_path):
+    """What a kill can leave: rows of steps the checkpoint does not cover, a validation row of
+    a later step and a half-written last line. Resuming keeps only the covered rows."""
+    out = tmp_path / "run"
+    train(dataset, out, SMALL, replace(CONFIG, steps=2), progress=False)  # checkpoint and validation at 2
+    hist = out / "history.jsonl"
+    rows = _history(hist)
+    stale = [{"step": 2, "total": 9.0}, {"step": 3, "total": 9.0}, {"step": 4, "success@10": 0.5}]
+    hist.write_text("".join(json.dumps(r) + "\n" for r in rows + stale) + '{"step": 4, "tot')
+    train(dataset, out, SMALL, CONFIG, resume=True, progress=False)
+    after = _history(hist)
+    assert [r["step"] for r in after if "total" in r] == [0, 1, 2, 3]
+    assert [r["step"] for r in after if "success@10" in r] == [2, 4]
+    assert all(r.get("total") != 9.0 and r.get("success@10") != 0.5 for r in after)
+    assert after[:len(rows)] == rows
+
+
+def test_a_busy_run_folder_or_an_uneven_batch_split_is_refused(dataset, tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    out.mkdir()
+    with open(out / ".train.lock", "w") as lock:  # as a running `gpnet train` holds it
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        with pytest.raises(TrainingError, match="another `gpnet train` is writing"):
+            train(dataset, out, SMALL, CONFIG, progress=False)
+    monkeypatch.setenv("WORLD_SIZE", "3")  # as torchrun --nproc_per_node 3 sets it
+    with pytest.raises(ValueError, match="batch_size 2 is not a multiple of the 3 processes"):
+        train(dataset, out, SMALL, CONFIG, progress=False)
+    assert [p.name for p in out.iterdir()] == [".train.lock"]
+
+
+# DDP against one process: both see the same 4 clouds a step (2 per process under DDP), start
+# from the same weights and take the same Adam steps on the averaged gradient. What differs is
+# float32 summation order (gradients averaged over processes, kernels over 2 clouds instead of
+# 4): measured 1e-7 relative on the losses and 6e-8 on the weights after 3 steps. The bounds are
+# far above that and far below a real fault: other clouds change the losses by percents (one
+# process's 2 clouds alone: 4.5%), and stepping on one process's own gradient moves weights
+# 6e-5 away from the global-batch run (the first steps' learning rates are 1e-5..3e-5).
+DDP = replace(CONFIG, steps=3, batch_size=4, checkpoint_every=3, val_every=3)
+DDP_LOSS_RTOL = 1e-4
+DDP_WEIGHT_ATOL = 1e-5
+
+
+def test_torchrun_two_processes_match_one_over_the_same_global_batch(dataset, tmp_path):
+    single = tmp_path / "single"
+    train(dataset, single, SMALL, DDP, progress=False)
+    out, logs = tmp_path / "ddp", tmp_path / "logs"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_addr", "127.0.0.1",
+           "--master_port", str(free_port()), "--log-dir", str(logs), "--redirects", "3",
+           "-m", "gpnet_ros.cli.main", "train", "--data", str(dataset), "--out", str(out),
+           "--config", str(_write_config(tmp_path / "cfg.yaml", SMALL, DDP))]
+    res = run(cmd, env={"GLOO_SOCKET_IFNAME": "lo"}, timeout=280)  # gloo on the loopback interface only
+    rank_log = {(p.parent.name, p.name): p.read_text() for p in logs.rglob("*.log")}
+    assert res.returncode == 0, res.stderr[-3000:] + str(rank_log)[-3000:]
+    # both processes finished; rank 0 alone validated (and so wrote best.pt) and reported
+    assert "best validation" in rank_log["0", "stdout.log"] and "rank 1: done" in rank_log["1", "stdout.log"]
+    assert "step 3 validation" in rank_log["0", "stderr.log"] and "validation" not in rank_log["1", "stderr.log"]
+    rows, ref = _history(out / "history.jsonl"), _history(single / "history.jsonl")
+    assert [r["step"] for r in rows] == [r["step"] for r in ref] == [0, 1, 2, 3]  # each row once
+    for r, s in zip(rows[:3], ref[:3]):
+        for key in ("total", "ap", "reg", "cls"):
+            assert r[key] == pytest.approx(s[key], rel=DDP_LOSS_RTOL), (r["step"], key)
+    last = read_checkpoint(out / "last.pt")
+    assert last["step"] == 3 and last["world_size"] == 2
+    expected = read_checkpoint(single / "last.pt")["state_dict"]
+    worst = max(float((v - expected[k]).abs().max()) for k, v in last["state_dict"].items() if v.is_floating_point())
+    assert worst <= DDP_WEIGHT_ATOL
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == \
+        ["best.pt", "curves.png", "history.jsonl", "last.pt"]
+    # resumed under torchrun: both processes go on from the checkpoint, each row once
+    res = run(cmd + ["--resume", "--steps", "4"], env={"GLOO_SOCKET_IFNAME": "lo"}, timeout=280)
+    assert res.returncode == 0, res.stderr[-3000:]
+    rows = _history(out / "history.jsonl")
+    assert [r["step"] for r in rows if "total" in r] == [0, 1, 2, 3]
+    assert [r["step"] for r in rows if "success@10" in r] == [3, 4]
+    assert read_checkpoint(out / "last.pt")["step"] == 4

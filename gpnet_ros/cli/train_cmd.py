@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -22,7 +24,9 @@ def add_parser(sub) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from gpnet_ros.model.train import load_config, train
+    from gpnet_ros.data.storage import DatasetError
+    from gpnet_ros.model.checkpoint import CheckpointError
+    from gpnet_ros.model.train import TrainingError, load_config, train
 
     model_config, train_config = load_config(args.config)
     if args.naive:
@@ -34,7 +38,15 @@ def _run(args: argparse.Namespace) -> int:
     if args.init is not None and not args.init.is_file():
         print(f"gpnet train: --init {args.init}: no such checkpoint")
         return 2
-    best = train(args.data, args.out, model_config, train_config, device=args.device, resume=args.resume,
-                 init=args.init)
-    print(f"best validation: {best}")
+    try:
+        best = train(args.data, args.out, model_config, train_config, device=args.device, resume=args.resume,
+                     init=args.init)
+    except (CheckpointError, DatasetError, TrainingError, ValueError) as exc:
+        print(f"gpnet train: error: {exc}", file=sys.stderr)
+        return 2
+    rank = int(os.environ.get("RANK", "0"))
+    if rank == 0:
+        print(f"best validation: {best}")
+    else:  # torchrun: rank 0 alone validates and writes
+        print(f"rank {rank}: done")
     return 0

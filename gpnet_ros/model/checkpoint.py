@@ -3,12 +3,12 @@
 truncated or incompatible."""
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 from pathlib import Path
 
 import torch
 
+from gpnet_ros.core.atomic_io import atomic_write_bytes
 from gpnet_ros.model.gpnet import GPNet, GPNetConfig
 from gpnet_ros.model.tiny_weights import zero_tiny_weights
 
@@ -21,22 +21,15 @@ class CheckpointError(RuntimeError):
 
 
 def save_checkpoint(path: Path, model: GPNet, extra: dict | None = None) -> Path:
-    """Atomically write ``path`` (temporary file + rename). ``extra``: dataset, metrics,
-    optimizer/step state, ... (anything torch.save can store)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Atomically write ``path`` (temporary file in the same folder, fsync, ``os.replace``), so a
+    kill at any moment leaves the previous file or the new one, never half of one. ``extra``:
+    dataset, metrics, optimizer/step state, ... (anything torch.save can store)."""
     model = getattr(model, "module", model)  # unwrap DistributedDataParallel
     payload = {"format": FORMAT, "version": VERSION, "config": model.config.to_dict(),
                "state_dict": model.state_dict(), **(extra or {})}
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.save(payload, tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    return atomic_write_bytes(Path(path), buf.getvalue())
 
 
 def read_checkpoint(path: Path, map_location="cpu") -> dict:

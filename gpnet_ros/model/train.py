@@ -4,7 +4,14 @@ Seeded and resumable (``--resume`` continues from ``<out>/last.pt`` with the sam
 stream), progress bar with the losses, periodic checkpoints, validation on the test split
 with the rule-based metric, loss and metric curves as PNG. CPU by default, CUDA with
 ``--device cuda``; several GPUs/processes with ``torchrun --nproc_per_node N -m
-gpnet_ros.cli.main train ...`` (DistributedDataParallel; rank 0 validates and writes).
+gpnet_ros.cli.main train ...`` (DistributedDataParallel; rank 0 alone validates and writes).
+
+Interruption: checkpoints are written atomically, and ``history.jsonl`` keeps exactly the rows
+the resumed checkpoint covers (later ones, written before a kill, are dropped on resume), so a
+run killed at any moment and resumed has each step's row once, the same rows as an
+uninterrupted run. ``batch_size`` is the GLOBAL batch: cloud ``i`` of step ``s`` is a function
+of (seed, s, i) only and DDP rank ``r`` of ``W`` takes clouds ``r*B/W .. (r+1)*B/W - 1``, so the
+run sees the same clouds for any number of processes (logged losses are their global means).
 
 Deviation from the paper, on purpose: Adam (lr 1e-3, cosine decay, weight decay 1e-4) instead
 of SGD lr 1e-3 / momentum 0.9 — a CPU budget of a few thousand steps needs the faster optimiser
@@ -12,6 +19,7 @@ of SGD lr 1e-3 / momentum 0.9 — a CPU budget of a few thousand steps needs the
 """
 from __future__ import annotations
 
+import fcntl
 import json
 import logging
 import math
@@ -23,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from gpnet_ros.core.atomic_io import atomic_write_text
 from gpnet_ros.figures import pyplot, save_figure
 from gpnet_ros.model.checkpoint import read_checkpoint, save_checkpoint
 from gpnet_ros.model.gpnet import GPNet, GPNetConfig
@@ -33,10 +42,14 @@ from gpnet_ros.model.tiny_weights import zero_tiny_weights
 log = logging.getLogger(__name__)
 
 
+class TrainingError(RuntimeError):
+    """A run cannot start or go on (busy run folder, no usable training cloud); says why."""
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     steps: int = 4500
-    batch_size: int = 4            # clouds per step
+    batch_size: int = 4            # clouds per step, over all DDP processes together
     lr: float = 1e-3
     weight_decay: float = 1e-4
     alpha: float = 1.0             # weight of L_CLS
@@ -67,16 +80,24 @@ def load_config(path: Path | None) -> tuple[GPNetConfig, TrainConfig]:
     return model, TrainConfig(**(raw.get("train") or {}))
 
 
-def _samples(objects, step: int, rank: int, config: TrainConfig, model_config: GPNetConfig) -> list[CloudSample]:
-    """The batch of step ``step`` on this rank: a function of (seed, rank, step) only."""
-    rng = np.random.default_rng([config.seed, rank, step])
+SAMPLE_STREAM = 2  # version of _samples' draw (1, before DDP was tested, drew per (seed, rank, step))
+
+
+def _samples(objects, step: int, indices: range, config: TrainConfig, model_config: GPNetConfig) -> list[CloudSample]:
+    """Clouds ``indices`` of the global batch of step ``step``: cloud ``i`` is a function of
+    (seed, step, i) only, whichever process draws it."""
     out = []
-    while len(out) < config.batch_size:
-        obj = objects[rng.integers(len(objects))]
-        s = make_sample(obj, int(rng.integers(len(obj.views))), model_config.num_points, config.num_contacts,
-                        model_config.proposals, rng, config.augment, config.num_ap, config.num_reg)
-        if s is not None:
-            out.append(s)
+    for i in indices:
+        rng = np.random.default_rng([config.seed, step, i])
+        for _ in range(1000):  # a view with too few points or no proposal gives None: draw again
+            obj = objects[rng.integers(len(objects))]
+            s = make_sample(obj, int(rng.integers(len(obj.views))), model_config.num_points, config.num_contacts,
+                            model_config.proposals, rng, config.augment, config.num_ap, config.num_reg)
+            if s is not None:
+                out.append(s)
+                break
+        else:
+            raise TrainingError("1000 draws gave no usable training cloud: are the training views empty?")
     return out
 
 
@@ -161,23 +182,78 @@ def plot_curves(history: list[dict], png: Path) -> None:
     save_figure(fig, png, dpi=100)
 
 
+def _kept_history(path: Path, start: int) -> list[dict]:
+    """Rows of ``path`` that the checkpoint of step ``start`` covers: training rows of steps
+    < start and validation rows of steps <= start (validation after ``s`` steps runs before the
+    checkpoint of step ``s``). A last line that a kill cut short is dropped."""
+    if not path.is_file():
+        return []
+    rows = []
+    lines = path.read_text().splitlines()
+    for n, line in enumerate(lines):
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            if n != len(lines) - 1:
+                raise ValueError(f"{path} line {n + 1} is corrupt; move the file away to resume without it") from None
+            log.warning("%s: dropping a last line cut short by an interruption", path)
+    return [h for h in rows if h["step"] < start or ("total" not in h and h["step"] == start)]
+
+
+def _global_means(losses: dict, world: int, dev: torch.device) -> dict:
+    """The logged scalars of one step averaged over the DDP processes (each saw B/W clouds):
+    the losses of the global batch."""
+    keys = ("total", "ap", "reg", "cls", "ap_acc", "cls_pos")
+    vals = [float(losses["total"].detach())] + [float(losses[k]) for k in keys[1:]]
+    if world > 1:
+        t = torch.tensor(vals, dtype=torch.float64, device=dev)
+        torch.distributed.all_reduce(t)
+        vals = (t / world).tolist()
+    return dict(zip(keys, vals))
+
+
 def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig, device: str = "cpu",
           resume: bool = False, progress: bool = True, init: Path | None = None) -> dict:
     """Train (or resume) into ``out``: last.pt, best.pt, history.jsonl, curves.png. Returns the
-    best validation metrics. ``init``: start from that checkpoint's weights (same model config)
-    with a fresh optimiser and schedule (fine-tuning); a resumable ``out/last.pt`` wins over it."""
+    best validation metrics (on DDP rank 0; the others return ``{}``). ``init``: start from that
+    checkpoint's weights (same model config) with a fresh optimiser and schedule (fine-tuning);
+    a resumable ``out/last.pt`` wins over it."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    if config.batch_size % world:
+        raise ValueError(f"batch_size {config.batch_size} is not a multiple of the {world} processes")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    lock = None
+    if rank == 0:  # one writer per run folder; the kernel drops the lock when the process dies
+        lock = open(out / ".train.lock", "w")
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.close()
+            raise TrainingError(f"another `gpnet train` is writing to {out}") from None
+        for stale in out.glob(".*.tmp"):  # left by a write that a kill interrupted
+            stale.unlink()
+    if world > 1:
+        if device.startswith("cuda"):
+            device = f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}"
+            torch.cuda.set_device(torch.device(device))
+        torch.distributed.init_process_group("nccl" if device.startswith("cuda") else "gloo")
+    try:
+        return _train(data, out, model_config, config, device, resume, progress, init, rank, world)
+    finally:
+        if world > 1:
+            torch.distributed.destroy_process_group()
+        if lock:
+            lock.close()
+
+
+def _train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig, device: str, resume: bool,
+           progress: bool, init: Path | None, rank: int, world: int) -> dict:
     from tqdm import tqdm
 
     from gpnet_ros.eval.harness import dataset_objects
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
-    rank = int(os.environ.get("RANK", "0"))
-    if distributed:
-        torch.distributed.init_process_group("nccl" if device.startswith("cuda") else "gloo")
-        if device.startswith("cuda"):
-            device = f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}"
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     dev = torch.device(device)
@@ -185,8 +261,8 @@ def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig,
     val_objects = dataset_objects(data, "test", views=config.val_views)[: config.val_objects] if rank == 0 else []
     model = GPNet(model_config).to(dev)
     optim = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
-    start, history, best = 0, [], {"success@10": -1.0}
-    last = out / "last.pt"
+    start, history, best, elapsed = 0, [], {"success@10": -1.0}, 0.0
+    last, hist_path = out / "last.pt", out / "history.jsonl"
     init_info = None
     if init is not None and not (resume and last.is_file()):
         payload = read_checkpoint(Path(init), map_location=dev)
@@ -203,57 +279,75 @@ def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig,
         model.load_state_dict(payload["state_dict"])
         optim.load_state_dict(payload["optimizer"])
         start, best = payload["step"], payload.get("best", best)
+        elapsed = payload.get("elapsed_s", 0.0)
         init_info = payload.get("init_from")
-        history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()] \
-            if (out / "history.jsonl").is_file() else []
-        history = [h for h in history if h["step"] < start]
+        if payload.get("sample_stream") != SAMPLE_STREAM:
+            log.warning("%s comes from an older gpnet_ros: the rest of the run draws other batches", last)
+        history = _kept_history(hist_path, start) if rank == 0 else []
         log.info("resumed from %s at step %d", last, start)
-    net = torch.nn.parallel.DistributedDataParallel(model) if distributed else model
+    if world > 1:  # every process must go on from the same step (one --out that all of them read)
+        span = torch.tensor([start, -start], dtype=torch.int64, device=dev)
+        torch.distributed.all_reduce(span, op=torch.distributed.ReduceOp.MAX)
+        if int(span[0]) != -int(span[1]):
+            raise TrainingError(f"the processes would start at different steps ({-int(span[1])}..{int(span[0])}): "
+                                f"with --resume every process must read the same {last} (a shared --out)")
+    # Under DDP every parameter must get a gradient on every process each step (a process whose
+    # clouds have no regression rows would leave the heads without one and hang the all-reduce):
+    # 0 * sum(parameters) adds exact zeros to the gradients and puts every parameter in the graph.
+    net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[dev.index] if dev.type == "cuda" else None) \
+        if world > 1 else model
     dataset_info = {"path": str(Path(data).resolve()), "manifest_id": manifest["manifest_id"],
                     "train_objects": len(objects)}
-    meta = {"dataset": dataset_info, "train_config": asdict(config), "init_from": init_info}
+    meta = {"dataset": dataset_info, "train_config": asdict(config), "init_from": init_info,
+            "sample_stream": SAMPLE_STREAM, "world_size": world}
+    per_rank = config.batch_size // world
+    mine = range(rank * per_rank, (rank + 1) * per_rank)
     bar = tqdm(range(start, config.steps), initial=start, total=config.steps, desc="train", disable=not progress or rank,
                dynamic_ncols=True)
-    t0 = time.time()
+    t0 = time.time() - elapsed  # elapsed_s counts on across resumes
     hist_file = None
-    if rank == 0:  # rewritten from the kept rows: rows past the resumed checkpoint are dropped
-        hist_file = open(out / "history.jsonl", "w")
-        hist_file.writelines(json.dumps(h) + "\n" for h in history)
+    if rank == 0:  # rewritten atomically from the kept rows, then appended to line by line
+        atomic_write_text(hist_path, "".join(json.dumps(h) + "\n" for h in history))
+        hist_file = open(hist_path, "a", buffering=1)
     try:
         for step in bar:
             for g in optim.param_groups:
                 g["lr"] = _lr(step, config)
-            batch = _samples(objects, step, rank, config, model_config)
+            batch = _samples(objects, step, mine, config, model_config)
             losses = training_step(net, batch, config, dev)
+            total = losses["total"]
+            if world > 1:
+                total = total + 0.0 * sum(p.sum() for p in model.parameters())
             optim.zero_grad(set_to_none=True)
-            losses["total"].backward()
+            total.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
             optim.step()
             if dev.type == "cpu":  # subnormal products slow CPU steps (gpnet_ros.model.tiny_weights)
                 zero_tiny_weights(model)
-            rec = {"step": step, **{k: (float(v.detach()) if k == "total" else v) for k, v in losses.items()},
-                   "lr": _lr(step, config), "elapsed_s": time.time() - t0}
+            rec = {"step": step, **_global_means(losses, world, dev), "lr": _lr(step, config),
+                   "elapsed_s": time.time() - t0}
+            if rank != 0:
+                continue
             history.append(rec)
-            if rank == 0:
-                hist_file.write(json.dumps(rec) + "\n")
-                bar.set_postfix(loss=f"{rec['total']:.3f}", ap=f"{rec['ap']:.3f}", reg=f"{rec['reg']:.3f}",
-                                cls=f"{rec['cls']:.3f}")
-                done = step + 1
-                if done % config.val_every == 0 or done == config.steps:
-                    metrics = validate(model, val_objects, config, device)
-                    history.append({"step": done, **metrics})
-                    hist_file.write(json.dumps({"step": done, **metrics}) + "\n")
-                    log.info("step %d validation %s", done, metrics)
-                    if metrics["success@10"] > best["success@10"]:
-                        best = {**metrics, "step": done}
-                        save_checkpoint(out / "best.pt", model, {**meta, "metrics": best, "step": done})
-                if done % config.checkpoint_every == 0 or done == config.steps:
-                    hist_file.flush()
-                    save_checkpoint(last, model, {**meta, "optimizer": optim.state_dict(), "step": done, "best": best})
-                    plot_curves(history, out / "curves.png")
+            hist_file.write(json.dumps(rec) + "\n")
+            bar.set_postfix(loss=f"{rec['total']:.3f}", ap=f"{rec['ap']:.3f}", reg=f"{rec['reg']:.3f}",
+                            cls=f"{rec['cls']:.3f}")
+            done = step + 1
+            if done % config.val_every == 0 or done == config.steps:
+                metrics = validate(model, val_objects, config, device)
+                history.append({"step": done, **metrics})
+                hist_file.write(json.dumps({"step": done, **metrics}) + "\n")
+                log.info("step %d validation %s", done, metrics)
+                if metrics["success@10"] > best["success@10"]:
+                    best = {**metrics, "step": done}
+                    save_checkpoint(out / "best.pt", model, {**meta, "metrics": best, "step": done})
+            if done % config.checkpoint_every == 0 or done == config.steps:
+                save_checkpoint(last, model, {**meta, "optimizer": optim.state_dict(), "step": done, "best": best,
+                                              "elapsed_s": time.time() - t0})
+                plot_curves(history, out / "curves.png")
+        if world > 1:  # every process ends here together, after rank 0's last write
+            torch.distributed.barrier()
     finally:
         if hist_file:
             hist_file.close()
-        if distributed:
-            torch.distributed.destroy_process_group()
-    return best
+    return best if rank == 0 else {}
