@@ -170,7 +170,8 @@ def test_robot_side_refuses_bad_requests_and_keeps_serving(ros_node, ros_domain,
         # old values kept
         _refused(_set_params(ros_node, "sim_robot", real_time_factor=-1.0, depth_noise=NAN, camera_period=5.0,
                              object="mug:1"), "read-only")
-        _refused(_set_params(ros_node, "ur5_executor", velocity_scale=2.0, grasp_force=-5.0), "out of range")
+        # (ur5_executor's parameters are read once at start: every run-time change is refused)
+        _refused(_set_params(ros_node, "ur5_executor", velocity_scale=2.0, grasp_force=-5.0), "read-only")
         _refused(_set_params(ros_node, "ur5_executor", max_jerk="fast"))      # a string for a double
         assert _get_params(ros_node, "sim_robot", "real_time_factor", "camera_period") == \
             {"real_time_factor": 10.0, "camera_period": 0.0}

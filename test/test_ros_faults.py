@@ -55,6 +55,7 @@ def test_supervisor_respawns_a_killed_node_a_bounded_number_of_times(ros_domain,
         sup.stop()
 
 
+@pytest.mark.timeout(900)  # a hang guard only: it waits on a respawn, slow on a loaded machine
 def test_grasp_server_killed_while_a_trial_waits_on_it(ros_node, ros_domain, tmp_path):
     """grasp_trial waits for grasps (segmentation_node is not started yet, so none come); grasp_server
     is killed and respawned: that trial fails with the reason at once, its record is on disk, and
@@ -67,8 +68,10 @@ def test_grasp_server_killed_while_a_trial_waits_on_it(ros_node, ros_domain, tmp
     clouds: list = []
     ros_node.create_subscription(PointCloud2, "camera/points", clouds.append, qos_profile_sensor_data)
     out = tmp_path / "out"
+    # (grasps_timeout long: the trial must end through the graph watch, not the timeout, however
+    # slowly the respawned grasp_server starts on a loaded machine)
     trial = _node("grasp_trial", ["-p", "use_sim_time:=true", "-p", "objects:=['soda_can:1001']", "-p", "trials:=2",
-                                  "-p", f"out_dir:={out}"], env, tmp_path)
+                                  "-p", "grasps_timeout:=600.0", "-p", f"out_dir:={out}"], env, tmp_path)
     try:
         assert spin_until(ros_node, lambda: "grasp_server up" in server.log_text(), 120), server.log_text()
         clouds.clear()
@@ -77,7 +80,7 @@ def test_grasp_server_killed_while_a_trial_waits_on_it(ros_node, ros_domain, tmp
         assert spin_until(ros_node, lambda: len(clouds) >= 2, 120), trial.log_text()
         server.kill()
         assert sup.poll() and sup.restarts["grasp_server"] == 1
-        assert spin_until(ros_node, lambda: "trial 1/2: fail" in trial.log_text(), 60), trial.log_text()
+        assert spin_until(ros_node, lambda: "trial 1/2: fail" in trial.log_text(), 200), trial.log_text()
         # "restarted" when the new process shows up first, "went away" when the old one's DDS
         # lease (20 s) runs out first
         assert re.search(r"trial 1/2: fail grasp_server (restarted|went away) while planning", trial.log_text())

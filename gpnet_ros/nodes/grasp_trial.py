@@ -75,6 +75,7 @@ class GraspTrial(Node):
         self._params = self.create_client(SetParameters, "grasp_server/set_parameters", callback_group=group)
         self._exec = ThreadSafeActionClient(self, ExecuteGrasp, "execute_grasp", callback_group=group)
         self._grasps: list[GraspArray] = []
+        self._names: dict[str, str] = {}   # object spec -> the name sim_robot gave it
         self._planner_seen = ""
         self._clouds: dict = {}
         self._lock = threading.Lock()
@@ -105,13 +106,18 @@ class GraspTrial(Node):
             while len(store) > 8:
                 store.pop(next(iter(store)))
 
-    def _call(self, client, request, timeout: float = 120.0):
+    def _call(self, client, request, timeout: float = 120.0, attempts: int = 3):
+        """Call a service, sending the request again when ``timeout / attempts`` s pass without
+        an answer: a request sent to a node that was just respawned, before its server matched
+        this client, is lost (every request this node sends is safe to repeat)."""
         if not client.wait_for_service(timeout_sec=60.0):
             raise RuntimeError(f"service {client.srv_name} not available")
-        future = client.call_async(request)
-        if not wait_future(future, timeout):
-            raise RuntimeError(f"service {client.srv_name} timed out")
-        return future.result()
+        for _ in range(attempts):
+            future = client.call_async(request)
+            if wait_future(future, timeout / attempts):
+                return future.result()
+            client.remove_pending_request(future)
+        raise RuntimeError(f"service {client.srv_name} timed out")
 
     def _protocol_thread(self) -> None:
         try:
@@ -137,7 +143,12 @@ class GraspTrial(Node):
         out = Path(str(self.get_parameter("out_dir").value))
         for i, spec in enumerate(objects):
             for t in range(trials):
-                rec = self._trial(spec, i, t, seed * 1000 + i * 10 + t)
+                try:
+                    rec = self._trial(spec, i, t, seed * 1000 + i * 10 + t)
+                except RuntimeError as exc:  # a node gone for good (respawned ones are retried): this trial fails
+                    rec = {"object": self._names.get(spec, spec), "trial": t, "seed": seed * 1000 + i * 10 + t, "success": False,
+                           "reason": f"error: {exc}", "grasp_index": -1, "planning_s": 0.0, "execution_s": 0.0,
+                           "sim_time_s": 0.0}
                 records.append(rec)
                 self.get_logger().info(f"{rec['object']} trial {t + 1}/{trials}: "
                                        f"{'SUCCESS' if rec['success'] else 'fail'} {rec['reason']}")
@@ -177,7 +188,11 @@ class GraspTrial(Node):
 
     def _trial(self, spec: str, index: int, trial: int, pose_seed: int) -> dict:
         category, seed, path = parse_object_spec(spec)
+        with self._lock:  # grasps of earlier scenes (a respawned sim_robot's clock starts again at 0)
+            self._grasps.clear()
         res = self._call(self._reset, ResetScene.Request(category=category, seed=seed, path=path, pose_seed=pose_seed))
+        if res.success and res.object_name:
+            self._names[spec] = res.object_name
         rec = {"object": res.object_name or spec, "trial": trial, "seed": pose_seed, "success": False, "reason": "",
                "grasp_index": -1, "planning_s": 0.0, "execution_s": 0.0, "sim_time_s": 0.0}
         if not res.success:
@@ -232,7 +247,7 @@ class GraspTrial(Node):
                 return rec
         result = result_future.result().result
         rec["execution_s"] = time.monotonic() - t1
-        rec["sim_time_s"] = self.get_clock().now().nanoseconds * 1e-9 - sim0
+        rec["sim_time_s"] = max(0.0, self.get_clock().now().nanoseconds * 1e-9 - sim0)  # < 0: sim_robot restarted
         state = self._call(self._state, GetObjectState.Request())
         rec.update(grasp_index=int(result.grasp_index), object_held=bool(state.held), rise=float(state.rise_max),
                    skipped=len(result.skipped_indices), candidates=len(msg.grasps))

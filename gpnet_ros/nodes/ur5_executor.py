@@ -63,6 +63,13 @@ class RosRobot:
     def __init__(self, node: "UR5Executor") -> None:
         self.node = node
         self.poll = lambda: None   # set per goal: checks the goal's cancel request
+        # the robot process this goal began with (one per goal): a respawned robot mid-goal has
+        # lost the arm's and the object's state, so the goal fails instead of going on with it
+        self.process = EndpointWatch(node, f"{node.robot_name}/follow_trajectory/_action/status")
+
+    def _same_process(self) -> None:
+        if lost := self.process.lost(fresh=True):
+            raise RuntimeError(f"{lost.lstrip('/')} during the goal")
 
     def joint_positions(self) -> np.ndarray:
         q = self.node.latest_joints()
@@ -75,7 +82,7 @@ class RosRobot:
         goal = FollowTrajectory.Goal(trajectory=to_joint_trajectory(trajectory, JOINT_NAMES, Header()))
         if not node.follow_client.wait_for_server(timeout_sec=10.0):
             raise RuntimeError("the robot's follow_trajectory action is not available")
-        robot = EndpointWatch(node, f"{node.robot_name}/follow_trajectory/_action/status")
+        self._same_process()
         heard = [time.monotonic()]     # the robot's last feedback: it sends some every few samples
         send = node.follow_client.send_goal_async(goal, feedback_callback=lambda _f: heard.__setitem__(0, time.monotonic()))
         if not wait_future(send, 10.0) or not send.result().accepted:
@@ -93,7 +100,7 @@ class RosRobot:
                 break
             # a killed robot never answers: its endpoints leave the graph (or a new process takes
             # its name), and its feedback stops
-            if lost := robot.lost():
+            if lost := self.process.lost():
                 raise RuntimeError(f"{lost.lstrip('/')} during a trajectory")
             if time.monotonic() - heard[0] > node.robot_timeout:
                 raise RuntimeError(f"no feedback from the robot for {node.robot_timeout:g} s during a trajectory")
@@ -109,6 +116,7 @@ class RosRobot:
         future = client.call_async(GripperCommand.Request(width=float(width), force=float(force or 0.0)))
         if not wait_future(future, 30.0):
             raise RuntimeError("gripper command timed out")
+        self._same_process()  # the answer may have come from a new robot process
         return future.result()
 
     def set_gripper(self, width: float, force: float | None = None) -> float:
@@ -231,13 +239,13 @@ class UR5Executor(Node):
                 int(phase), phase.name.lower(), int(index), float(progress)
             goal_handle.publish_feedback(feedback)
 
-        robot = RosRobot(self)
-        executor = GraspExecutor(robot, cfg, on_feedback)
-        robot.poll = lambda: executor.cancel() if goal_handle.is_cancel_requested else None
         if not self.wait_fresh_joints():
             result.reason = "no fresh /joint_states from the robot"
             goal_handle.abort()
             return result
+        robot = RosRobot(self)  # after fresh joint states: the robot process that sent them is in the graph
+        executor = GraspExecutor(robot, cfg, on_feedback)
+        robot.poll = lambda: executor.cancel() if goal_handle.is_cancel_requested else None
         t0 = time.perf_counter()
         try:
             res = executor.execute(cands, refused=refused)

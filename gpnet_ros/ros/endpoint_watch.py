@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from rclpy.node import Node
+if TYPE_CHECKING:  # the decision (lost_reason) needs no ROS
+    from rclpy.node import Node
 
 
 @dataclass(frozen=True)
@@ -45,25 +47,42 @@ class EndpointWatch:
     def watched(self) -> bool:
         return bool(self._start)
 
-    def lost(self) -> str:
+    def lost(self, fresh: bool = False) -> str:
         """"" while every publisher seen at the start is still there and none of their nodes
-        started again; else a reason naming the node. Looks at the graph at most every ``period`` s."""
-        if self._answer or time.monotonic() - self._checked < self._period:
+        started again; else a reason naming the node. Looks at the graph at most every ``period`` s
+        (``fresh``: now)."""
+        if self._answer or (not fresh and time.monotonic() - self._checked < self._period):
             return self._answer
         self._checked = time.monotonic()
         now = publishers(self._node, self._topic)
-        if not self._start:  # not discovered at the start: watch the first ones that show up
+        if not any(_named(e) for e in self._start):  # nothing (named) at the start: watch what shows up
             self._start = now
             return ""
         self._answer = self._lost(now)
         return self._answer
 
     def _lost(self, now: set[Endpoint]) -> str:
-        # a node name may hold a dead process's endpoints until their lease expires beside the
-        # live ones: it is gone only when none of its endpoints seen at the start is left
-        for name in sorted({ep.node for ep in self._start}):
-            if any(o.node == name for o in now - self._start):
-                return f"{name} restarted"
-            if not any(ep.node == name for ep in now & self._start):
-                return f"{name} went away"
-        return ""
+        return lost_reason(self._start, now)
+
+
+def lost_reason(start: set[Endpoint], now: set[Endpoint]) -> str:
+    """Why the named nodes publishing in ``start`` are not all there any more in ``now``, or "".
+
+    Endpoints are told apart by GID. A node's name may reach the graph after its endpoints (it is
+    "_NODE_NAME_UNKNOWN_" meanwhile), and a dead process's endpoints may stay beside a new one's
+    until their lease expires: a node is gone only when none of its endpoints seen at the start is
+    left, and restarted when an endpoint not seen at the start has its name.
+    """
+    start_gids = {e.gid for e in start}
+    now_gids = {e.gid for e in now}
+    for name in sorted({e.node for e in start if _named(e)}):
+        if any(e.node == name and e.gid not in start_gids for e in now):
+            return f"{name} restarted"
+        mine = {e.gid for e in start if e.node == name} | {e.gid for e in now if e.node == name}
+        if not mine & start_gids & now_gids:
+            return f"{name} went away"
+    return ""
+
+
+def _named(endpoint: Endpoint) -> bool:
+    return "_NODE_NAME_UNKNOWN_" not in endpoint.node
