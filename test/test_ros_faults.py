@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+import time
 
 import numpy as np
 import pytest
@@ -155,6 +156,7 @@ def _set(node, client, name: str, value: str):
     return call_service(node, client, req).results[0]
 
 
+@pytest.mark.timeout(900)  # a hang guard only
 def test_segmentation_restart_and_a_model_that_does_not_load(ros_node, ros_domain, tmp_path):
     env = ros_environment(ros_domain)
     seg = _node("segmentation_node", [], env, tmp_path).start()
@@ -180,8 +182,15 @@ def test_segmentation_restart_and_a_model_that_does_not_load(ros_node, ros_domai
         def with_plane():
             return next((a for a in answers.get(sec, []) if a["table"] == "plane of this cloud"), None)
 
-        assert spin_until(ros_node, lambda: (pub.publish(cloud), with_plane())[1] is not None, 120), \
-            (answers, seg.log_text() + server.log_text())
+        sent = [0.0]
+
+        def send_now_and_then():  # every 0.5 s: a flood of large clouds only slows a loaded machine
+            if time.monotonic() - sent[0] > 0.5:
+                pub.publish(cloud)
+                sent[0] = time.monotonic()
+            return with_plane() is not None
+
+        assert spin_until(ros_node, send_now_and_then, 180), (answers, seg.log_text() + server.log_text())
         return with_plane()
 
     params = ros_node.create_client(SetParameters, "grasp_server/set_parameters")
@@ -189,6 +198,7 @@ def test_segmentation_restart_and_a_model_that_does_not_load(ros_node, ros_domai
         assert planned(7)["status"] == "ok"
         seg.kill()
         seg.start()  # a new process: grasp_server gets the table plane from it again
+        assert spin_until(ros_node, lambda: seg.log_text().count("segmentation_node up") == 2, 120), seg.log_text()
         again = planned(8)
         assert again["status"] == "ok" and int(again["grasps"]) > 0, again
 
