@@ -1,6 +1,10 @@
 """Shared ``main()`` body for every gpnet_ros node: init, spin, clean shutdown on Ctrl-C."""
 from __future__ import annotations
 
+import os
+import sys
+import threading
+import time
 from typing import Callable
 
 import rclpy
@@ -53,10 +57,28 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threa
             raise
         # the executor noticed the shutdown from inside a wait (rclpy raises RCLError there)
     finally:
+        _exit_within(TEARDOWN_LIMIT_S, code)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+#: Seconds a stopping node may take to tear down (destroy, interpreter exit) before it exits anyway.
+TEARDOWN_LIMIT_S = 6.0
+
+
+def _exit_within(seconds: float, code: int) -> None:
+    """Exit with ``code`` after ``seconds`` unless the process has ended by then: a node told to
+    stop must stop (a CI run once saw ur5_executor hang after SIGINT, with nothing logged, until
+    the launcher's SIGKILL 10 s later; the cause, in teardown or at the interpreter's thread
+    joins, is not found yet)."""
+    def watchdog() -> None:
+        time.sleep(seconds)
+        print(f"[gpnet_ros] teardown took more than {seconds:g} s; exiting", file=sys.stderr, flush=True)
+        os._exit(code)
+
+    threading.Thread(target=watchdog, name="teardown-watchdog", daemon=True).start()
 
 
 class StartupError(RuntimeError):
