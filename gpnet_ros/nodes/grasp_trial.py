@@ -143,12 +143,11 @@ class GraspTrial(Node):
         out = Path(str(self.get_parameter("out_dir").value))
         for i, spec in enumerate(objects):
             for t in range(trials):
+                pose_seed = seed * 1000 + i * 10 + t
                 try:
-                    rec = self._trial(spec, i, t, seed * 1000 + i * 10 + t)
+                    rec = self._trial(spec, i, t, pose_seed)
                 except RuntimeError as exc:  # a node gone for good (respawned ones are retried): this trial fails
-                    rec = {"object": self._names.get(spec, spec), "trial": t, "seed": seed * 1000 + i * 10 + t, "success": False,
-                           "reason": f"error: {exc}", "grasp_index": -1, "planning_s": 0.0, "execution_s": 0.0,
-                           "sim_time_s": 0.0}
+                    rec = _failed_record(self._names.get(spec, spec), t, pose_seed, f"error: {exc}")
                 records.append(rec)
                 self.get_logger().info(f"{rec['object']} trial {t + 1}/{trials}: "
                                        f"{'SUCCESS' if rec['success'] else 'fail'} {rec['reason']}")
@@ -193,8 +192,7 @@ class GraspTrial(Node):
         res = self._call(self._reset, ResetScene.Request(category=category, seed=seed, path=path, pose_seed=pose_seed))
         if res.success and res.object_name:
             self._names[spec] = res.object_name
-        rec = {"object": res.object_name or spec, "trial": trial, "seed": pose_seed, "success": False, "reason": "",
-               "grasp_index": -1, "planning_s": 0.0, "execution_s": 0.0, "sim_time_s": 0.0}
+        rec = _failed_record(res.object_name or spec, trial, pose_seed)
         if not res.success:
             rec["reason"] = f"reset: {res.message}"
             return rec
@@ -266,6 +264,12 @@ class GraspTrial(Node):
         else:
             rec["reason"] = f"object rose {state.rise_max:.3f} m but was not held when the judge looked after the return"
         return rec
+
+
+def _failed_record(name: str, trial: int, pose_seed: int, reason: str = "") -> dict:
+    """A trial's record before anything happened (or when it could not run): not a success."""
+    return {"object": name, "trial": trial, "seed": pose_seed, "success": False, "reason": reason,
+            "grasp_index": -1, "planning_s": 0.0, "execution_s": 0.0, "sim_time_s": 0.0}
 
 
 def main(args: list[str] | None = None) -> int:
