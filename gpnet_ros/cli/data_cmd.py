@@ -10,11 +10,18 @@ def add_parser(sub) -> None:
     data = sub.add_parser("data", help="synthetic grasp dataset: objects, generation, inspection")
     dsub = data.add_subparsers(dest="data_command", required=True)
 
-    p = dsub.add_parser("objects", help="write procedural objects (8 categories) or convert mesh/URDF files")
+    p = dsub.add_parser("objects", help="write procedural objects (8 categories and the shape families), "
+                                        "import pybullet_data's random_urdfs, or convert mesh/URDF files")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--per-category", type=int, default=20, help="objects per category")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--categories", nargs="*", default=None, help="subset of the 8 categories")
+    p.add_argument("--per-family", type=int, default=0,
+                   help="also this many objects of each shape family (superquadric, primitive_union, extrusion, "
+                        "revolved, handled, ring, plate, stick)")
+    p.add_argument("--random-urdfs", metavar="RANGE", default=None,
+                   help="also import pybullet_data's random_urdfs in this index range, e.g. 0-399 (000-299 train, "
+                        "300-399 validation; 400-999 are reserved for independent evaluation and refused)")
     p.add_argument("--from-file", type=Path, action="append", default=[],
                    help="also convert this mesh (.obj/.stl/.ply) or URDF into an object (repeatable)")
     p.set_defaults(func=_objects)
@@ -26,7 +33,10 @@ def add_parser(sub) -> None:
     p.add_argument("--views", type=int, default=32)
     p.add_argument("--pitch-per-pair", type=int, default=4)
     p.add_argument("--depth-noise", type=float, default=0.0, help="depth noise std, metres")
-    p.add_argument("--test-fraction", type=float, default=0.2)
+    p.add_argument("--test-fraction", type=float, default=0.2, help="test share of each procedural category")
+    p.add_argument("--val-fraction", type=float, default=0.1, help="validation share of each procedural category")
+    p.add_argument("--max-depth", type=float, default=0.016,
+                   help="deepest grasp-depth back-off tried before a candidate counts as colliding, metres")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=2, help="parallel processes")
     p.add_argument("--ray", metavar="ADDRESS", default=None,
@@ -51,8 +61,19 @@ def _objects(args: argparse.Namespace) -> int:
     from gpnet_ros.objects.model import CATEGORIES, write_object
     from gpnet_ros.objects.procedural import generate_objects
 
+    from gpnet_ros.objects.families import FAMILIES
+    from gpnet_ros.objects.random_urdfs import import_random_urdfs, parse_range
+
+    try:
+        indices = parse_range(args.random_urdfs) if args.random_urdfs else range(0)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     cats = args.categories or list(CATEGORIES)
     models = generate_objects(args.out, args.per_category, args.seed, cats, progress=True)
+    if args.per_family:
+        models += generate_objects(args.out, args.per_family, args.seed, FAMILIES, progress=True)
+    models += import_random_urdfs(indices, args.out, progress=True)
     for path in args.from_file:
         model = load_object(path, args.out)
         write_object(model, args.out)
@@ -67,7 +88,8 @@ def _generate(args: argparse.Namespace) -> int:
 
     config = GenerateConfig(grasps_per_object=args.grasps_per_object, views=args.views,
                             pitch_per_pair=args.pitch_per_pair, depth_noise_std=args.depth_noise,
-                            test_fraction=args.test_fraction, seed=args.seed)
+                            test_fraction=args.test_fraction, val_fraction=args.val_fraction,
+                            max_depth=args.max_depth, seed=args.seed)
     try:
         manifest = generate_dataset(args.objects, args.out, config, workers=args.workers, ray_address=args.ray)
     except (DatasetError, FileNotFoundError, RuntimeError) as exc:

@@ -8,11 +8,17 @@ Per object, following the paper's appendix "The Dataset Acquisition Framework":
   3. near-duplicates removed (centres within ``dedupe_distance`` and orientations within
      ``dedupe_angle``, jaw symmetry respected) BEFORE the trials, so trial time is spent on
      distinct grasps (the paper cleans up after annotation; the kept set is the same kind);
-  4. Ferrari-Canny score per contact pair (core.ferrari_canny), shared by its pitch angles;
-  5. one physics trial per grasp (sim.trial), label stored (TrialLabel), not just a bool;
-  6. depth views from random hemisphere cameras, back-projected to object-frame clouds
+  4. grasp depth: the open gripper is backed away along its approach by the first of 0,
+     ``depth_step``, ... ``max_depth`` that clears the table and the object (sim.trial
+     .choose_depths; the contacts stay on the 37 mm pads); candidates that collide at every
+     depth are dropped before any physics, and the first ``grasps_per_object`` of the others
+     are kept (most sampled approaches only collide: 80 % of the trials before this step);
+  5. Ferrari-Canny score per contact pair (core.ferrari_canny), shared by its pitch angles;
+  6. one physics trial per grasp at its depth (sim.trial), label stored (TrialLabel);
+  7. depth views from random hemisphere cameras, back-projected to object-frame clouds
      (data.views);
-  7. one atomic .npz per object (data.storage).
+  8. one atomic .npz per object (data.storage). ``grasp_centres`` stay the contacts' midpoints
+     (what the network regresses); ``grasp_depths`` holds each trial's depth.
 All arrays are in the OBJECT frame (DESIGN.md). Everything depends only on the seeds: an
 interrupted run (even one killed with SIGKILL) resumes and ends with the same manifest as an
 uninterrupted one, whatever the worker count or engine (processes or Ray). Every file is written
@@ -44,7 +50,7 @@ from gpnet_ros.data.storage import (FORMAT_VERSION, DatasetError, canonical_json
 from gpnet_ros.sim.trial import TrialConfig, TrialLabel
 
 log = logging.getLogger(__name__)
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -54,13 +60,16 @@ class GenerateConfig:
     grasps_per_object: int = 2000   # trial-labelled candidates per object (after clean-up)
     pitch_per_pair: int = 4         # pitch angles sampled per antipodal contact pair
     pitch_half_range_deg: float = 90.0  # |phi| <= this: approaches from under the table are not tried
-    oversample: float = 1.6         # contact pairs sampled = oversample * grasps / pitch_per_pair
+    oversample: float = 6.0         # contact pairs sampled = oversample * grasps / pitch_per_pair
     dedupe_distance: float = 0.004  # m
     dedupe_angle_deg: float = 10.0
     min_contact_height: float = 0.005  # m; pairs with a contact lower than this are dropped
     views: int = 32
     depth_noise_std: float = 0.0    # m, Gaussian, along the ray
-    test_fraction: float = 0.2
+    depth_step: float = 0.004       # m; grasp depths tried: 0, depth_step, ... max_depth
+    max_depth: float = 0.016        # m; contacts stay >= 2.5 mm inside the 37 mm pads
+    test_fraction: float = 0.2      # of each procedural category (random_urdfs: by index)
+    val_fraction: float = 0.1
     seed: int = 0
     trial: TrialConfig = field(default_factory=TrialConfig)
 
@@ -82,10 +91,14 @@ def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[d
     from gpnet_ros.data.candidates import remove_near_duplicates, sample_grasp_candidates
     from gpnet_ros.data.views import render_views
     from gpnet_ros.objects.model import read_object
-    from gpnet_ros.sim.trial import run_trials
+    from gpnet_ros.core.grasp_geometry import GraspPoses
+    from gpnet_ros.objects.random_urdfs import check_dataset_source
+    from gpnet_ros.sim.trial import choose_depths, run_trials
     from gpnet_ros.sim.world import TrialWorld
 
     model = read_object(object_json)
+    check_dataset_source(model.name)
+    check_dataset_source(model.source)
     seed = object_seed(config.seed, model.name)
     rng = np.random.default_rng(seed)
     timing = {}
@@ -103,11 +116,19 @@ def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[d
                                         pitch_half_range=np.deg2rad(config.pitch_half_range_deg))
         keep = remove_near_duplicates(cands.poses.centres, cands.poses.rotations, config.dedupe_distance,
                                       np.deg2rad(config.dedupe_angle_deg))
-        keep = np.asarray(keep)[: config.grasps_per_object]
+        keep = np.asarray(keep, dtype=int)
+        timing["sample"] = time.perf_counter() - t
+
+        t = time.perf_counter()
+        shifts = np.arange(0.0, config.max_depth + 1e-9, config.depth_step)
+        depths = choose_depths(world, stable, cands.poses.subset(keep), shifts, config.trial,
+                               limit=config.grasps_per_object)
+        feasible = np.isfinite(depths)
+        keep, depths = keep[feasible][: config.grasps_per_object], depths[feasible][: config.grasps_per_object]
         poses = cands.poses.subset(keep)
         pair_idx = cands.pair_index[keep]
         pairs = cands.pairs
-        timing["sample"] = time.perf_counter() - t
+        timing["depths"] = time.perf_counter() - t
 
         t = time.perf_counter()
         used, inverse = np.unique(pair_idx, return_inverse=True)
@@ -119,7 +140,9 @@ def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[d
 
         t = time.perf_counter()
         c1, c2 = pairs.c1[pair_idx], pairs.c2[pair_idx]
-        trials = run_trials(world, stable, poses, config.trial, contacts=(c1, c2))
+        at_depth = GraspPoses(poses.centres - depths[:, None] * poses.rotations[:, :, 2], poses.rotations,
+                              poses.widths)
+        trials = run_trials(world, stable, at_depth, config.trial, contacts=(c1, c2))
         timing["trials"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -138,6 +161,7 @@ def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[d
         "grasp_contacts1": c1.astype(f4),
         "grasp_contacts2": c2.astype(f4),
         "grasp_pitch": cands.phi[keep].astype(f4),
+        "grasp_depths": depths.astype(f4),
         "grasp_labels": trials.labels.astype(np.uint8),
         "grasp_scores": scores.astype(f4),
         "T_world_model": stable.T_world_model,
@@ -150,7 +174,8 @@ def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[d
         "meta_json": np.array(json.dumps({"seed": seed, "settled": bool(stable.settled),
                                           "generator_version": GENERATOR_VERSION}, sort_keys=True)),
     }
-    stats = {"name": model.name, "category": model.category, "trials": len(poses),
+    stats = {"name": model.name, "category": model.category, "trials": len(poses), "candidates": int(len(feasible)),
+             "collision_free": int(feasible.sum()),
              "trials_per_s": trials.trials_per_s, "timing_s": timing}
     return arrays, stats
 
@@ -340,7 +365,7 @@ def build_manifest(objects_dir: Path, out_dir: Path, config: GenerateConfig) -> 
                         "positives": int(np.sum(labels == TrialLabel.SUCCESS)),
                         "labels": {k: int(np.sum(labels == lab)) for k, lab in
                                    ((lab.name.lower(), lab) for lab in TrialLabel)}})
-    split = split_objects(by_category, config.test_fraction, config.seed)
+    split = split_objects(by_category, config.test_fraction, config.seed, config.val_fraction)
     for e in entries:
         e["split"] = split[e["name"]]
     all_labels = np.concatenate([e for v in labels_by_category.values() for e in v]) if entries else np.zeros(0)
@@ -350,9 +375,12 @@ def build_manifest(objects_dir: Path, out_dir: Path, config: GenerateConfig) -> 
                       "gpnet_ros": __version__, "config": config.to_dict()},
         "objects": entries,
         "counts": {"objects": len(entries), "train": sum(e["split"] == "train" for e in entries),
+                   "val": sum(e["split"] == "val" for e in entries),
                    "test": sum(e["split"] == "test" for e in entries),
                    "grasps": int(len(all_labels)), "views": int(sum(e["views"] for e in entries))},
         "label_shares": label_shares(all_labels),
         "label_shares_by_category": {c: label_shares(np.concatenate(v)) for c, v in sorted(labels_by_category.items())},
+        "splits_by_category": {c: {k: sum(split[n] == k for n in names) for k in ("train", "val", "test")}
+                               for c, names in sorted(by_category.items())},
     }
     return write_manifest(out_dir, manifest)

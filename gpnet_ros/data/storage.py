@@ -6,7 +6,8 @@ origin on the table under the object's centre of mass, z up; metres; quaternions
   grasp_centres (K,3) f4, grasp_quats_xyzw (K,4) f4, grasp_widths (K,) f4,
   grasp_contacts1 (K,3) f4, grasp_contacts2 (K,3) f4, grasp_pitch (K,) f4,
   grasp_labels (K,) u1 (gpnet_ros.sim.trial.TrialLabel), grasp_scores (K,) f4 (Ferrari-Canny, -1 = no
-  force closure), T_world_model (4,4) f8, T_world_object (4,4) f8,
+  force closure), grasp_depths (K,) f4 (generator version 2 on: how far the trial backed the
+  gripper away from the contacts' midpoint along its approach, m), T_world_model (4,4) f8, T_world_object (4,4) f8,
   view_points (P,3) f4 (all views concatenated), view_offsets (V+1,) i8 (view v is
   view_points[off[v]:off[v+1]]), view_T_object_camera (V,4,4) f8, view_intrinsics (V,6) f8
   (width, height, fx, fy, cx, cy), object_json (str: the ObjectModel), meta_json (str).
@@ -151,17 +152,29 @@ def verify_dataset(root: Path) -> list[str]:
     return problems
 
 
-def split_objects(names_by_category: dict[str, list[str]], test_fraction: float, seed: int) -> dict[str, str]:
-    """Seeded train/test split by object, stratified by category: name -> 'train' | 'test'.
-    Each category with >= 2 objects gets at least one test object."""
+def split_objects(names_by_category: dict[str, list[str]], test_fraction: float, seed: int,
+                  val_fraction: float = 0.0) -> dict[str, str]:
+    """Seeded split by object, stratified by category: name -> 'train' | 'val' | 'test'.
+
+    pybullet_data's random_urdfs go by index (000-299 train, 300-399 val; the reserved
+    400-999 raise). In every other category with at least 2 objects, at least one is test,
+    and with ``val_fraction > 0`` and at least 3 objects, at least one is val."""
+    from gpnet_ros.objects.random_urdfs import CATEGORY, random_urdf_index, split_of_index
+
     rng = np.random.default_rng(seed)
     split = {}
     for category in sorted(names_by_category):
         names = sorted(names_by_category[category])
+        if category == CATEGORY:
+            split.update({n: split_of_index(random_urdf_index(n)) for n in names})
+            continue
         order = rng.permutation(len(names))
         n_test = int(round(test_fraction * len(names)))
+        n_val = int(round(val_fraction * len(names)))
         if len(names) >= 2:
             n_test = min(max(n_test, 1), len(names) - 1)
+        if val_fraction > 0 and len(names) >= 3:
+            n_val = min(max(n_val, 1), len(names) - n_test - 1)
         for rank, i in enumerate(order):
-            split[names[i]] = "test" if rank < n_test else "train"
+            split[names[i]] = "test" if rank < n_test else "val" if rank < n_test + n_val else "train"
     return split

@@ -35,6 +35,7 @@ import numpy as np
 import trimesh
 
 from .decomposition import convex_parts, store_parts
+from .families import FAMILIES, FAMILY_BUILDERS, family_scale
 from .meshio import export_obj, extents_of, is_solid, union
 from .model import CATEGORIES, ObjectModel, write_object
 
@@ -379,8 +380,14 @@ def sample_shape(
     the same frame when the builder knows them (else None), and the generator positioned
     after the shape draws (mass and friction are drawn from it next).
     """
+    if category in FAMILY_BUILDERS:
+        rng = category_rng(category, seed)
+        mesh, parts = FAMILY_BUILDERS[category](rng)
+        if not is_solid(mesh):
+            raise RuntimeError(f"{category} seed {seed}: generated mesh is not watertight")
+        return _normalised(mesh, parts, family_scale(category, mesh.extents, rng)) + (rng,)
     if category not in BUILDERS:
-        raise ValueError(f"unknown category {category!r}; expected one of {CATEGORIES}")
+        raise ValueError(f"unknown category {category!r}; expected one of {CATEGORIES + FAMILIES}")
     rng = category_rng(category, seed)
     for _ in range(50):
         mesh, parts = BUILDERS[category](rng)
@@ -395,6 +402,12 @@ def sample_shape(
     # Within the paper's size rule, favour the small end: the 2F-85 opens to 85 mm, and an
     # object whose every cross-section is wider than that has no grasp but on thin parts.
     scale = rng.uniform(lo, min(hi, lo * SMALL_END_SPAN))
+    return _normalised(mesh, parts, scale) + (rng,)
+
+
+def _normalised(mesh: trimesh.Trimesh, parts: list[trimesh.Trimesh] | None,
+                scale: float) -> tuple[trimesh.Trimesh, list[trimesh.Trimesh] | None]:
+    """Scale uniformly and move the centre of mass (uniform density) to the origin."""
     mesh.apply_scale(scale)
     offset = -mesh.center_mass
     mesh.apply_translation(offset)
@@ -403,7 +416,7 @@ def sample_shape(
         for p in parts:
             p.apply_scale(scale)
             p.apply_translation(offset)
-    return mesh, parts, rng
+    return mesh, parts
 
 
 def sample_mesh(category: str, seed: int) -> trimesh.Trimesh:
@@ -422,7 +435,8 @@ def generate_object(
     """Generate one object, write its mesh, collision parts and JSON into ``out_dir``.
 
     Args:
-        category: one of :data:`~gpnet_ros.objects.model.CATEGORIES`.
+        category: one of :data:`~gpnet_ros.objects.model.CATEGORIES` or of
+            :data:`~gpnet_ros.objects.families.FAMILIES`.
         seed: non-negative integer; the same (category, seed) gives the same object.
         out_dir: folder for ``<name>.obj``, ``<name>.json`` and ``collision/``.
         decompose: write convex collision parts (see the module docstring); when
@@ -473,9 +487,9 @@ def generate_objects(
     ``seed`` never share objects); ``per_category`` must be at most 1000.
     """
     categories = tuple(categories)
-    unknown = [c for c in categories if c not in BUILDERS]
+    unknown = [c for c in categories if c not in BUILDERS and c not in FAMILY_BUILDERS]
     if unknown:
-        raise ValueError(f"unknown categories {unknown}; expected some of {CATEGORIES}")
+        raise ValueError(f"unknown categories {unknown}; expected some of {CATEGORIES + FAMILIES}")
     if not 0 <= per_category <= 1000:
         raise ValueError(f"per_category must be in [0, 1000], got {per_category}")
     if seed < 0:

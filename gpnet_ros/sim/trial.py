@@ -237,6 +237,22 @@ class _Setup:
     T_ow: np.ndarray
 
 
+def _place_open(s: _Setup, T_wg: np.ndarray, width: float) -> bool:
+    """Put the open gripper at ``T_wg`` (world) and hold it there; True when it then
+    penetrates the table or the object deeper than ``penetration_tolerance``."""
+    cid, gid, cfg = s.cid, s.gripper, s.config
+    pos, quat = _matrix_to_pose(T_wg)
+    open_w = cfg.open_width if cfg.open_width is not None else width + cfg.open_margin
+    q_open = min(open_w, s.spec.max_width) / 2
+    p.resetBasePositionAndOrientation(gid, pos, quat, physicsClientId=cid)
+    for link in s.links:
+        p.resetJointState(gid, link, q_open, 0.0, physicsClientId=cid)
+    p.changeConstraint(s.constraint, pos, quat, maxForce=cfg.constraint_force,
+                       physicsClientId=cid)
+    tol = cfg.penetration_tolerance
+    return _penetrates(cid, gid, s.plane, tol) or _penetrates(cid, gid, s.obj, tol)
+
+
 def _one_trial(s: _Setup, T_wg: np.ndarray, width: float,
                contacts_w: Optional[Tuple[np.ndarray, np.ndarray]]):
     """Run one trial from the restored state. Returns (label, closed width,
@@ -244,17 +260,8 @@ def _one_trial(s: _Setup, T_wg: np.ndarray, width: float,
     cid, gid, oid, links, cfg, spec = s.cid, s.gripper, s.obj, s.links, s.config, s.spec
     found = np.full((2, 3), np.nan)
     pos, quat = _matrix_to_pose(T_wg)
-    open_w = cfg.open_width if cfg.open_width is not None else width + cfg.open_margin
-    q_open = min(open_w, spec.max_width) / 2
-    p.resetBasePositionAndOrientation(gid, pos, quat, physicsClientId=cid)
-    for link in links:
-        p.resetJointState(gid, link, q_open, 0.0, physicsClientId=cid)
-    p.changeConstraint(s.constraint, pos, quat, maxForce=cfg.constraint_force,
-                       physicsClientId=cid)
-
     # 3. Geometric collision check, no physics.
-    tol = cfg.penetration_tolerance
-    if _penetrates(cid, gid, s.plane, tol) or _penetrates(cid, gid, oid, tol):
+    if _place_open(s, T_wg, width):
         return TrialLabel.COLLISION, np.nan, found, 0
 
     # 4. Close until both pads touch (or the fingers pass the planned width).
@@ -343,6 +350,60 @@ def _one_trial(s: _Setup, T_wg: np.ndarray, width: float,
     return TrialLabel.FAILURE, closed, found, step
 
 
+def _setup(world: TrialWorld, stable_pose: StablePose, config: TrialConfig) -> tuple[_Setup, int]:
+    """Restore the object in ``stable_pose``, save that state; (per-call constants, state id)."""
+    obj = world.require_object(stable_pose.model_name)
+    T_wo = np.asarray(stable_pose.T_world_object, dtype=float)
+    cid = world.client
+    p.restoreState(obj.clean_state, physicsClientId=cid)
+    world.set_physics(config.timestep, config.solver_iterations)
+    world.set_object_pose(stable_pose.T_world_model)
+    state = p.saveState(physicsClientId=cid)
+    setup = _Setup(cid, world.gripper_id, obj.body, world.plane_id, world.gripper_constraint,
+                   world.finger_links, world.gripper, config,
+                   float(stable_pose.T_world_model[2, 3]), np.linalg.inv(T_wo))
+    return setup, state
+
+
+def choose_depths(world: TrialWorld, stable_pose: StablePose, grasps: GraspPoses,
+                  shifts: np.ndarray, config: TrialConfig = TrialConfig(),
+                  limit: Optional[int] = None) -> np.ndarray:
+    """The grasp depth of each grasp: the first of ``shifts`` (m, ascending, e.g. 0, 4, 8,
+    12 mm) by which the open gripper, backed away from the object along its approach axis
+    (centre moved by ``-shift * z``), does not penetrate the table or the object.
+
+    A geometric test only (no physics), the same one a trial starts with; NaN where every
+    shift collides, and for the grasps after the ``limit``-th collision-free one (when
+    given: the caller needs no more). Grasps (OBJECT frame) as for :func:`run_trials`.
+    Returns (N,) metres.
+    """
+    shifts = np.asarray(shifts, dtype=float).reshape(-1)
+    n = len(grasps)
+    out = np.full(n, np.nan)
+    if n == 0:
+        return out
+    s, state = _setup(world, stable_pose, config)
+    T_wo = np.asarray(stable_pose.T_world_object, dtype=float)
+    T_wg_all = np.einsum("ij,njk->nik", T_wo, grasps.matrices())
+    found = 0
+    try:
+        for i in range(n):
+            if limit is not None and found >= limit:
+                break
+            for d in shifts:
+                T = T_wg_all[i].copy()
+                T[:3, 3] -= d * T[:3, 2]
+                if not _place_open(s, T, float(grasps.widths[i])):
+                    out[i] = d
+                    found += 1
+                    break
+    finally:
+        p.restoreState(state, physicsClientId=s.cid)
+        p.removeState(state, physicsClientId=s.cid)
+        world.park_gripper()
+    return out
+
+
 def run_trials(world: TrialWorld, stable_pose: StablePose, grasps: GraspPoses,
                config: TrialConfig = TrialConfig(),
                contacts: Optional[Tuple[np.ndarray, np.ndarray]] = None) -> TrialResults:
@@ -362,7 +423,6 @@ def run_trials(world: TrialWorld, stable_pose: StablePose, grasps: GraspPoses,
         :class:`TrialResults`. The world is left with the gripper parked.
     """
     t0 = time.perf_counter()
-    obj = world.require_object(stable_pose.model_name)
     n = len(grasps)
     T_wo = np.asarray(stable_pose.T_world_object, dtype=float)
     cw = None
@@ -375,14 +435,8 @@ def run_trials(world: TrialWorld, stable_pose: StablePose, grasps: GraspPoses,
     found = np.full((n, 2, 3), np.nan)
     steps = np.zeros(n, dtype=np.int64)
 
-    cid = world.client
-    p.restoreState(obj.clean_state, physicsClientId=cid)
-    world.set_physics(config.timestep, config.solver_iterations)
-    world.set_object_pose(stable_pose.T_world_model)
-    state = p.saveState(physicsClientId=cid)
-    setup = _Setup(cid, world.gripper_id, obj.body, world.plane_id, world.gripper_constraint,
-                   world.finger_links, world.gripper, config,
-                   float(stable_pose.T_world_model[2, 3]), np.linalg.inv(T_wo))
+    setup, state = _setup(world, stable_pose, config)
+    cid = setup.cid
     try:
         for i in range(n):
             p.restoreState(state, physicsClientId=cid)

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# The gpnet_v2 dataset: three shards, each a dataset of its own (objects, manifest, splits):
+#   random_urdfs  pybullet_data random_urdfs 000-399 (000-299 train, 300-399 validation;
+#                 400-999 are reserved for independent evaluation and never loaded)
+#   families      8 shape families x 150 (superquadrics, unions of primitives, extrusions,
+#                 revolved profiles, handles, rings and holed plates, plates, sticks)
+#   categories    the paper's 8 categories x 50
+# Procedural shards split 80 / 5 / 15 % train / val / test per category. Resumable: re-run
+# it and it goes on where it stopped (objects are regenerated identically from their seeds).
+# Usage: bash scripts/make_dataset_v2.sh [ROOT] [GRASPS] [VIEWS]   (logs: ROOT/<shard>.log)
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+ROOT="${1:-data/gpnet_v2}"; GRASPS="${2:-200}"; VIEWS="${3:-16}"
+GPNET=.venv/bin/gpnet
+mkdir -p "$ROOT"
+shard() {  # NAME, then the `gpnet data objects` arguments
+  local name="$1"; shift
+  [ -f "$ROOT/$name/objects/.done" ] || {
+    "$GPNET" data objects --out "$ROOT/$name/objects" --seed 0 "$@"
+    touch "$ROOT/$name/objects/.done"
+  }
+  "$GPNET" data generate --objects "$ROOT/$name/objects" --out "$ROOT/$name" \
+    --grasps-per-object "$GRASPS" --views "$VIEWS" --test-fraction 0.15 --val-fraction 0.05 \
+    --workers "$(nproc)" --seed 0
+}
+shard random_urdfs --per-category 0 --random-urdfs 0-399 > "$ROOT/random_urdfs.log" 2>&1
+shard families --per-category 0 --per-family 150 > "$ROOT/families.log" 2>&1
+shard categories --per-category 50 > "$ROOT/categories.log" 2>&1
+echo "gpnet_v2 complete: $ROOT"
