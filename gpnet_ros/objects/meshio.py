@@ -60,6 +60,8 @@ def load_trimesh(path: Path) -> trimesh.Trimesh:
         raise ValueError(f"cannot read mesh file {path}: {exc}") from exc
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise ValueError(f"mesh file {path} holds no triangles")
+    if not np.all(np.isfinite(loaded.vertices)):
+        raise ValueError(f"mesh file {path} has vertices that are not finite numbers (NaN or inf)")
     return loaded
 
 

@@ -9,10 +9,13 @@ guard every dataset path calls (object import, generation, training data).
 from __future__ import annotations
 
 import dataclasses
+import logging
 import re
 from pathlib import Path
 
 from .model import ObjectModel, write_object
+
+log = logging.getLogger(__name__)
 
 #: Category given to imported random_urdfs objects.
 CATEGORY = "random_urdfs"
@@ -74,7 +77,8 @@ def urdf_path(idx: int) -> Path:
 def import_random_urdfs(indices: range, out_dir: Path, progress: bool = False) -> list[ObjectModel]:
     """Load random_urdfs ``indices`` at the scale their URDFs give (as ``gpnet eval --object``
     loads them) into ``out_dir`` as objects named ``random_urdfs_NNN`` of category
-    :data:`CATEGORY`. Reserved indices raise before anything is loaded."""
+    :data:`CATEGORY`. Reserved indices raise before anything is loaded; a file that does not
+    load (pybullet_data's 168 has only NaN vertices) is skipped with a warning."""
     from .loaders import load_urdf_object
 
     for i in (indices.start, indices.stop - 1):
@@ -87,7 +91,11 @@ def import_random_urdfs(indices: range, out_dir: Path, progress: bool = False) -
         items = tqdm(items, desc="random_urdfs", unit="obj")
     models = []
     for i in items:
-        model = load_urdf_object(urdf_path(i), out_dir, name=f"{CATEGORY}_{i:03d}")
+        try:
+            model = load_urdf_object(urdf_path(i), out_dir, name=f"{CATEGORY}_{i:03d}")
+        except ValueError as exc:  # e.g. random_urdfs/168: every vertex is NaN
+            log.warning("random_urdfs %03d skipped: %s", i, exc)
+            continue
         model = dataclasses.replace(model, category=CATEGORY)
         write_object(model, out_dir)
         models.append(model)
