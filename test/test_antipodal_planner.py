@@ -87,11 +87,13 @@ def points_in_gripper(grasps: GraspSet, points: np.ndarray, opening: float = 0.0
 
 
 def check_common(grasps: GraspSet, points: np.ndarray, lo, hi) -> None:
-    """Invariants every result must meet: sane widths, centres near the object, no approach
+    """Invariants every result must meet: sane widths, centres near the object (within the
+    grasp depth), no approach
     from below, gripper above the table and clear of the observed points, sorted scores in [0, 1]."""
     assert grasps.frame == "object"
     assert np.all(grasps.widths <= 0.085 + 1e-9) and np.all(grasps.widths > 0)
-    assert np.all(grasps.centres >= np.asarray(lo) - 0.01) and np.all(grasps.centres <= np.asarray(hi) + 0.01)
+    near = 0.01 + AntipodalPlanner().max_depth  # a grasp's depth backs its centre away from the object
+    assert np.all(grasps.centres >= np.asarray(lo) - near) and np.all(grasps.centres <= np.asarray(hi) + near)
     assert np.all(grasps.rotations[:, 2, 2] <= 0.05), "approach from below the table"
     assert np.all(lowest_gripper_z(grasps) >= 0.0), "gripper under the table"
     # The planner allows 2 points of its downsampled cloud in its (slightly larger) boxes; the
@@ -179,19 +181,34 @@ def test_wide_box_with_a_fin_is_grasped_only_at_the_fin():
     grasps = AntipodalPlanner().plan(pts, np.random.default_rng(0))
     assert len(grasps) > 0
     check_common(grasps, pts, [-0.06, -0.06, 0.0], [0.06, 0.06, 0.08])
-    # Every grasp pinches the fin: centre over it, closing along x, above the base's top.
-    assert np.all(np.abs(grasps.centres[:, 0]) <= 0.01)
-    assert np.all(grasps.centres[:, 2] >= 0.04)
+    # Every grasp pinches the fin: the contacts' midpoint (the centre moved forward along the
+    # approach by the grasp's depth, one of the planner's depths) over it, above the base's top.
+    planner = AntipodalPlanner()
+    mids = grasps.centres[:, None, :] + planner.depths()[None, :, None] * grasps.rotations[:, None, :, 2]
+    on_fin = ((np.abs(mids[..., 0]) <= 0.01) & (mids[..., 2] >= 0.04)).any(axis=1)
+    # (deep grasps reach a few others: between the base's +x face low down and the fin's -x
+    # face, each contact near a pad's tip)
+    assert on_fin[:10].all() and on_fin.mean() >= 0.9
+    fin_grasps = grasps.subset(on_fin)
     # Within the friction cone (26.6 deg) plus the error of normals on a 2 cm thin fin.
-    assert np.all(axis_angle_to(grasps.rotations[:, :, 0], [[1, 0, 0]]) <= np.deg2rad(40))
+    assert np.all(axis_angle_to(fin_grasps.rotations[:, :, 0], [[1, 0, 0]]) <= np.deg2rad(40))
     assert np.all(axis_angle_to(grasps.top(5).rotations[:, :, 0], [[1, 0, 0]]) <= np.deg2rad(20))
-    assert np.all(grasps.widths <= 0.04)
+    assert np.all(fin_grasps.widths <= 0.04)
 
 
-def test_flat_object_near_the_table_is_rejected_by_the_gripper_model():
+def test_flat_object_is_grasped_at_a_depth_that_keeps_the_pads_above_the_table():
+    # a 12 mm high box: with the 37 mm pads centred on its contacts (depth 0) a top-down pad
+    # reaches 12 mm into the table, so only a grasp backed away along its approach exists
     pts = box_faces((0.05, 0.05, 0.012), ("top", "+x", "+y", "-x", "-y"), 1500, np.random.default_rng(8))
-    grasps = AntipodalPlanner().plan(pts, np.random.default_rng(0))
-    assert len(grasps) == 0  # the pads would reach under the table
+    assert len(AntipodalPlanner(max_depth=0.0).plan(pts, np.random.default_rng(0))) == 0
+    planner = AntipodalPlanner()
+    grasps = planner.plan(pts, np.random.default_rng(0))
+    assert len(grasps) > 0 and planner.clear_of_table(grasps).all()
+    # not backed away beyond max_depth (contacts lie at most 12 mm high): they stay on the pads;
+    # top-down ones sit at least one depth step above the contacts (at most 6 mm high there)
+    assert np.all(grasps.centres[:, 2] <= 0.012 + planner.max_depth + 1e-6)
+    top_down = grasps.rotations[:, 2, 2] < -0.9
+    assert top_down.any() and np.all(grasps.centres[top_down, 2] >= 0.006 + planner.depth_step - 0.002)
 
 
 def test_gripper_never_sweeps_through_a_neighbouring_object():
@@ -202,8 +219,18 @@ def test_gripper_never_sweeps_through_a_neighbouring_object():
     grasps = AntipodalPlanner().plan(pts, np.random.default_rng(0))
     assert len(grasps) > 0
     check_common(grasps, pts, [-0.0475, -0.025, 0.0], [0.0475, 0.025, 0.08])
-    # Grasps across x must take both boxes (0.095 m > stroke) or none: no x-closing survives.
-    assert np.all(axis_angle_to(grasps.rotations[:, :, 0], [[1, 0, 0]]) > np.deg2rad(30))
+    # No part of the open gripper (sample points through its boxes) lies inside either box.
+    planner = AntipodalPlanner()
+    local, side = planner._samples("volume")
+    world = planner._to_world(grasps.centres, grasps.rotations, planner._opening(grasps.widths), local, side)
+    for cx in (-0.0275, 0.0275):
+        inside = (np.abs(world[..., 0] - cx) < 0.02 - 0.001) & (np.abs(world[..., 1]) < 0.025 - 0.001) \
+            & (world[..., 2] < 0.08 - 0.001)
+        assert not inside.any()
+    # Grasps across x at depth 0 would take both boxes (0.095 m > stroke): the few that close
+    # near x on one box are deep, tilted ones whose outer finger passes over the other box.
+    across = axis_angle_to(grasps.rotations[:, :, 0], [[1, 0, 0]]) <= np.deg2rad(30)
+    assert across.mean() < 0.05
 
 
 def test_same_seed_same_output_other_seed_differs():
@@ -301,7 +328,8 @@ def test_collision_free_accepts_the_planners_own_grasps_and_rejects_ones_through
     pts = box_faces((0.05, 0.06, 0.10), ("top", "+x", "+y", "-x"), 2048, rng)
     planner = AntipodalPlanner()
     own = planner.plan(pts, np.random.default_rng(0))
-    assert len(own) > 0 and planner.collision_free(pts, own).all()
-    low = GraspSet(GraspPoses(own.centres - [0.0, 0.0, 0.08], own.rotations, own.widths), own.scores)
-    assert not planner.collision_free(pts, low).any()
-    assert planner.collision_free(pts, GraspSet.empty()).shape == (0,)
+    kept = planner.collision_free(pts, own)  # already at their depth: kept as they are
+    assert len(own) > 0 and np.array_equal(kept.centres, own.centres) and np.array_equal(kept.scores, own.scores)
+    low = GraspSet(GraspPoses(own.centres - [0.0, 0.0, 0.2], own.rotations, own.widths), own.scores)
+    assert len(planner.collision_free(pts, low)) == 0
+    assert len(planner.collision_free(pts, GraspSet.empty())) == 0

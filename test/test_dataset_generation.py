@@ -59,6 +59,11 @@ def test_record_contents_are_consistent(full_run):
         np.testing.assert_allclose(np.linalg.norm(a["grasp_contacts2"] - a["grasp_contacts1"], axis=1),
                                    a["grasp_widths"], atol=1e-5)
         assert set(np.unique(a["grasp_labels"])) <= {int(v) for v in TrialLabel}
+        # every trial ran at one of the depths tried; candidates that collided at all of them
+        # never reached a trial (only rare contact jitter in the physics makes one)
+        depths = np.arange(0.0, CONFIG.max_depth + 1e-9, CONFIG.depth_step)
+        assert np.all(np.abs(a["grasp_depths"][:, None] - depths[None]).min(axis=1) < 1e-6)
+        assert np.mean(a["grasp_labels"] == TrialLabel.COLLISION) < 0.02
         assert np.all((a["grasp_scores"] == -1) | (a["grasp_scores"] > 0))
         assert rec.num_views == CONFIG.views
         for v in range(rec.num_views):

@@ -236,17 +236,18 @@ def test_planner_ranking_and_gripper_checks():
     on_table = plan(rank="product", checks="table")
     clear = checker.clear_of_table(by_product)
     assert 0 < clear.sum() < len(by_product)        # this cloud reaches the table: some go
-    assert np.array_equal(on_table.centres, by_product.centres[clear])
-    # the cloud checks keep exactly the grasps the baseline's gripper model passes, in order
-    # (with the shipped model: an untrained one's grasps all fail them)
+    table_free = checker.table_free(by_product)     # ... and some of those clear it deeper
+    assert clear.sum() <= len(table_free) < len(by_product)
+    assert np.array_equal(on_table.centres, table_free.centres)
+    # the cloud checks keep exactly the grasps the baseline's gripper model passes, in order,
+    # at the depth it chose (with the shipped model: an untrained one's grasps all fail them)
     shipped = GPNetPlanner.from_checkpoint(min_keep=200)
     by_product = replace(shipped, checks="none").plan(pts, np.random.default_rng(3))
     on_cloud = shipped.plan(pts, np.random.default_rng(3))
-    clear = checker.clear_of_table(by_product)
-    free = checker.collision_free(pts, by_product)
-    assert 0 < free.sum() < clear.sum() and not np.any(free & ~clear)
-    assert np.array_equal(on_cloud.centres, by_product.centres[free])
-    assert np.array_equal(on_cloud.scores, by_product.scores[free])
+    free = checker.collision_free(pts, by_product).sorted()
+    assert 0 < len(free) < len(by_product)
+    assert np.array_equal(on_cloud.centres, free.centres)
+    assert np.array_equal(on_cloud.scores, free.scores)
     with pytest.raises(ValueError, match="checks"):
         GPNetPlanner(model, checks="physics")
     with pytest.raises(ValueError, match="rank"):

@@ -31,9 +31,9 @@ CONFIG = TrainConfig(steps=4, batch_size=2, num_contacts=32, num_ap=60, num_reg=
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
-    """Two soda cans and two cuboids: two train objects, two test objects."""
+    """Three soda cans and three cuboids: one train, one val and one test object of each."""
     objects = tmp_path_factory.mktemp("objects")
-    generate_objects(objects, 2, seed=0, categories=("soda_can", "cuboid"))
+    generate_objects(objects, 3, seed=0, categories=("soda_can", "cuboid"))
     out = tmp_path_factory.mktemp("data")
     generate_dataset(objects, out, GenerateConfig(grasps_per_object=60, views=2, seed=3), workers=1, progress=False)
     return out

@@ -10,7 +10,8 @@ from pathlib import Path
 
 def add_parser(sub) -> None:
     p = sub.add_parser("train", help="train GPNet (resumable, checkpoints, validation, curves)")
-    p.add_argument("--data", type=Path, required=True, help="dataset folder (manifest.json)")
+    p.add_argument("--data", type=Path, required=True, nargs="+",
+                   help="dataset folder(s) (manifest.json each): several are pooled (shards)")
     p.add_argument("--config", type=Path, default=None, help="YAML with model: and train: sections")
     p.add_argument("--out", type=Path, required=True, help="run folder (last.pt, best.pt, curves.png)")
     p.add_argument("--resume", action="store_true", help="continue from <out>/last.pt")

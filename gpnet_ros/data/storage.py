@@ -159,7 +159,7 @@ def split_objects(names_by_category: dict[str, list[str]], test_fraction: float,
     pybullet_data's random_urdfs go by index (000-299 train, 300-399 val; the reserved
     400-999 raise). In every other category with at least 2 objects, at least one is test,
     and with ``val_fraction > 0`` and at least 3 objects, at least one is val."""
-    from gpnet_ros.objects.random_urdfs import CATEGORY, random_urdf_index, split_of_index
+    from gpnet_ros.core.reserved_objects import CATEGORY, random_urdf_index, split_of_index
 
     rng = np.random.default_rng(seed)
     split = {}

@@ -1,8 +1,8 @@
 """GPNet training: ``gpnet train --data DIR --config config/gpnet.yaml --out runs/NAME``.
 
 Seeded and resumable (``--resume`` continues from ``<out>/last.pt`` with the same sample
-stream), progress bar with the losses, periodic checkpoints, validation on the test split
-with the rule-based metric, loss and metric curves as PNG. CPU by default, CUDA with
+stream), progress bar with the losses, periodic checkpoints, validation on the val split (of
+every shard given) with the rule-based metric, loss and metric curves as PNG. CPU by default, CUDA with
 ``--device cuda``; several GPUs/processes with ``torchrun --nproc_per_node N -m
 gpnet_ros.cli.main train ...`` (DistributedDataParallel; rank 0 alone validates and writes).
 
@@ -25,6 +25,7 @@ import logging
 import math
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -178,7 +179,7 @@ def plot_curves(history: list[dict], png: Path) -> None:
     val = [h for h in history if "success@10" in h]
     for key in ("success@10", "success@100", "coverage@100"):
         b.plot([h["step"] for h in val], [h[key] for h in val], marker="o", label=key)
-    b.set_xlabel("step"); b.set_title("validation (rule-based, test split)"); b.set_ylim(0, 1); b.legend(); b.grid(alpha=0.3)
+    b.set_xlabel("step"); b.set_title("validation (rule-based, val split)"); b.set_ylim(0, 1); b.legend(); b.grid(alpha=0.3)
     save_figure(fig, png, dpi=100)
 
 
@@ -212,10 +213,12 @@ def _global_means(losses: dict, world: int, dev: torch.device) -> dict:
     return dict(zip(keys, vals))
 
 
-def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig, device: str = "cpu",
-          resume: bool = False, progress: bool = True, init: Path | None = None) -> dict:
+def train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, config: TrainConfig,
+          device: str = "cpu", resume: bool = False, progress: bool = True, init: Path | None = None) -> dict:
     """Train (or resume) into ``out``: last.pt, best.pt, history.jsonl, curves.png. Returns the
-    best validation metrics (on DDP rank 0; the others return ``{}``). ``init``: start from that
+    best validation metrics (on DDP rank 0; the others return ``{}``). ``data``: one dataset
+    folder or several (shards: their train splits are pooled, validation objects are drawn
+    from every shard's val split in turn; the test splits are never read). ``init``: start from that
     checkpoint's weights (same model config) with a fresh optimiser and schedule (fine-tuning);
     a resumable ``out/last.pt`` wins over it."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
@@ -248,17 +251,43 @@ def train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig,
             lock.close()
 
 
-def _train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig, device: str, resume: bool,
+def validation_objects(roots: Sequence[Path], count: int, views: int) -> list:
+    """Up to ``count`` objects of the datasets' val splits (first ``views`` views each), taken
+    from the shards in turn and spread evenly over each shard's val objects, so that every
+    source is in the validation metric. Raises TrainingError when no shard has a val split."""
+    from gpnet_ros.eval.harness import dataset_objects
+
+    pools = []
+    for root in roots:
+        try:
+            pools.append(dataset_objects(root, "val", views=views))
+        except ValueError:
+            log.warning("%s has no val split: it gives no validation objects", root)
+    if not pools:
+        raise TrainingError(f"no validation objects: none of {[str(r) for r in roots]} has a val split "
+                            f"(model selection never uses the test split; regenerate with --val-fraction > 0)")
+    per = [count // len(pools) + (i < count % len(pools)) for i in range(len(pools))]
+    out = []
+    for pool, k in zip(pools, per):
+        idx = np.unique(np.linspace(0, len(pool) - 1, min(k, len(pool))).round().astype(int))
+        out += [pool[i] for i in idx]
+    return out
+
+
+def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, config: TrainConfig, device: str, resume: bool,
            progress: bool, init: Path | None, rank: int, world: int) -> dict:
     from tqdm import tqdm
-
-    from gpnet_ros.eval.harness import dataset_objects
 
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     dev = torch.device(device)
-    objects, manifest = load_split(data, "train")
-    val_objects = dataset_objects(data, "test", views=config.val_views)[: config.val_objects] if rank == 0 else []
+    roots = [Path(data)] if isinstance(data, (str, Path)) else [Path(d) for d in data]
+    objects, manifests = [], []
+    for root in roots:
+        objs, manifest = load_split(root, "train")
+        objects += objs
+        manifests.append(manifest)
+    val_objects = validation_objects(roots, config.val_objects, config.val_views) if rank == 0 else []
     model = GPNet(model_config).to(dev)
     optim = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
     start, history, best, elapsed = 0, [], {"success@10": -1.0}, 0.0
@@ -296,8 +325,11 @@ def _train(data: Path, out: Path, model_config: GPNetConfig, config: TrainConfig
     # 0 * sum(parameters) adds exact zeros to the gradients and puts every parameter in the graph.
     net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[dev.index] if dev.type == "cuda" else None) \
         if world > 1 else model
-    dataset_info = {"path": str(Path(data).resolve()), "manifest_id": manifest["manifest_id"],
-                    "train_objects": len(objects)}
+    dataset_info = {"path": ",".join(str(r.resolve()) for r in roots),
+                    "manifest_id": "+".join(m["manifest_id"] for m in manifests), "train_objects": len(objects),
+                    "val_objects": [o.name for o in val_objects],
+                    "shards": [{"path": str(r.resolve()), "manifest_id": m["manifest_id"],
+                                "counts": m.get("counts", {})} for r, m in zip(roots, manifests)]}
     meta = {"dataset": dataset_info, "train_config": asdict(config), "init_from": init_info,
             "sample_stream": SAMPLE_STREAM, "world_size": world}
     per_rank = config.batch_size // world

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from gpnet_ros.core.grasp_geometry import contacts_to_pose, rotation_angle_rows
+from gpnet_ros.core.reserved_objects import check_dataset_source
 from gpnet_ros.data.storage import read_manifest, read_record
 from gpnet_ros.model.proposals import (GroundTruth, ProposalConfig, ProposalTargets, anchor_grid, contact_matches,
                                        proposal_pairs, proposal_targets, prune_anchors)
@@ -59,6 +60,7 @@ def load_split(root: Path, split: str) -> tuple[list[ObjectData], dict]:
     for e in manifest["objects"]:
         if e["split"] != split:
             continue
+        check_dataset_source(e["name"])
         a = read_record(root / e["file"], e["sha256"]).arrays
         if len(a["grasp_labels"]) == 0:
             continue

@@ -74,6 +74,13 @@ Pipeline (:meth:`AntipodalPlanner.plan`)
    * fewer than ``min_support`` points lie in the closing region ``|x| <= width/2 + 3 mm``,
      ``|y| <= pad_width/2``, ``|z| <= pad_length/2``.
 
+   A grasp that fails is tried again at a greater *depth*: the gripper backed away from the
+   contacts along its approach in ``depth_step`` steps up to ``max_depth``, the contacts still
+   on the 37 mm pads (graspnet's ``depth``). The first depth that passes is kept and the grasp
+   centre (the TCP the arm goes to) moves with it. Without this, objects lower than about
+   35 mm (a pen lying down, a plate) had no grasp: with the pads centred on the contacts, the
+   lower half of a top-down pad reached into the table.
+
 6. **Score** in ``[0, 1]``, a weighted mean of four terms::
 
        score = (w_align q_align + w_support q_support + w_centre q_centre + w_top q_top)
@@ -226,6 +233,12 @@ class AntipodalPlanner:
             the full stroke); None: ``width + pad_clearance`` per grasp.
         pad_clearance: see ``open_width``.
         table_clearance: lowest allowed gripper corner (object-frame z).
+        max_depth, depth_step: grasp depth. A grasp whose gripper collides is tried again
+            backed away along its approach by ``depth_step``, ``2 depth_step``, ... up to
+            ``max_depth`` (the contacts stay on the pads); the first depth that passes every
+            check is kept, its centre moved by ``-depth * approach`` (step 5).
+        depth_penalty: a grasp at depth ``d`` has its score multiplied by
+            ``1 - depth_penalty * d / max_depth`` (contacts near the pads' tips hold less).
         collision_margin: growth of the gripper boxes for the cloud-point test.
         collision_tolerance: cloud points allowed inside the gripper (noise).
         use_heightmap: test the gripper against the height-map solid (also needed for
@@ -259,6 +272,9 @@ class AntipodalPlanner:
     open_width: Optional[float] = 0.085
     pad_clearance: float = 0.01
     table_clearance: float = 0.002
+    max_depth: float = 0.016
+    depth_step: float = 0.004
+    depth_penalty: float = 0.3
     collision_margin: float = 0.001
     collision_tolerance: int = 2
     use_heightmap: bool = True
@@ -339,18 +355,12 @@ class AntipodalPlanner:
         centres = c1 + 0.5 * width[:, None] * axis
         opening = self._opening(width)
 
-        ok = self._clear_of_table(centres, R, opening)
-        if self.use_heightmap:
-            ok[ok] = self._clear_of_heightmap(centres[ok], R[ok], opening[ok], hmap)
-        support = np.zeros(len(centres), dtype=int)
-        if np.any(ok):
-            hits, support[ok] = self._cloud_counts(P, centres[ok], R[ok], width[ok], opening[ok])
-            ok[ok] = (hits <= self.collision_tolerance) & (support[ok] >= self.min_support)
+        ok, centres, support, depth = self._checked(P, hmap, centres, R, width, opening)
         if not np.any(ok):
             return GraspSet.empty()
-        centres, R, width, q_align, support = (a[ok] for a in (centres, R, width, q_align, support))
+        centres, R, width, q_align, support, depth = (a[ok] for a in (centres, R, width, q_align, support, depth))
 
-        scores = self._score(centres, R, q_align, support, com)
+        scores = self._score(centres, R, q_align, support, com) * self._depth_factor(depth)
         order = np.argsort(-scores, kind="stable")
         poses = GraspPoses(centres[order], R[order], width[order])
         return GraspSet(poses, scores[order], "object")
@@ -371,6 +381,23 @@ class AntipodalPlanner:
             return np.zeros(0, dtype=bool)
         return self._clear_of_table(grasps.centres, grasps.rotations, self._opening(grasps.widths))
 
+    def table_free(self, grasps: GraspSet) -> GraspSet:
+        """The grasps whose gripper clears the table (as :meth:`clear_of_table`) at some depth,
+        each moved to the first such depth, order kept. Needs no cloud."""
+        R, width = grasps.rotations, grasps.widths
+        opening = self._opening(width)
+        ok = np.zeros(len(grasps), dtype=bool)
+        centres = np.array(grasps.centres, dtype=float, copy=True)
+        for depth in self.depths():
+            todo = np.nonzero(~ok)[0]
+            if len(todo) == 0:
+                break
+            c = grasps.centres[todo] - depth * R[todo, :, 2]
+            good = todo[self._clear_of_table(c, R[todo], opening[todo])]
+            ok[good] = True
+            centres[good] = grasps.centres[good] - depth * R[good, :, 2]
+        return GraspSet(GraspPoses(centres[ok], R[ok], width[ok]), grasps.scores[ok], grasps.frame)
+
     def _opening(self, width: np.ndarray) -> np.ndarray:
         """(G,) jaw opening at which the gripper is checked: ``open_width`` when set, else
         ``width + pad_clearance`` within the stroke; never narrower than the grasp."""
@@ -378,28 +405,65 @@ class AntipodalPlanner:
                    else np.minimum(width + self.pad_clearance, self.gripper.max_width))
         return np.maximum(opening, width)
 
-    def collision_free(self, points: np.ndarray, grasps: GraspSet) -> np.ndarray:
-        """bool (G,): the grasps (object frame) pass this planner's gripper checks against the
-        cloud (object frame): clear of the table, of the height-map solid and of the cloud,
-        with points between the pads. For filtering other planners' grasps."""
+    def collision_free(self, points: np.ndarray, grasps: GraspSet) -> GraspSet:
+        """The grasps (object frame) that pass this planner's gripper checks against the cloud
+        (object frame) at some depth: clear of the table, of the height-map solid and of the
+        cloud, with points between the pads; each moved to the first depth that passes (see
+        ``max_depth``) with its score lowered by ``depth_penalty`` there, order kept (the scores
+        of deep grasps may then be out of order: re-sort when it matters). For filtering other
+        planners' grasps."""
         pts = np.asarray(points, dtype=float)
         pts = pts[np.all(np.isfinite(pts), axis=1)] if pts.ndim == 2 else np.zeros((0, 3))
         if len(grasps) == 0 or len(pts) < self.min_points:
-            return np.zeros(len(grasps), dtype=bool)
+            return grasps.subset(np.zeros(0, dtype=int))
         P = voxel_downsample(pts, self.voxel_size)  # no normals needed here
         P = P[np.lexsort((P[:, 2], P[:, 1], P[:, 0]))]
         if len(P) < self.min_points:
-            return np.zeros(len(grasps), dtype=bool)
+            return grasps.subset(np.zeros(0, dtype=int))
         _, hmap = self._height_map(P)
-        centres, R, width = grasps.centres, grasps.rotations, grasps.widths
-        opening = self._opening(width)
-        ok = self._clear_of_table(centres, R, opening)
-        if self.use_heightmap and ok.any():
-            ok[ok] = self._clear_of_heightmap(centres[ok], R[ok], opening[ok], hmap)
-        if ok.any():
-            hits, support = self._cloud_counts(P, centres[ok], R[ok], width[ok], opening[ok])
-            ok[ok] = (hits <= self.collision_tolerance) & (support >= self.min_support)
-        return ok
+        R, width = grasps.rotations, grasps.widths
+        ok, centres, _, depth = self._checked(P, hmap, grasps.centres, R, width, self._opening(width))
+        scores = grasps.scores * self._depth_factor(depth)
+        return GraspSet(GraspPoses(centres[ok], R[ok], width[ok]), scores[ok], grasps.frame)
+
+    def _depth_factor(self, depth: np.ndarray) -> np.ndarray:
+        """(G,) score factors ``1 - depth_penalty * depth / max_depth`` (1 at depth 0)."""
+        if self.max_depth <= 0:
+            return np.ones(len(depth))
+        return 1.0 - self.depth_penalty * np.asarray(depth, dtype=float) / self.max_depth
+
+    def depths(self) -> np.ndarray:
+        """The grasp depths tried, m: 0, ``depth_step``, ... ``max_depth``."""
+        if self.depth_step <= 0 or self.max_depth <= 0:
+            return np.zeros(1)
+        return np.arange(0.0, self.max_depth + 1e-9, self.depth_step)
+
+    def _checked(self, P: np.ndarray, hmap: HeightMap, centres: np.ndarray, R: np.ndarray, width: np.ndarray,
+                 opening: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The gripper checks of step 5 at the depths of :meth:`depths`: (ok (G,) bool, centres
+        (G, 3) moved to the first depth that passed (unchanged where none did), support (G,)
+        int points in the closing region there, depth (G,) m)."""
+        ok = np.zeros(len(centres), dtype=bool)
+        out, support = np.array(centres, dtype=float, copy=True), np.zeros(len(centres), dtype=int)
+        chosen = np.zeros(len(centres))
+        for depth in self.depths():
+            todo = np.nonzero(~ok)[0]
+            if len(todo) == 0:
+                break
+            c = centres[todo] - depth * R[todo, :, 2]
+            Rt, wt, ot = R[todo], width[todo], opening[todo]
+            good = self._clear_of_table(c, Rt, ot)
+            if self.use_heightmap and good.any():
+                good[good] = self._clear_of_heightmap(c[good], Rt[good], ot[good], hmap)
+            if good.any():
+                hits, sup = self._cloud_counts(P, c[good], Rt[good], wt[good], ot[good])
+                passed = np.nonzero(good)[0][(hits <= self.collision_tolerance) & (sup >= self.min_support)]
+                sup_of = dict(zip(np.nonzero(good)[0], sup))
+                ok[todo[passed]] = True
+                out[todo[passed]] = c[passed]
+                support[todo[passed]] = [sup_of[i] for i in passed]
+                chosen[todo[passed]] = depth
+        return ok, out, support, chosen
 
     # ------------------------------------------------------------------
     def _contacts(self, P: np.ndarray, N: np.ndarray, tree: cKDTree, rng: np.random.Generator):

@@ -58,7 +58,8 @@ class GPNetPlanner:
     "the top confident grasp without physics violation"), with the antipodal baseline's box
     model of the gripper opened to the full stroke (AntipodalPlanner.collision_free):
       "cloud" (default): the gripper stays clear of the table, of the observed points and of
-        the height-map solid under them, with points between the pads. Most failures of the
+        the height-map solid under them, with points between the pads, at the first grasp
+        depth that passes (the grasp backed away along its approach, up to 16 mm). Most failures of the
         network's top grasps in simulation were a finger landing on the object (a width or
         centre off by a few mm); on the test split (4 views, shipped model, one run of
         scripts/eval_all.sh) sim success@10% is 0.838 with them and 0.753 with "table";
@@ -141,9 +142,9 @@ class GPNetPlanner:
         final = score[keep] if self.rank == "score" else score[keep] * ap[keep]
         grasps = GraspSet(contacts_to_pose(c1, c2, phi), final.double().cpu().numpy())
         if self.checks == "cloud":
-            grasps = grasps.subset(np.nonzero(self._gripper_checker().collision_free(points, grasps))[0])
+            grasps = self._gripper_checker().collision_free(points, grasps).sorted()
         elif self.checks == "table":
-            grasps = grasps.subset(np.nonzero(self._gripper_checker().clear_of_table(grasps))[0])
+            grasps = self._gripper_checker().table_free(grasps)
         self.last_timing.update(proposals=t2 - t1, classification=t3 - t2, checks=time.perf_counter() - t3)
         return grasps
 

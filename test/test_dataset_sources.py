@@ -1,0 +1,167 @@
+"""Dataset v2 sources: the procedural shape families, pybullet_data's random_urdfs (000-299
+train, 300-399 val) and the guard that keeps random_urdfs 400-999 out of every dataset; the
+train / val / test split; grasp depths chosen before the trials; training on several shards
+with model selection on the val split only."""
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from cli_runs import REPO
+from gpnet_ros.core.grasp_geometry import GraspPoses, contacts_to_pose
+from gpnet_ros.core.reserved_objects import ReservedObjectError, check_dataset_source, random_urdf_index
+from gpnet_ros.data.generate import GenerateConfig, generate_dataset
+from gpnet_ros.data.storage import read_manifest, split_objects, write_manifest
+from gpnet_ros.objects.families import FAMILIES, LONGEST_SIDE, MAX_SHORTEST_SIDE
+from gpnet_ros.objects.meshio import is_solid
+from gpnet_ros.objects.model import read_object
+from gpnet_ros.objects.procedural import generate_object, generate_objects
+from gpnet_ros.objects.random_urdfs import import_random_urdfs, parse_range
+from gpnet_ros.sim.trial import choose_depths
+from gpnet_ros.sim.world import TrialWorld
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_family_objects_are_solid_sized_and_reproducible(family, tmp_path):
+    for seed in range(3):
+        model = generate_object(family, seed, tmp_path / "a")
+        mesh = trimesh.load(model.mesh_path, force="mesh", process=False)
+        assert is_solid(mesh) and model.collision_paths, (family, seed)
+        e = np.sort(model.extents)
+        assert LONGEST_SIDE[0] * 0.5 < e[2] <= LONGEST_SIDE[1] + 1e-6
+        assert e[1 if family == "plate" else 0] <= MAX_SHORTEST_SIDE + 1e-6  # the stroke closes on it
+        parts = [trimesh.load(p, force="mesh") for p in model.collision_paths]
+        lo = np.min([p.bounds[0] for p in parts], axis=0)
+        hi = np.max([p.bounds[1] for p in parts], axis=0)
+        np.testing.assert_allclose(lo, mesh.bounds[0], atol=2e-3)  # the parts cover the mesh
+        np.testing.assert_allclose(hi, mesh.bounds[1], atol=2e-3)
+        again = generate_object(family, seed, tmp_path / "b")
+        assert Path(again.mesh_path).read_bytes() == Path(model.mesh_path).read_bytes()
+    other = generate_object(family, 3, tmp_path / "a")
+    assert Path(other.mesh_path).read_bytes() != Path(model.mesh_path).read_bytes()
+
+
+def test_reserved_random_urdfs_are_refused_everywhere_they_could_enter():
+    for text in ("random_urdfs_400", "/x/pybullet_data/random_urdfs/999/999.urdf", "random_urdfs/512"):
+        with pytest.raises(ReservedObjectError, match="reserved"):
+            check_dataset_source(text)
+    for text in ("random_urdfs_399", "random_urdfs/000/000.urdf", "mug_0400", "objects/mug.urdf"):
+        check_dataset_source(text)  # allowed
+    assert parse_range("0-399") == range(0, 400) and parse_range("7") == range(7, 8)
+    for bad in ("0-400", "450", "x-3", "5-2"):
+        with pytest.raises(ValueError):
+            parse_range(bad)
+    with pytest.raises(ReservedObjectError):
+        import_random_urdfs(range(398, 402), Path("/nonexistent"))  # refused before loading anything
+
+
+def test_no_file_of_the_repository_names_a_reserved_object():
+    files = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=True).stdout.split()
+    pattern = re.compile(r"random_urdfs[/\\_](\d{3})")
+    named = []
+    for f in files:
+        path = REPO / f
+        if path.suffix in (".pt", ".png", ".npz", ".mcap") or not path.is_file():
+            continue
+        text = path.read_text(errors="replace")
+        named += [(f, m.group(0)) for m in pattern.finditer(text) if int(m.group(1)) >= 400]
+    assert named == []
+
+
+def test_random_urdfs_import_at_their_urdf_scale_and_split_by_index(tmp_path):
+    models = import_random_urdfs(range(0, 2), tmp_path)
+    assert [m.name for m in models] == ["random_urdfs_000", "random_urdfs_001"]
+    for m in models:
+        assert m.category == "random_urdfs" and random_urdf_index(m.source) == random_urdf_index(m.name)
+        assert read_object(tmp_path / f"{m.name}.json").category == "random_urdfs"
+        assert 0.02 < max(m.extents) < 0.2  # the URDF's 0.015 mesh scale, not the raw mesh units
+    names = {"random_urdfs": ["random_urdfs_000", "random_urdfs_299", "random_urdfs_300", "random_urdfs_399"],
+             "mug": [f"mug_{i:04d}" for i in range(10)]}
+    split = split_objects(names, 0.2, seed=0, val_fraction=0.1)
+    assert [split[n] for n in names["random_urdfs"]] == ["train", "train", "val", "val"]
+    mugs = [split[n] for n in names["mug"]]
+    assert mugs.count("test") == 2 and mugs.count("val") == 1 and mugs.count("train") == 7
+    with pytest.raises(ReservedObjectError):
+        split_objects({"random_urdfs": ["random_urdfs_400"]}, 0.2, seed=0)
+
+
+def test_depth_backs_a_top_down_grasp_off_the_table_on_a_low_object(tmp_path):
+    """A 14 mm high plate: the top-down pinch of its edge collides at depth 0 (the pads reach
+    into the table) and is kept at the first depth that clears it."""
+    model = generate_object("plate", 1, tmp_path)
+    with TrialWorld() as world:
+        stable = world.settle(model, 0)
+        mesh = trimesh.load(model.mesh_path, force="mesh", process=False)
+        mesh.apply_transform(stable.T_object_model)
+        lo, hi = mesh.bounds
+        assert hi[2] < 0.016  # lies flat
+        z = 0.5 * hi[2]
+        y = 0.5 * (lo[1] + hi[1])
+        c1, c2 = np.array([[lo[0], y, z]]), np.array([[hi[0], y, z]])
+        if hi[0] - lo[0] > 0.08:  # pinch across the narrower side instead
+            x = 0.5 * (lo[0] + hi[0])
+            c1, c2 = np.array([[x, lo[1], z]]), np.array([[x, hi[1], z]])
+        grasp = contacts_to_pose(c1, c2, np.zeros(1))  # phi = 0: top-down
+        assert grasp.rotations[0, 2, 2] < -0.99
+        shifts = np.arange(0.0, 0.0161, 0.004)
+        depth = choose_depths(world, stable, grasp, shifts)
+        assert 0.0 < depth[0] <= 0.016
+        assert np.isnan(choose_depths(world, stable, grasp, shifts[:1])[0])  # depth 0 alone collides
+        below = GraspPoses(grasp.centres - [0, 0, 0.05], grasp.rotations, grasp.widths)
+        assert np.isnan(choose_depths(world, stable, below, shifts)[0])
+
+
+@pytest.fixture(scope="module")
+def shards(tmp_path_factory):
+    """Two tiny shards: three cuboids, and random_urdfs 000 and 300 (train, val)."""
+    config = GenerateConfig(grasps_per_object=40, views=2, seed=3)
+    a_obj = tmp_path_factory.mktemp("a_objects")
+    generate_objects(a_obj, 3, seed=0, categories=("cuboid",))
+    b_obj = tmp_path_factory.mktemp("b_objects")
+    import_random_urdfs(range(0, 1), b_obj)
+    import_random_urdfs(range(300, 301), b_obj)
+    a, b = tmp_path_factory.mktemp("a"), tmp_path_factory.mktemp("b")
+    generate_dataset(a_obj, a, config, workers=1, progress=False)
+    generate_dataset(b_obj, b, config, workers=1, progress=False)
+    return a, b
+
+
+def test_shard_manifests_hold_splits_by_source(shards):
+    a, b = (read_manifest(s) for s in shards)
+    assert a["counts"]["train"] == a["counts"]["val"] == a["counts"]["test"] == 1
+    assert a["splits_by_category"] == {"cuboid": {"train": 1, "val": 1, "test": 1}}
+    assert {e["name"]: e["split"] for e in b["objects"]} == {"random_urdfs_000": "train", "random_urdfs_300": "val"}
+    assert a["generator"]["version"] == 2 and a["label_shares"]["collision"] < 0.02
+
+
+def test_training_pools_shards_and_selects_on_their_val_splits(shards, tmp_path):
+    from test_training import CONFIG, SMALL
+
+    from gpnet_ros.model.checkpoint import read_checkpoint
+    from gpnet_ros.model.train import TrainingError, train, validation_objects
+
+    val = validation_objects(list(shards), 4, views=1)
+    assert {o.category for o in val} == {"cuboid", "random_urdfs"}  # one from each shard
+    assert "random_urdfs_300" in {o.name for o in val}
+    train(list(shards), tmp_path / "run", SMALL, replace(CONFIG, val_objects=2), progress=False)
+    info = read_checkpoint(tmp_path / "run" / "last.pt")["dataset"]
+    assert info["train_objects"] == 2 and len(info["shards"]) == 2 and "+" in info["manifest_id"]
+    val_names = set(info["val_objects"])
+    test_names = {e["name"] for s in shards for e in read_manifest(s)["objects"] if e["split"] == "test"}
+    assert val_names and not val_names & test_names  # model selection never sees the test split
+    # a dataset without a val split cannot select a model: the test split is not used instead
+    no_val = tmp_path / "no_val"
+    shutil.copytree(shards[0], no_val)
+    manifest = read_manifest(no_val)
+    for e in manifest["objects"]:
+        e["split"] = "test" if e["split"] == "val" else e["split"]
+    write_manifest(no_val, {k: v for k, v in manifest.items() if k != "manifest_id"})
+    with pytest.raises(TrainingError, match="val split"):
+        validation_objects([no_val], 2, views=1)
