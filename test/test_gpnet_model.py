@@ -246,8 +246,13 @@ def test_planner_ranking_and_gripper_checks():
     on_cloud = shipped.plan(pts, np.random.default_rng(3))
     free = checker.collision_free(pts, by_product).sorted()
     assert 0 < len(free) < len(by_product)
-    assert np.array_equal(on_cloud.centres, free.centres)
-    assert np.array_equal(on_cloud.scores, free.scores)
+    # checked best first in blocks until enough passed: the best of them are the same
+    n = min(len(on_cloud), shipped.enough_checked // 2)
+    assert len(on_cloud) >= min(len(free), shipped.enough_checked)
+    assert np.array_equal(on_cloud.centres[:n], free.centres[:n])
+    assert np.array_equal(on_cloud.scores[:n], free.scores[:n])
+    everything = replace(shipped, enough_checked=10**9).plan(pts, np.random.default_rng(3))
+    assert np.array_equal(everything.centres, free.centres)
     with pytest.raises(ValueError, match="checks"):
         GPNetPlanner(model, checks="physics")
     with pytest.raises(ValueError, match="rank"):

@@ -38,6 +38,16 @@ class GraspSet:
     def empty(frame: str = "object") -> "GraspSet":
         return GraspSet(GraspPoses(np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0)), np.zeros(0), frame)
 
+    @staticmethod
+    def concatenate(parts: "list[GraspSet]", frame: str = "object") -> "GraspSet":
+        """The grasps of ``parts`` (all in ``frame``) one after another."""
+        if not parts:
+            return GraspSet.empty(frame)
+        return GraspSet(GraspPoses(np.concatenate([g.centres for g in parts]),
+                                   np.concatenate([g.rotations for g in parts]),
+                                   np.concatenate([g.widths for g in parts])),
+                        np.concatenate([g.scores for g in parts]), frame)
+
     def __len__(self) -> int:
         return len(self.poses)
 

@@ -412,19 +412,26 @@ class AntipodalPlanner:
         ``max_depth``) with its score lowered by ``depth_penalty`` there, order kept (the scores
         of deep grasps may then be out of order: re-sort when it matters). For filtering other
         planners' grasps."""
+        return self.cloud_checker(points)(grasps)
+
+    def cloud_checker(self, points: np.ndarray):
+        """:meth:`collision_free` against one cloud as a function ``GraspSet -> GraspSet``: the
+        cloud is downsampled and its height map built once, for grasps checked in blocks."""
         pts = np.asarray(points, dtype=float)
         pts = pts[np.all(np.isfinite(pts), axis=1)] if pts.ndim == 2 else np.zeros((0, 3))
-        if len(grasps) == 0 or len(pts) < self.min_points:
-            return grasps.subset(np.zeros(0, dtype=int))
-        P = voxel_downsample(pts, self.voxel_size)  # no normals needed here
-        P = P[np.lexsort((P[:, 2], P[:, 1], P[:, 0]))]
-        if len(P) < self.min_points:
-            return grasps.subset(np.zeros(0, dtype=int))
-        _, hmap = self._height_map(P)
-        R, width = grasps.rotations, grasps.widths
-        ok, centres, _, depth = self._checked(P, hmap, grasps.centres, R, width, self._opening(width))
-        scores = grasps.scores * self._depth_factor(depth)
-        return GraspSet(GraspPoses(centres[ok], R[ok], width[ok]), scores[ok], grasps.frame)
+        P = voxel_downsample(pts, self.voxel_size) if len(pts) >= self.min_points else np.zeros((0, 3))
+        P = P[np.lexsort((P[:, 2], P[:, 1], P[:, 0]))]  # no normals needed here
+        hmap = self._height_map(P)[1] if len(P) >= self.min_points else None
+
+        def check(grasps: GraspSet) -> GraspSet:
+            if len(grasps) == 0 or hmap is None:
+                return grasps.subset(np.zeros(0, dtype=int))
+            R, width = grasps.rotations, grasps.widths
+            ok, centres, _, depth = self._checked(P, hmap, grasps.centres, R, width, self._opening(width))
+            scores = grasps.scores * self._depth_factor(depth)
+            return GraspSet(GraspPoses(centres[ok], R[ok], width[ok]), scores[ok], grasps.frame)
+
+        return check
 
     def _depth_factor(self, depth: np.ndarray) -> np.ndarray:
         """(G,) score factors ``1 - depth_penalty * depth / max_depth`` (1 at depth 0)."""

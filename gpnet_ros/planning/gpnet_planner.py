@@ -75,6 +75,8 @@ class GPNetPlanner:
     min_keep: int = 150
     rank: str = "product"
     checks: str = "cloud"
+    check_block: int = 256
+    enough_checked: int = 300
     device: str = "cpu"
     name: str = "gpnet"
     info: dict = field(default_factory=dict)
@@ -142,11 +144,25 @@ class GPNetPlanner:
         final = score[keep] if self.rank == "score" else score[keep] * ap[keep]
         grasps = GraspSet(contacts_to_pose(c1, c2, phi), final.double().cpu().numpy())
         if self.checks == "cloud":
-            grasps = self._gripper_checker().collision_free(points, grasps).sorted()
+            grasps = self._checked_best_first(points, grasps)
         elif self.checks == "table":
             grasps = self._gripper_checker().table_free(grasps)
         self.last_timing.update(proposals=t2 - t1, classification=t3 - t2, checks=time.perf_counter() - t3)
         return grasps
+
+    def _checked_best_first(self, points: np.ndarray, grasps: GraspSet) -> GraspSet:
+        """The grasps that pass the cloud checks, best first, checked in blocks of
+        ``check_block`` in descending score until ``enough_checked`` have passed (the gripper
+        checks cost grows with the grasps checked: thousands pass the thresholds on some
+        shapes, and only the best few hundred can survive NMS anyway)."""
+        check = self._gripper_checker().cloud_checker(points)
+        ranked = grasps.sorted()
+        parts = []
+        for start in range(0, len(ranked), self.check_block):
+            parts.append(check(ranked.subset(slice(start, start + self.check_block))))
+            if sum(len(x) for x in parts) >= self.enough_checked:
+                break
+        return GraspSet.concatenate(parts, grasps.frame).sorted() if parts else ranked
 
     def _gripper_checker(self):
         from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
