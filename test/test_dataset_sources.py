@@ -165,3 +165,14 @@ def test_training_pools_shards_and_selects_on_their_val_splits(shards, tmp_path)
     write_manifest(no_val, {k: v for k, v in manifest.items() if k != "manifest_id"})
     with pytest.raises(TrainingError, match="val split"):
         validation_objects([no_val], 2, views=1)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_family_builders_give_closed_meshes_for_many_seeds(family):
+    """A generation run stops at the first object that is not closed (superquadrics built as a
+    convex hull of surface points were open for 31 of 150 seeds)."""
+    from gpnet_ros.objects.families import FAMILY_BUILDERS
+    from gpnet_ros.objects.procedural import category_rng
+
+    bad = [seed for seed in range(60) if not is_solid(FAMILY_BUILDERS[family](category_rng(family, seed))[0])]
+    assert bad == []

@@ -62,6 +62,20 @@ def test_train_writes_checkpoints_and_resumes(dataset, tmp_path):
         train(dataset, out, replace(SMALL, naive=True), CONFIG, resume=True, progress=False)
 
 
+def test_training_stops_when_validation_stops_improving(dataset, tmp_path):
+    """patience=1: the first validation sets the best, the next one that is not better stops the
+    run (its last.pt says so), and resuming it does not train on."""
+    out = tmp_path / "run"
+    config = replace(CONFIG, steps=10, val_every=1, checkpoint_every=5, patience=1, select_on="coverage@100")
+    best = train(dataset, out, SMALL, config, progress=False)
+    last = read_checkpoint(out / "last.pt")
+    assert last["stopped_early"] and last["step"] < 10 and best["step"] == last["step"] - 1
+    train(dataset, out, SMALL, config, resume=True, progress=False)
+    assert read_checkpoint(out / "last.pt")["step"] == last["step"]
+    with pytest.raises(ValueError, match="select_on"):
+        train(dataset, tmp_path / "x", SMALL, replace(config, select_on="sim_success@10"), progress=False)
+
+
 def test_fine_tuning_zeroes_tiny_weights(dataset, tmp_path):
     """A model whose weights include subnormal-prone ones (as Adam's coupled decay leaves them)
     comes out of every training step without them."""

@@ -63,6 +63,9 @@ class TrainConfig:
     val_every: int = 500
     val_objects: int = 16
     val_views: int = 2
+    val_sim: bool = False          # also run the physics trials on the validation views
+    select_on: str = "success@10"  # metric that picks best.pt ("sim_success@10" needs val_sim)
+    patience: int = 0              # stop after this many validations without a new best (0: never)
     seed: int = 0
     threads: int = 2
 
@@ -147,7 +150,8 @@ def _lr(step: int, config: TrainConfig) -> float:
 
 
 def validate(model: GPNet, val_objects, config: TrainConfig, device: str) -> dict:
-    """Rule-based success/coverage@k% of the current model on the validation objects."""
+    """Rule-based success/coverage@k% of the current model on the validation objects, and the
+    simulated success@10% when ``config.val_sim``."""
     from gpnet_ros.eval.harness import EvalConfig, evaluate
     from gpnet_ros.planning.gpnet_planner import GPNetPlanner
 
@@ -155,13 +159,17 @@ def validate(model: GPNet, val_objects, config: TrainConfig, device: str) -> dic
     core.eval()
     try:
         planner = GPNetPlanner(core, device=device, name="gpnet")
-        res = evaluate({"gpnet": planner}, val_objects, EvalConfig(views_per_object=config.val_views, sim=False,
-                                                                   seed=config.seed), progress=False)
+        res = evaluate({"gpnet": planner}, val_objects, EvalConfig(views_per_object=config.val_views,
+                                                                   sim=config.val_sim, seed=config.seed),
+                       progress=False)
     finally:
         core.train()
     o = res["planners"]["gpnet"]["overall"]
-    return {"success@10": o["rule_success"][10], "success@100": o["rule_success"][100],
-            "coverage@100": o["rule_coverage"][100]}
+    out = {"success@10": o["rule_success"][10], "success@100": o["rule_success"][100],
+           "coverage@100": o["rule_coverage"][100]}
+    if config.val_sim:
+        out["sim_success@10"] = o["sim_success"][10]
+    return out
 
 
 def plot_curves(history: list[dict], png: Path) -> None:
@@ -177,9 +185,11 @@ def plot_curves(history: list[dict], png: Path) -> None:
             a.plot(steps[len(steps) - len(sm):], sm, label=key)
     a.set_xlabel("step"); a.set_title("training losses (smoothed)"); a.legend(); a.grid(alpha=0.3)
     val = [h for h in history if "success@10" in h]
-    for key in ("success@10", "success@100", "coverage@100"):
-        b.plot([h["step"] for h in val], [h[key] for h in val], marker="o", label=key)
-    b.set_xlabel("step"); b.set_title("validation (rule-based, val split)"); b.set_ylim(0, 1); b.legend(); b.grid(alpha=0.3)
+    for key in ("success@10", "success@100", "coverage@100", "sim_success@10"):
+        rows = [h for h in val if key in h]
+        if rows:
+            b.plot([h["step"] for h in rows], [h[key] for h in rows], marker="o", label=key)
+    b.set_xlabel("step"); b.set_title("validation (val split)"); b.set_ylim(0, 1); b.legend(); b.grid(alpha=0.3)
     save_figure(fig, png, dpi=100)
 
 
@@ -199,6 +209,16 @@ def _kept_history(path: Path, start: int) -> list[dict]:
                 raise ValueError(f"{path} line {n + 1} is corrupt; move the file away to resume without it") from None
             log.warning("%s: dropping a last line cut short by an interruption", path)
     return [h for h in rows if h["step"] < start or ("total" not in h and h["step"] == start)]
+
+
+def _stop_together(stop: bool, world: int, dev: torch.device) -> bool:
+    """Rank 0's early-stopping decision, shared with every DDP process (all of them call this at
+    each validation step)."""
+    if world == 1:
+        return stop
+    flag = torch.tensor([1 if stop else 0], dtype=torch.int64, device=dev)
+    torch.distributed.all_reduce(flag, op=torch.distributed.ReduceOp.MAX)
+    return bool(flag.item())
 
 
 def _global_means(losses: dict, world: int, dev: torch.device) -> dict:
@@ -290,7 +310,11 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
     val_objects = validation_objects(roots, config.val_objects, config.val_views) if rank == 0 else []
     model = GPNet(model_config).to(dev)
     optim = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
-    start, history, best, elapsed = 0, [], {"success@10": -1.0}, 0.0
+    if config.select_on not in ("success@10", "success@100", "coverage@100", "sim_success@10") or \
+            (config.select_on == "sim_success@10" and not config.val_sim):
+        raise ValueError(f"select_on {config.select_on!r}: one of success@10, success@100, coverage@100, "
+                         f"or sim_success@10 with val_sim")
+    start, history, best, elapsed = 0, [], {config.select_on: -1.0}, 0.0
     last, hist_path = out / "last.pt", out / "history.jsonl"
     init_info = None
     if init is not None and not (resume and last.is_file()):
@@ -314,6 +338,9 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
             log.warning("%s comes from an older gpnet_ros: the rest of the run draws other batches", last)
         history = _kept_history(hist_path, start) if rank == 0 else []
         log.info("resumed from %s at step %d", last, start)
+        if payload.get("stopped_early") and config.patience > 0:
+            log.info("%s stopped early (no better validation in %d): nothing to resume", last, config.patience)
+            return best if rank == 0 else {}
     if world > 1:  # every process must go on from the same step (one --out that all of them read)
         span = torch.tensor([start, -start], dtype=torch.int64, device=dev)
         torch.distributed.all_reduce(span, op=torch.distributed.ReduceOp.MAX)
@@ -358,25 +385,37 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
                 zero_tiny_weights(model)
             rec = {"step": step, **_global_means(losses, world, dev), "lr": _lr(step, config),
                    "elapsed_s": time.time() - t0}
+            done = step + 1
             if rank != 0:
+                if done % config.val_every == 0 and _stop_together(False, world, dev):
+                    break
                 continue
             history.append(rec)
             hist_file.write(json.dumps(rec) + "\n")
             bar.set_postfix(loss=f"{rec['total']:.3f}", ap=f"{rec['ap']:.3f}", reg=f"{rec['reg']:.3f}",
                             cls=f"{rec['cls']:.3f}")
-            done = step + 1
+            stop = False
             if done % config.val_every == 0 or done == config.steps:
                 metrics = validate(model, val_objects, config, device)
                 history.append({"step": done, **metrics})
                 hist_file.write(json.dumps({"step": done, **metrics}) + "\n")
                 log.info("step %d validation %s", done, metrics)
-                if metrics["success@10"] > best["success@10"]:
+                if metrics[config.select_on] > best.get(config.select_on, -1.0):
                     best = {**metrics, "step": done}
                     save_checkpoint(out / "best.pt", model, {**meta, "metrics": best, "step": done})
-            if done % config.checkpoint_every == 0 or done == config.steps:
+                stale = (done - best.get("step", 0)) // config.val_every
+                stop = config.patience > 0 and stale >= config.patience
+                if done % config.val_every == 0:
+                    stop = _stop_together(stop, world, dev)
+                if stop:
+                    log.info("step %d: %d validations without a better %s (best %.4f at step %d): stopping",
+                             done, stale, config.select_on, best[config.select_on], best["step"])
+            if done % config.checkpoint_every == 0 or done == config.steps or stop:
                 save_checkpoint(last, model, {**meta, "optimizer": optim.state_dict(), "step": done, "best": best,
-                                              "elapsed_s": time.time() - t0})
+                                              "elapsed_s": time.time() - t0, "stopped_early": stop})
                 plot_curves(history, out / "curves.png")
+            if stop:
+                break
         if world > 1:  # every process ends here together, after rank 0's last write
             torch.distributed.barrier()
     finally:

@@ -42,12 +42,15 @@ def superquadric(rng: Rng) -> Shape:
     to octahedron-like; exponents at most 2 keep it convex, so it is its own convex part)."""
     a = 0.04 * np.exp(rng.uniform(np.log(1 / 3), 0.0, size=3))
     e1, e2 = rng.uniform(0.25, 1.8, size=2)
-    eta, omega = np.meshgrid(np.linspace(-np.pi / 2, np.pi / 2, 25), np.linspace(-np.pi, np.pi, 48, endpoint=False))
-    ce, se = np.cos(eta), np.sin(eta)
-    pts = np.stack([a[0] * _signed_pow(ce, e1) * _signed_pow(np.cos(omega), e2),
-                    a[1] * _signed_pow(ce, e1) * _signed_pow(np.sin(omega), e2),
-                    a[2] * _signed_pow(se, e1)], axis=-1).reshape(-1, 3)
-    mesh = _hull(pts)
+    # an icosphere's vertices moved onto the surface along their (eta, omega) angles: the
+    # sphere's closed triangulation carries over (a hull of the points is not always closed)
+    mesh = trimesh.creation.icosphere(subdivisions=3)
+    x, y, z = mesh.vertices.T
+    eta, omega = np.arcsin(np.clip(z, -1.0, 1.0)), np.arctan2(y, x)
+    ce = np.cos(eta)
+    mesh.vertices = np.stack([a[0] * _signed_pow(ce, e1) * _signed_pow(np.cos(omega), e2),
+                              a[1] * _signed_pow(ce, e1) * _signed_pow(np.sin(omega), e2),
+                              a[2] * _signed_pow(np.sin(eta), e1)], axis=-1)
     return mesh, [mesh.copy()]
 
 
