@@ -4,6 +4,7 @@ train / val / test split; grasp depths chosen before the trials; training on sev
 with model selection on the val split only."""
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import subprocess
@@ -49,7 +50,8 @@ def test_family_objects_are_solid_sized_and_reproducible(family, tmp_path):
 
 
 def test_reserved_random_urdfs_are_refused_everywhere_they_could_enter():
-    for text in ("random_urdfs_400", "/x/pybullet_data/random_urdfs/999/999.urdf", "random_urdfs/512"):
+    # reserved names are built, never written out: no file of the project may name one
+    for text in (f"random_urdfs_{400}", f"/x/pybullet_data/random_urdfs/{999}/999.urdf", f"random_urdfs/{512}"):
         with pytest.raises(ReservedObjectError, match="reserved"):
             check_dataset_source(text)
     for text in ("random_urdfs_399", "random_urdfs/000/000.urdf", "mug_0400", "objects/mug.urdf"):
@@ -89,7 +91,7 @@ def test_random_urdfs_import_at_their_urdf_scale_and_split_by_index(tmp_path):
     mugs = [split[n] for n in names["mug"]]
     assert mugs.count("test") == 2 and mugs.count("val") == 1 and mugs.count("train") == 7
     with pytest.raises(ReservedObjectError):
-        split_objects({"random_urdfs": ["random_urdfs_400"]}, 0.2, seed=0)
+        split_objects({"random_urdfs": [f"random_urdfs_{400}"]}, 0.2, seed=0)
 
 
 def test_depth_backs_a_top_down_grasp_off_the_table_on_a_low_object(tmp_path):
@@ -176,3 +178,20 @@ def test_family_builders_give_closed_meshes_for_many_seeds(family):
 
     bad = [seed for seed in range(60) if not is_solid(FAMILY_BUILDERS[family](category_rng(family, seed))[0])]
     assert bad == []
+
+
+def test_eval_cli_takes_several_shards_and_a_val_split(shards, tmp_path):
+    from cli_runs import gpnet, run
+
+    out = tmp_path / "eval"
+    r = run(gpnet("eval", "--planner", "antipodal", "--data", *shards, "--split", "val", "--views", "1",
+                  "--no-sim", "--max-objects", "2", "--out", out))
+    assert r.returncode == 0, r.stderr
+    results = json.loads((out / "results.json").read_text())
+    assert "split val (2 objects)" in (out / "table.md").read_text()
+    assert len(results["objects"]) == 2 and results["planners"]["antipodal"]["counts"]["objects"] == 2
+    bad = run(gpnet("eval", "--planner", "gpnet_naive", "--data", shards[0], "--naive-model", tmp_path / "none.pt",
+                    "--out", out))
+    assert bad.returncode == 2 and "--naive-model" in bad.stderr
+    none = run(gpnet("eval", "--planner", "antipodal", "--data", shards[1], "--split", "test", "--out", out))
+    assert none.returncode == 2 and "no objects in split 'test'" in none.stderr

@@ -6,12 +6,17 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("eval", help="rule-based and simulation success/coverage@k%% of planners")
     p.add_argument("--planner", action="append", default=[], help="planner name (repeatable)")
-    p.add_argument("--data", type=Path, default=None, help="dataset folder (with manifest.json)")
-    p.add_argument("--split", default="test")
+    p.add_argument("--data", type=Path, default=None, nargs="+",
+                   help="dataset folder(s) (with manifest.json); the split's objects of each, one after another")
+    p.add_argument("--split", default="test", help="train, val or test")
+    p.add_argument("--max-objects", type=int, default=None,
+                   help="at most this many of the split's objects, spread evenly over them")
     p.add_argument("--object", type=Path, action="append", default=[],
                    help="a mesh (.obj/.stl/.ply), URDF or object .json to evaluate on (repeatable)")
     p.add_argument("--views", type=int, default=4, help="views per object")
@@ -22,6 +27,8 @@ def add_parser(sub) -> None:
     p.add_argument("--title", default="")
     p.add_argument("--model", type=Path, default=None,
                    help="GPNet checkpoint for the gpnet / gpnet_table_only planners (default: the shipped model)")
+    p.add_argument("--naive-model", type=Path, default=None,
+                   help="GPNet-Naive checkpoint for the gpnet_naive planner (default: the shipped one)")
     p.set_defaults(func=_run)
 
 
@@ -30,10 +37,12 @@ def _run(args: argparse.Namespace) -> int:
     from gpnet_ros.eval.report import markdown_table, write_report
     from gpnet_ros.planning.registry import available_planners
 
-    if args.model is not None and not args.model.is_file():
-        print(f"error: --model {args.model} is not a file", file=sys.stderr)
-        return 2
-    registry = available_planners(str(args.model) if args.model else None)
+    for flag, path in (("--model", args.model), ("--naive-model", args.naive_model)):
+        if path is not None and not path.is_file():
+            print(f"error: {flag} {path} is not a file", file=sys.stderr)
+            return 2
+    registry = available_planners(str(args.model) if args.model else None,
+                                  naive_model_path=str(args.naive_model) if args.naive_model else None)
     names = args.planner or ["random"]
     unknown = [n for n in names if n not in registry]
     if unknown:
@@ -46,7 +55,16 @@ def _run(args: argparse.Namespace) -> int:
     planners = {n: registry[n]() for n in names}
     sections = []
     if args.data is not None:
-        sections.append(("dataset", f"{args.data} split {args.split}", dataset_objects(args.data, args.split, args.views)))
+        try:
+            objects = [o for root in args.data for o in dataset_objects(root, args.split, args.views)]
+        except (ValueError, RuntimeError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        if args.max_objects is not None and len(objects) > args.max_objects:
+            pick = np.unique(np.linspace(0, len(objects) - 1, max(args.max_objects, 1)).round().astype(int))
+            objects = [objects[i] for i in pick]
+        names = ", ".join(str(d) for d in args.data)
+        sections.append(("dataset", f"{names} split {args.split} ({len(objects)} objects)", objects))
     if args.object:
         cache = Path(tempfile.mkdtemp(prefix="gpnet_eval_objects_"))
         sections.append(("objects", ", ".join(p.name for p in args.object),

@@ -128,12 +128,13 @@ def plan_grasps(planner: Planner, request: PlanRequest) -> PlanResult:
     return PlanResult(kept.transformed(T, request.frame), PlanStatus.OK, "", T, timings)
 
 
-def available_planners(model_path: str | None = None, device: str = "cpu") -> dict[str, Callable[[], Planner]]:
+def available_planners(model_path: str | None = None, device: str = "cpu",
+                       naive_model_path: str | None = None) -> dict[str, Callable[[], Planner]]:
     """Planner factories by name (imports are lazy so a missing optional dependency only
     affects its own planner). ``model_path``: a GPNet checkpoint for ``gpnet`` and
     ``gpnet_table_only`` (the gpnet planner with the table check alone, not the cloud checks;
-    None: the shipped model); ``device``: cpu, cuda or auto (cuda when
-    available) for the GPNet planners."""
+    None: the shipped model); ``naive_model_path``: the same for ``gpnet_naive``; ``device``:
+    cpu, cuda or auto (cuda when available) for the GPNet planners."""
     from gpnet_ros.planning.random_planner import RandomPlanner
 
     def torch_device() -> str:
@@ -151,7 +152,7 @@ def available_planners(model_path: str | None = None, device: str = "cpu") -> di
     def gpnet_naive():
         from gpnet_ros.planning.gpnet_planner import GPNetPlanner
 
-        return GPNetPlanner.from_checkpoint(naive=True, device=torch_device())
+        return GPNetPlanner.from_checkpoint(naive_model_path or None, naive=True, device=torch_device())
 
     def gpnet_table_only():
         from gpnet_ros.planning.gpnet_planner import GPNetPlanner

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Issue-15 acceptance evaluation of a GPNet checkpoint against the antipodal baseline (and a
+# GPNet-Naive checkpoint), on data/gpnet_v2 (bash scripts/make_dataset_v2.sh):
+#   val_real    60 of the random_urdfs 300-399 validation objects, 4 views each
+#   test_proc   the procedural test split (8 categories + 8 families), 4 views each
+#   named       pybullet_data's mug, duck, teddy, jenga, lego, cube_small, sphere_small, block
+#   protocol    the lift protocol, 3 trials, on 30 validation objects (random_urdfs 300-358, even)
+# One evaluation after the other (two at once would double every planning time).
+# Usage: bash scripts/eval_v2.sh [MODEL=models/gpnet.pt] [NAIVE=models/gpnet_naive.pt] [OUT=docs/results/v2]
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+MODEL="${1:-models/gpnet.pt}"; NAIVE="${2:-models/gpnet_naive.pt}"; OUT="${3:-docs/results/v2}"
+GPNET=.venv/bin/gpnet
+D=data/gpnet_v2
+PD=$(.venv/bin/python -c "import pybullet_data; print(pybullet_data.getDataPath())")
+PLANNERS=(--planner gpnet --planner gpnet_naive --planner antipodal --model "$MODEL" --naive-model "$NAIVE")
+mkdir -p "$OUT"
+"$GPNET" eval "${PLANNERS[@]}" --data "$D/random_urdfs" --split val --max-objects 60 --views 4 \
+  --out "$OUT/val_real" --title "Validation real shapes (random_urdfs 300-399)" > "$OUT/val_real.log" 2>&1
+"$GPNET" eval "${PLANNERS[@]}" --data "$D/categories" "$D/families" --split test --views 4 \
+  --out "$OUT/test_proc" --title "Procedural test split" > "$OUT/test_proc.log" 2>&1
+named=()
+for f in objects/mug.urdf duck_vhacd.urdf teddy_vhacd.urdf jenga/jenga.urdf lego/lego.urdf cube_small.urdf \
+         sphere_small.urdf block.urdf; do named+=(--object "$PD/$f"); done
+"$GPNET" eval "${PLANNERS[@]}" "${named[@]}" --views 4 --out "$OUT/named" \
+  --title "pybullet_data named objects" > "$OUT/named.log" 2>&1
+objs=()
+for i in $(seq 300 2 358); do objs+=(--object "pybullet_data/random_urdfs/$i/$i.urdf"); done
+"$GPNET" protocol "${objs[@]}" --trials 3 --planner gpnet --planner antipodal --model "$MODEL" \
+  --out "$OUT/protocol" > "$OUT/protocol.log" 2>&1
+cat "$OUT/val_real/table.md" "$OUT/test_proc/table.md" "$OUT/named/table.md"
+tail -20 "$OUT/protocol.log"
