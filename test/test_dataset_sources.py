@@ -54,8 +54,11 @@ def test_reserved_random_urdfs_are_refused_everywhere_they_could_enter():
     for text in (f"random_urdfs_{400}", f"/x/pybullet_data/random_urdfs/{999}/999.urdf", f"random_urdfs/{512}"):
         with pytest.raises(ReservedObjectError, match="reserved"):
             check_dataset_source(text)
-    for text in ("random_urdfs_399", "random_urdfs/000/000.urdf", "mug_0400", "objects/mug.urdf"):
+    for text in ("random_urdfs_399", "/x/pybullet_data/random_urdfs/000/000.urdf", "mug_0400", "my/objects/mug.urdf"):
         check_dataset_source(text)  # allowed
+    for text in ("/x/site-packages/pybullet_data/objects/mug.urdf", "/x/pybullet_data/duck_vhacd.urdf"):
+        with pytest.raises(ReservedObjectError, match="evaluation-only"):
+            check_dataset_source(text)
     assert parse_range("0-399") == range(0, 400) and parse_range("7") == range(7, 8)
     for bad in ("0-400", "450", "x-3", "5-2"):
         with pytest.raises(ValueError):
@@ -195,3 +198,16 @@ def test_eval_cli_takes_several_shards_and_a_val_split(shards, tmp_path):
     assert bad.returncode == 2 and "--naive-model" in bad.stderr
     none = run(gpnet("eval", "--planner", "antipodal", "--data", shards[1], "--split", "test", "--out", out))
     assert none.returncode == 2 and "no objects in split 'test'" in none.stderr
+
+
+def test_data_objects_refuses_pybullet_data_models_and_reserved_ranges(tmp_path):
+    import pybullet_data
+
+    from cli_runs import gpnet, run
+
+    mug = Path(pybullet_data.getDataPath()) / "objects" / "mug.urdf"
+    r = run(gpnet("data", "objects", "--out", tmp_path / "o", "--per-category", "0", "--from-file", mug))
+    assert r.returncode == 2 and "evaluation-only" in r.stderr
+    r = run(gpnet("data", "objects", "--out", tmp_path / "o", "--per-category", "0", "--random-urdfs", "390-410"))
+    assert r.returncode == 2 and "reserved" in r.stderr
+    assert not list((tmp_path / "o").glob("*.json"))

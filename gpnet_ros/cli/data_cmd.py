@@ -74,7 +74,14 @@ def _objects(args: argparse.Namespace) -> int:
     if args.per_family:
         models += generate_objects(args.out, args.per_family, args.seed, FAMILIES, progress=True)
     models += import_random_urdfs(indices, args.out, progress=True)
+    from gpnet_ros.core.reserved_objects import ReservedObjectError, check_dataset_source
+
     for path in args.from_file:
+        try:
+            check_dataset_source(str(Path(path).resolve()))
+        except ReservedObjectError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
         model = load_object(path, args.out)
         write_object(model, args.out)
         models.append(model)

@@ -31,12 +31,17 @@ def random_urdf_index(text: str) -> int | None:
 
 def check_dataset_source(text: str) -> None:
     """Raise :class:`ReservedObjectError` when ``text`` (a path, an object name or source)
-    names a reserved random_urdfs object (index 400 or more)."""
+    names a reserved random_urdfs object (index 400 or more), or a pybullet_data model other
+    than random_urdfs (the mug, duck, teddy, ... are evaluation-only)."""
     idx = random_urdf_index(text)
     if idx is not None and idx >= RESERVED_FROM:
         raise ReservedObjectError(
             f"{text}: random_urdfs {idx:03d} is reserved for independent evaluation "
             f"(indices {RESERVED_FROM}-999 never enter a dataset); use 000-{RESERVED_FROM - 1:03d}")
+    if idx is None and "pybullet_data" in str(text).replace("\\", "/").split("/"):
+        raise ReservedObjectError(
+            f"{text}: pybullet_data's models other than random_urdfs 000-{RESERVED_FROM - 1:03d} are "
+            f"evaluation-only and never enter a dataset")
 
 
 def split_of_index(idx: int) -> str:
