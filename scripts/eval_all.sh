@@ -18,5 +18,6 @@ p1=$!
   --object "$PD/random_urdfs/000/000.urdf" --object "$PD/random_urdfs/001/001.urdf" \
   --object "$PD/random_urdfs/002/002.urdf" > "$OUT/pybullet_objects.log" 2>&1 &
 p2=$!
-wait $p1 $p2
+r1=0; r2=0; wait $p1 || r1=$?; wait $p2 || r2=$?  # both statuses (`wait A B` returns only B's)
+[ $r1 -eq 0 ] && [ $r2 -eq 0 ] || { echo "a run failed: exit $r1 and $r2" >&2; exit 1; }
 cat "$OUT/test_split/table.md" "$OUT/pybullet_objects/table.md"

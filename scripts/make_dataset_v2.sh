@@ -4,7 +4,8 @@
 #                 400-999 are reserved for independent evaluation and never loaded)
 #   families      8 shape families x 150 (superquadrics, unions of primitives, extrusions,
 #                 revolved profiles, handles, rings and holed plates, plates, sticks)
-#   categories    the paper's 8 categories x 50
+#   categories    the paper's 8 categories x 50 (seed 1: none of them is a gpnet_v1 object, the data
+#                 the v1 models trained on)
 # Procedural shards split 80 / 5 / 15 % train / val / test per category. Resumable: re-run
 # it and it goes on where it stopped (objects are regenerated identically from their seeds).
 # Usage: bash scripts/make_dataset_v2.sh [ROOT] [GRASPS] [VIEWS]   (logs: ROOT/<shard>.log)
@@ -25,5 +26,5 @@ shard() {  # NAME, then the `gpnet data objects` arguments
 }
 shard random_urdfs --per-category 0 --random-urdfs 0-399 > "$ROOT/random_urdfs.log" 2>&1
 shard families --per-category 0 --per-family 150 > "$ROOT/families.log" 2>&1
-shard categories --per-category 50 > "$ROOT/categories.log" 2>&1
+shard categories --per-category 50 --seed 1 > "$ROOT/categories.log" 2>&1  # seed 1: no v1 object
 echo "gpnet_v2 complete: $ROOT"

@@ -18,7 +18,8 @@ p1=$!
 "$GPNET" train --data data/gpnet_v1 --config config/gpnet.yaml --out runs/gpnet_naive --naive \
   --resume --threads 1 "${extra[@]}" > runs/gpnet_naive.log 2>&1 &
 p2=$!
-wait $p1 $p2
+r1=0; r2=0; wait $p1 || r1=$?; wait $p2 || r2=$?  # both statuses (`wait A B` returns only B's)
+[ $r1 -eq 0 ] && [ $r2 -eq 0 ] || { echo "a run failed: exit $r1 and $r2" >&2; exit 1; }
 "$GPNET" train --data data/gpnet_v1 --config config/gpnet_finetune.yaml --out runs/gpnet_finetune \
   --init runs/gpnet/best.pt --resume --threads 2 "${extra[@]}" > runs/gpnet_finetune.log 2>&1
 cp runs/gpnet_finetune/best.pt models/gpnet.pt

@@ -21,5 +21,6 @@ p1=$!
 "$GPNET" train "${DATA[@]}" --config config/gpnet_v2.yaml --naive --init models/gpnet_naive.pt \
   --out runs/gpnet_naive_v2 --resume --threads 1 > runs/gpnet_naive_v2.log 2>&1 &
 p2=$!
-wait $p1 $p2
+r1=0; r2=0; wait $p1 || r1=$?; wait $p2 || r2=$?  # both statuses (`wait A B` returns only B's)
+[ $r1 -eq 0 ] && [ $r2 -eq 0 ] || { echo "a run failed: exit $r1 and $r2" >&2; exit 1; }
 echo "done: runs/gpnet_v2/best.pt runs/gpnet_naive_v2/best.pt"

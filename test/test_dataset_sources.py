@@ -54,6 +54,8 @@ def test_reserved_random_urdfs_are_refused_everywhere_they_could_enter():
     for text in (f"random_urdfs_{400}", f"/x/pybullet_data/random_urdfs/{999}/999.urdf", f"random_urdfs/{512}"):
         with pytest.raises(ReservedObjectError, match="reserved"):
             check_dataset_source(text)
+    with pytest.raises(ReservedObjectError):
+        check_dataset_source(f"random_urdfs_{1000}")  # every digit counts, not the first three
     for text in ("random_urdfs_399", "/x/pybullet_data/random_urdfs/000/000.urdf", "mug_0400", "my/objects/mug.urdf"):
         check_dataset_source(text)  # allowed
     for text in ("/x/site-packages/pybullet_data/objects/mug.urdf", "/x/pybullet_data/duck_vhacd.urdf"):
@@ -69,7 +71,7 @@ def test_reserved_random_urdfs_are_refused_everywhere_they_could_enter():
 
 def test_no_file_of_the_repository_names_a_reserved_object():
     files = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=True).stdout.split()
-    pattern = re.compile(r"random_urdfs[/\\_](\d{3})")
+    pattern = re.compile(r"random_urdfs[/\\_](\d+)")
     named = []
     for f in files:
         path = REPO / f
@@ -136,6 +138,41 @@ def shards(tmp_path_factory):
     generate_dataset(a_obj, a, config, workers=1, progress=False)
     generate_dataset(b_obj, b, config, workers=1, progress=False)
     return a, b
+
+
+def test_ground_truth_is_the_tcp_the_trial_reached(shards):
+    from gpnet_ros.data.storage import read_record
+    from gpnet_ros.eval.harness import dataset_objects
+    from gpnet_ros.sim.trial import TrialLabel
+
+    obj = dataset_objects(shards[0], "train", views=1)[0]
+    entry = next(e for e in read_manifest(shards[0])["objects"] if e["name"] == obj.name)
+    a = read_record(shards[0] / entry["file"]).arrays
+    pos = a["grasp_labels"] == TrialLabel.SUCCESS
+    assert np.any(a["grasp_depths"][pos] > 0)
+    shift = np.linalg.norm(obj.gt_centres - a["grasp_centres"][pos], axis=1)
+    np.testing.assert_allclose(shift, a["grasp_depths"][pos], atol=1e-5)
+    assert np.all(obj.gt_centres[:, 2] >= a["grasp_centres"][pos][:, 2] - 0.016 - 1e-6)
+
+
+def test_training_data_refuses_a_record_from_an_evaluation_only_model(shards, tmp_path):
+    import json as _json
+
+    from gpnet_ros.data.storage import read_record, write_record
+    from gpnet_ros.model.training_data import load_split
+
+    copy = tmp_path / "copy"
+    shutil.copytree(shards[0], copy)
+    manifest = read_manifest(copy)
+    entry = next(e for e in manifest["objects"] if e["split"] == "train")
+    arrays = dict(read_record(copy / entry["file"]).arrays)
+    info = _json.loads(str(arrays["object_json"]))
+    info["source"] = "/x/site-packages/pybullet_data/objects/mug.urdf"
+    arrays["object_json"] = np.array(_json.dumps(info))
+    entry["sha256"] = write_record(copy / entry["file"], arrays)
+    write_manifest(copy, {k: v for k, v in manifest.items() if k != "manifest_id"})
+    with pytest.raises(ReservedObjectError, match="evaluation-only"):
+        load_split(copy, "train")
 
 
 def test_shard_manifests_hold_splits_by_source(shards):

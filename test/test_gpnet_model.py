@@ -246,8 +246,9 @@ def test_planner_ranking_and_gripper_checks():
     on_cloud = shipped.plan(pts, np.random.default_rng(3))
     free = checker.collision_free(pts, by_product).sorted()
     assert 0 < len(free) < len(by_product)
-    # checked best first in blocks until enough passed: the best of them are the same
-    n = min(len(on_cloud), shipped.enough_checked // 2)
+    # checked best first in blocks until enough passed and no unchecked one can outrank them:
+    # the best enough_checked are exactly those of checking everything
+    n = min(len(on_cloud), shipped.enough_checked)
     assert len(on_cloud) >= min(len(free), shipped.enough_checked)
     assert np.array_equal(on_cloud.centres[:n], free.centres[:n])
     assert np.array_equal(on_cloud.scores[:n], free.scores[:n])

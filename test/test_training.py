@@ -72,6 +72,9 @@ def test_training_stops_when_validation_stops_improving(dataset, tmp_path):
     assert last["stopped_early"] and last["step"] < 10 and best["step"] == last["step"] - 1
     train(dataset, out, SMALL, config, resume=True, progress=False)
     assert read_checkpoint(out / "last.pt")["step"] == last["step"]
+    # more patience: the resumed run goes on
+    train(dataset, out, SMALL, replace(config, patience=3), resume=True, progress=False)
+    assert read_checkpoint(out / "last.pt")["step"] > last["step"]
     with pytest.raises(ValueError, match="select_on"):
         train(dataset, tmp_path / "x", SMALL, replace(config, select_on="sim_success@10"), progress=False)
 

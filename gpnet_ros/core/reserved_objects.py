@@ -15,7 +15,7 @@ TRAIN_INDICES = range(0, 300)
 VAL_INDICES = range(300, 400)
 RESERVED_FROM = 400
 
-_INDEX = re.compile(r"random_urdfs[/\\_](\d{3})")
+_INDEX = re.compile(r"random_urdfs[/\\_](\d+)")
 
 
 class ReservedObjectError(ValueError):

@@ -79,10 +79,12 @@ def dataset_objects(root: Path, split: str = "test", views: int = 4) -> list[Eva
         model = read_object((root / entry["object"]).resolve())
         stable = StablePose(model.name, int(rec.meta["seed"]), a["T_world_model"], a["T_world_object"])
         pos = a["grasp_labels"] == TrialLabel.SUCCESS
+        rotations = quat_xyzw_to_rotation(a["grasp_quats_xyzw"][pos].astype(float)).reshape(-1, 3, 3)
+        centres = a["grasp_centres"][pos].astype(float)
+        if "grasp_depths" in a:  # the TCP the trial reached, as planners report grasps
+            centres = centres - a["grasp_depths"][pos].astype(float)[:, None] * rotations[:, :, 2]
         out.append(EvalObject(model.name, model.category, model, stable,
-                              [rec.view(v) for v in range(min(views, rec.num_views))],
-                              a["grasp_centres"][pos].astype(float),
-                              quat_xyzw_to_rotation(a["grasp_quats_xyzw"][pos].astype(float)).reshape(-1, 3, 3),
+                              [rec.view(v) for v in range(min(views, rec.num_views))], centres, rotations,
                               source=str(root / entry["file"])))
     if not out:
         raise ValueError(f"dataset {root} has no objects in split '{split}'")

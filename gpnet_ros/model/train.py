@@ -338,8 +338,10 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
             log.warning("%s comes from an older gpnet_ros: the rest of the run draws other batches", last)
         history = _kept_history(hist_path, start) if rank == 0 else []
         log.info("resumed from %s at step %d", last, start)
-        if payload.get("stopped_early") and config.patience > 0:
-            log.info("%s stopped early (no better validation in %d): nothing to resume", last, config.patience)
+        stale = (start - best.get("step", 0)) // config.val_every
+        if payload.get("stopped_early") and config.patience > 0 and stale >= config.patience:
+            log.info("%s stopped early (%d validations without a better one, patience %d): nothing to resume",
+                     last, stale, config.patience)
             return best if rank == 0 else {}
     if world > 1:  # every process must go on from the same step (one --out that all of them read)
         span = torch.tensor([start, -start], dtype=torch.int64, device=dev)

@@ -7,6 +7,7 @@ z up. Training optionally rotates the sample about z (the pitch convention is in
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,6 +63,7 @@ def load_split(root: Path, split: str) -> tuple[list[ObjectData], dict]:
             continue
         check_dataset_source(e["name"])
         a = read_record(root / e["file"], e["sha256"]).arrays
+        check_dataset_source(json.loads(str(a["object_json"])).get("source", ""))
         if len(a["grasp_labels"]) == 0:
             continue
         off = a["view_offsets"]

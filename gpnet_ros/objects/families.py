@@ -102,6 +102,8 @@ def extrusion(rng: Rng) -> Shape:
     angles = np.sort(rng.uniform(0, 2 * np.pi, k))
     angles += np.linspace(0, 2 * np.pi, k, endpoint=False) - angles.mean() + np.pi  # spread out
     angles = np.sort(np.mod(angles, 2 * np.pi))
+    if np.diff(np.r_[angles, angles[0] + 2 * np.pi]).max() > 0.999 * np.pi:  # not star-shaped about 0
+        angles = np.sort(np.linspace(0, 2 * np.pi, k, endpoint=False) + rng.uniform(-0.4, 0.4, k) * 2 * np.pi / k)
     radii = 0.04 * rng.uniform(0.35, 1.0, k)
     polygon = np.c_[radii * np.cos(angles), radii * np.sin(angles)]
     height = rng.uniform(0.02, 0.09)

@@ -63,6 +63,8 @@ def import_random_urdfs(indices: range, out_dir: Path, progress: bool = False) -
     for i in items:
         try:
             model = load_urdf_object(urdf_path(i), out_dir, name=f"{CATEGORY}_{i:03d}")
+        except ReservedObjectError:
+            raise
         except ValueError as exc:  # e.g. random_urdfs/168: every vertex is NaN
             log.warning("random_urdfs %03d skipped: %s", i, exc)
             continue

@@ -355,12 +355,14 @@ class AntipodalPlanner:
         centres = c1 + 0.5 * width[:, None] * axis
         opening = self._opening(width)
 
-        ok, centres, support, depth = self._checked(P, hmap, centres, R, width, opening)
+        ok, tcp, support, depth = self._checked(P, hmap, centres, R, width, opening)
         if not np.any(ok):
             return GraspSet.empty()
-        centres, R, width, q_align, support, depth = (a[ok] for a in (centres, R, width, q_align, support, depth))
+        mids, centres, R, width, q_align, support, depth = (
+            a[ok] for a in (centres, tcp, R, width, q_align, support, depth))
 
-        scores = self._score(centres, R, q_align, support, com) * self._depth_factor(depth)
+        # scored on the contacts' midpoints (the closing line), lowered for depth once
+        scores = self._score(mids, R, q_align, support, com) * self._depth_factor(depth)
         order = np.argsort(-scores, kind="stable")
         poses = GraspPoses(centres[order], R[order], width[order])
         return GraspSet(poses, scores[order], "object")

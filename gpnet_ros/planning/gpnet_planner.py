@@ -152,7 +152,8 @@ class GPNetPlanner:
 
     def _checked_best_first(self, points: np.ndarray, grasps: GraspSet) -> GraspSet:
         """The grasps that pass the cloud checks, best first, checked in blocks of
-        ``check_block`` in descending score until ``enough_checked`` have passed (the gripper
+        ``check_block`` in descending score until ``enough_checked`` have passed and no
+        unchecked grasp can rank above them any more (the gripper
         checks cost grows with the grasps checked: thousands pass the thresholds on some
         shapes, and only the best few hundred can survive NMS anyway)."""
         check = self._gripper_checker().cloud_checker(points)
@@ -160,7 +161,12 @@ class GPNetPlanner:
         parts = []
         for start in range(0, len(ranked), self.check_block):
             parts.append(check(ranked.subset(slice(start, start + self.check_block))))
-            if sum(len(x) for x in parts) >= self.enough_checked:
+            kept = np.sort(np.concatenate([x.scores for x in parts]))[::-1]
+            following = start + self.check_block
+            # a deep grasp's score drops by up to depth_penalty: go on while the next unchecked
+            # grasp could still rank above the enough_checked-th kept one
+            if len(kept) >= self.enough_checked and (
+                    following >= len(ranked) or ranked.scores[following] <= kept[self.enough_checked - 1]):
                 break
         return GraspSet.concatenate(parts, grasps.frame).sorted() if parts else ranked
 
