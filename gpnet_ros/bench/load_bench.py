@@ -264,7 +264,9 @@ def run_load_bench(config: LoadConfig = LoadConfig(), progress=None) -> LoadResu
         rclpy.init(context=context, domain_id=domain_id)
         node = rclpy.create_node("gpnet_bench_load", context=context)
         node.create_subscription(PoseArray, "grasps", heard.on_answer, 50)
-        node.create_subscription(PointCloud2, "object_points", heard.on_object, qos_profile_sensor_data)
+        # reliable (as segmentation_node publishes it) and deep: the count must not lose messages
+        # the way grasp_server's best-effort subscription may under load
+        node.create_subscription(PointCloud2, "object_points", heard.on_object, 100)
         node.create_subscription(DiagnosticArray, "/diagnostics", heard.on_diag, 50)
         for s in STAGES:
             node.create_subscription(DiagnosticArray, f"{s}/stats", lambda m, s=s: heard.on_stats(s, m), 10)

@@ -189,7 +189,9 @@ def plot_curves(history: list[dict], png: Path) -> None:
         rows = [h for h in val if key in h]
         if rows:
             b.plot([h["step"] for h in rows], [h[key] for h in rows], marker="o", label=key)
-    b.set_xlabel("step"); b.set_title("validation (val split)"); b.set_ylim(0, 1); b.legend(); b.grid(alpha=0.3)
+    b.set_xlabel("step"); b.set_title("validation (val split)"); b.set_ylim(0, 1); b.grid(alpha=0.3)
+    if b.get_legend_handles_labels()[0]:
+        b.legend()
     save_figure(fig, png, dpi=100)
 
 
