@@ -634,6 +634,21 @@ def grasp_match(
     return _pairwise_out(near & aligned, sa, sb)
 
 
+def depth_steps(max_depth: float, step: float) -> np.ndarray:
+    """The grasp depths tried, m: ``0, step, 2 step, ... max_depth`` (only 0 when either is 0)."""
+    if step <= 0 or max_depth <= 0:
+        return np.zeros(1)
+    return np.arange(0.0, max_depth + 1e-9, step)
+
+
+def backed_off(centres: ArrayLike, rotations: ArrayLike, depth: ArrayLike) -> np.ndarray:
+    """Grasp centres ``(N, 3)`` moved back along their approach axis (``rotations[:, :, 2]``)
+    by ``depth`` (m, a scalar or ``(N,)``): the TCP of a grasp at that depth."""
+    R = np.asarray(rotations, dtype=float)
+    d = np.asarray(depth, dtype=float)
+    return np.asarray(centres, dtype=float) - (d[:, None] if d.ndim else d) * R[:, :, 2]
+
+
 __all__ = [
     "DEGENERATE_AXIS_EPS",
     "ZERO_WIDTH_EPS",
@@ -657,4 +672,6 @@ __all__ = [
     "euler_max_difference_rows",
     "euler_angle_close",
     "grasp_match",
+    "depth_steps",
+    "backed_off",
 ]

@@ -91,8 +91,8 @@ def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[d
     from gpnet_ros.data.candidates import remove_near_duplicates, sample_grasp_candidates
     from gpnet_ros.data.views import render_views
     from gpnet_ros.objects.model import read_object
-    from gpnet_ros.core.grasp_geometry import GraspPoses
-    from gpnet_ros.objects.random_urdfs import check_dataset_source
+    from gpnet_ros.core.grasp_geometry import GraspPoses, backed_off, depth_steps
+    from gpnet_ros.core.reserved_objects import check_dataset_source
     from gpnet_ros.sim.trial import choose_depths, run_trials
     from gpnet_ros.sim.world import TrialWorld
 
@@ -120,7 +120,7 @@ def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[d
         timing["sample"] = time.perf_counter() - t
 
         t = time.perf_counter()
-        shifts = np.arange(0.0, config.max_depth + 1e-9, config.depth_step)
+        shifts = depth_steps(config.max_depth, config.depth_step)
         depths = choose_depths(world, stable, cands.poses.subset(keep), shifts, config.trial,
                                limit=config.grasps_per_object)
         feasible = np.isfinite(depths)
@@ -140,8 +140,7 @@ def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[d
 
         t = time.perf_counter()
         c1, c2 = pairs.c1[pair_idx], pairs.c2[pair_idx]
-        at_depth = GraspPoses(poses.centres - depths[:, None] * poses.rotations[:, :, 2], poses.rotations,
-                              poses.widths)
+        at_depth = GraspPoses(backed_off(poses.centres, poses.rotations, depths), poses.rotations, poses.widths)
         trials = run_trials(world, stable, at_depth, config.trial, contacts=(c1, c2))
         timing["trials"] = time.perf_counter() - t
 

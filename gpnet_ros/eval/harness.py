@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gpnet_ros.core.grasp_geometry import quat_xyzw_to_rotation
+from gpnet_ros.core.grasp_geometry import backed_off, quat_xyzw_to_rotation
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.data.storage import read_manifest, read_record
 from gpnet_ros.eval.metrics import KS, rates_at_k, rule_based
@@ -82,7 +82,7 @@ def dataset_objects(root: Path, split: str = "test", views: int = 4) -> list[Eva
         rotations = quat_xyzw_to_rotation(a["grasp_quats_xyzw"][pos].astype(float)).reshape(-1, 3, 3)
         centres = a["grasp_centres"][pos].astype(float)
         if "grasp_depths" in a:  # the TCP the trial reached, as planners report grasps
-            centres = centres - a["grasp_depths"][pos].astype(float)[:, None] * rotations[:, :, 2]
+            centres = backed_off(centres, rotations, a["grasp_depths"][pos])
         out.append(EvalObject(model.name, model.category, model, stable,
                               [rec.view(v) for v in range(min(views, rec.num_views))], centres, rotations,
                               source=str(root / entry["file"])))

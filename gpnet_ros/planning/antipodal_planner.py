@@ -116,7 +116,7 @@ import open3d as o3d
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from gpnet_ros.core.grasp_geometry import GraspPoses, contacts_to_pose
+from gpnet_ros.core.grasp_geometry import GraspPoses, backed_off, contacts_to_pose, depth_steps
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.sim.gripper import GripperSpec
 
@@ -388,16 +388,11 @@ class AntipodalPlanner:
         each moved to the first such depth, order kept. Needs no cloud."""
         R, width = grasps.rotations, grasps.widths
         opening = self._opening(width)
-        ok = np.zeros(len(grasps), dtype=bool)
-        centres = np.array(grasps.centres, dtype=float, copy=True)
-        for depth in self.depths():
-            todo = np.nonzero(~ok)[0]
-            if len(todo) == 0:
-                break
-            c = grasps.centres[todo] - depth * R[todo, :, 2]
-            good = todo[self._clear_of_table(c, R[todo], opening[todo])]
-            ok[good] = True
-            centres[good] = grasps.centres[good] - depth * R[good, :, 2]
+
+        def clear(c: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return self._clear_of_table(c, R[idx], opening[idx]), np.zeros(len(idx), dtype=int)
+
+        ok, centres, _, _ = self._at_first_depth(grasps.centres, R, clear)
         return GraspSet(GraspPoses(centres[ok], R[ok], width[ok]), grasps.scores[ok], grasps.frame)
 
     def _opening(self, width: np.ndarray) -> np.ndarray:
@@ -443,36 +438,45 @@ class AntipodalPlanner:
 
     def depths(self) -> np.ndarray:
         """The grasp depths tried, m: 0, ``depth_step``, ... ``max_depth``."""
-        if self.depth_step <= 0 or self.max_depth <= 0:
-            return np.zeros(1)
-        return np.arange(0.0, self.max_depth + 1e-9, self.depth_step)
+        return depth_steps(self.max_depth, self.depth_step)
+
+    def _at_first_depth(self, centres: np.ndarray, R: np.ndarray, test) -> tuple[np.ndarray, ...]:
+        """Try every grasp at the depths of :meth:`depths` in turn until ``test`` passes it.
+
+        ``test(c (K, 3), idx (K,))`` checks grasps ``idx`` with their centres moved to ``c`` and
+        returns (passed (K,) bool, value (K,) int). Returns (ok (G,) bool, centres (G, 3) at the
+        first depth that passed (unchanged where none did), value (G,) there, depth (G,) m)."""
+        ok = np.zeros(len(centres), dtype=bool)
+        out, value = np.array(centres, dtype=float, copy=True), np.zeros(len(centres), dtype=int)
+        chosen = np.zeros(len(centres))
+        for depth in self.depths():
+            todo = np.nonzero(~ok)[0]
+            if len(todo) == 0:
+                break
+            c = backed_off(centres[todo], R[todo], depth)
+            passed, val = test(c, todo)
+            idx = todo[passed]
+            ok[idx], out[idx], value[idx], chosen[idx] = True, c[passed], val[passed], depth
+        return ok, out, value, chosen
 
     def _checked(self, P: np.ndarray, hmap: HeightMap, centres: np.ndarray, R: np.ndarray, width: np.ndarray,
                  opening: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The gripper checks of step 5 at the depths of :meth:`depths`: (ok (G,) bool, centres
         (G, 3) moved to the first depth that passed (unchanged where none did), support (G,)
         int points in the closing region there, depth (G,) m)."""
-        ok = np.zeros(len(centres), dtype=bool)
-        out, support = np.array(centres, dtype=float, copy=True), np.zeros(len(centres), dtype=int)
-        chosen = np.zeros(len(centres))
-        for depth in self.depths():
-            todo = np.nonzero(~ok)[0]
-            if len(todo) == 0:
-                break
-            c = centres[todo] - depth * R[todo, :, 2]
-            Rt, wt, ot = R[todo], width[todo], opening[todo]
+
+        def passes(c: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            Rt, wt, ot = R[idx], width[idx], opening[idx]
             good = self._clear_of_table(c, Rt, ot)
             if self.use_heightmap and good.any():
                 good[good] = self._clear_of_heightmap(c[good], Rt[good], ot[good], hmap)
+            support = np.zeros(len(idx), dtype=int)
             if good.any():
-                hits, sup = self._cloud_counts(P, c[good], Rt[good], wt[good], ot[good])
-                passed = np.nonzero(good)[0][(hits <= self.collision_tolerance) & (sup >= self.min_support)]
-                sup_of = dict(zip(np.nonzero(good)[0], sup))
-                ok[todo[passed]] = True
-                out[todo[passed]] = c[passed]
-                support[todo[passed]] = [sup_of[i] for i in passed]
-                chosen[todo[passed]] = depth
-        return ok, out, support, chosen
+                hits, support[good] = self._cloud_counts(P, c[good], Rt[good], wt[good], ot[good])
+                good[good] = (hits <= self.collision_tolerance) & (support[good] >= self.min_support)
+            return good, support
+
+        return self._at_first_depth(centres, R, passes)
 
     # ------------------------------------------------------------------
     def _contacts(self, P: np.ndarray, N: np.ndarray, tree: cKDTree, rng: np.random.Generator):
