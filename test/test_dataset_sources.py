@@ -243,8 +243,10 @@ def test_data_objects_refuses_pybullet_data_models_and_reserved_ranges(tmp_path)
     from cli_runs import gpnet, run
 
     mug = Path(pybullet_data.getDataPath()) / "objects" / "mug.urdf"
-    r = run(gpnet("data", "objects", "--out", tmp_path / "o", "--per-category", "0", "--from-file", mug))
+    r = run(gpnet("data", "objects", "--out", tmp_path / "o", "--per-category", "1", "--categories", "cuboid",
+                  "--from-file", mug))
     assert r.returncode == 2 and "evaluation-only" in r.stderr
+    assert not list((tmp_path / "o").glob("*.json"))  # refused before any object was written
     r = run(gpnet("data", "objects", "--out", tmp_path / "o", "--per-category", "0", "--random-urdfs", "390-410"))
     assert r.returncode == 2 and "reserved" in r.stderr
     assert not list((tmp_path / "o").glob("*.json"))

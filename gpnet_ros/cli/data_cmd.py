@@ -57,15 +57,17 @@ def add_parser(sub) -> None:
 
 
 def _objects(args: argparse.Namespace) -> int:
+    from gpnet_ros.core.reserved_objects import check_dataset_source
+    from gpnet_ros.objects.families import FAMILIES
     from gpnet_ros.objects.loaders import load_object
     from gpnet_ros.objects.model import CATEGORIES, write_object
     from gpnet_ros.objects.procedural import generate_objects
-
-    from gpnet_ros.objects.families import FAMILIES
     from gpnet_ros.objects.random_urdfs import import_random_urdfs, parse_range
 
-    try:
+    try:  # refused before anything is written
         indices = parse_range(args.random_urdfs) if args.random_urdfs else range(0)
+        for path in args.from_file:
+            check_dataset_source(str(Path(path).resolve()))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -74,14 +76,7 @@ def _objects(args: argparse.Namespace) -> int:
     if args.per_family:
         models += generate_objects(args.out, args.per_family, args.seed, FAMILIES, progress=True)
     models += import_random_urdfs(indices, args.out, progress=True)
-    from gpnet_ros.core.reserved_objects import ReservedObjectError, check_dataset_source
-
     for path in args.from_file:
-        try:
-            check_dataset_source(str(Path(path).resolve()))
-        except ReservedObjectError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
         model = load_object(path, args.out)
         write_object(model, args.out)
         models.append(model)

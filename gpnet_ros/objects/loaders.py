@@ -74,6 +74,7 @@ def _finish(
     friction: float,
     source: str,
     decomposition: DecompositionParams | None,
+    category: str = USER_CATEGORY,
 ) -> ObjectModel:
     """Move everything into the model frame (solid's centre of mass at the origin), write
     the files and the JSON, and return the model."""
@@ -90,7 +91,7 @@ def _finish(
     parts = convex_parts(collision_path, out_dir / "collision", decomposition)
     model = ObjectModel(
         name=name,
-        category=USER_CATEGORY,
+        category=category,
         mesh_path=mesh_path,
         collision_paths=parts,
         mass=float(mass),
@@ -256,6 +257,7 @@ def load_urdf_object(
     out_dir: Path,
     name: str | None = None,
     decomposition: DecompositionParams | None = None,
+    category: str = USER_CATEGORY,
 ) -> ObjectModel:
     """Load a single-link URDF (e.g. pybullet_data's ``objects/mug.urdf``) as an object.
 
@@ -267,7 +269,7 @@ def load_urdf_object(
     already a set of convex bodies (a V-HACD output) is reused as the parts.
 
     ``name`` defaults to the file's stem; ``decomposition`` as for
-    :func:`load_mesh_object`. The URDF's inertial origin is ignored: the model frame's
+    :func:`load_mesh_object`; ``category`` is the model's (default ``"user"``). The URDF's inertial origin is ignored: the model frame's
     origin is the mesh's geometric centre of mass.
 
     Raises:
@@ -319,7 +321,7 @@ def load_urdf_object(
         mesh, solid = closed
     return _finish(
         mesh, solid, collision, Path(out_dir), safe_name(name or path.stem), mass, friction,
-        str(path.resolve()), decomposition,
+        str(path.resolve()), decomposition, category,
     )
 
 

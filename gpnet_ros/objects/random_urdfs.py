@@ -9,14 +9,13 @@ lives in :mod:`gpnet_ros.core.reserved_objects`.
 """
 from __future__ import annotations
 
-import dataclasses
 import logging
 from pathlib import Path
 
 from gpnet_ros.core.reserved_objects import (CATEGORY, RESERVED_FROM, ReservedObjectError, check_dataset_source,
                                              random_urdf_index, split_of_index)
 
-from .model import ObjectModel, write_object
+from .model import ObjectModel
 
 log = logging.getLogger(__name__)
 
@@ -62,13 +61,9 @@ def import_random_urdfs(indices: range, out_dir: Path, progress: bool = False) -
     models = []
     for i in items:
         try:
-            model = load_urdf_object(urdf_path(i), out_dir, name=f"{CATEGORY}_{i:03d}")
+            models.append(load_urdf_object(urdf_path(i), out_dir, name=f"{CATEGORY}_{i:03d}", category=CATEGORY))
         except ReservedObjectError:
             raise
         except ValueError as exc:  # e.g. random_urdfs/168: every vertex is NaN
             log.warning("random_urdfs %03d skipped: %s", i, exc)
-            continue
-        model = dataclasses.replace(model, category=CATEGORY)
-        write_object(model, out_dir)
-        models.append(model)
     return models
