@@ -70,6 +70,10 @@ class TrainConfig:
     threads: int = 2
 
 
+#: What validate() reports; select_on picks one of them.
+VAL_METRICS = ("success@10", "success@100", "coverage@100", "sim_success@10")
+
+
 def load_config(path: Path | None) -> tuple[GPNetConfig, TrainConfig]:
     """``model:`` and ``train:`` sections of a YAML file (missing keys keep their defaults)."""
     if path is None:
@@ -185,7 +189,7 @@ def plot_curves(history: list[dict], png: Path) -> None:
             a.plot(steps[len(steps) - len(sm):], sm, label=key)
     a.set_xlabel("step"); a.set_title("training losses (smoothed)"); a.legend(); a.grid(alpha=0.3)
     val = [h for h in history if "success@10" in h]
-    for key in ("success@10", "success@100", "coverage@100", "sim_success@10"):
+    for key in VAL_METRICS:
         rows = [h for h in val if key in h]
         if rows:
             b.plot([h["step"] for h in rows], [h[key] for h in rows], marker="o", label=key)
@@ -211,6 +215,11 @@ def _kept_history(path: Path, start: int) -> list[dict]:
                 raise ValueError(f"{path} line {n + 1} is corrupt; move the file away to resume without it") from None
             log.warning("%s: dropping a last line cut short by an interruption", path)
     return [h for h in rows if h["step"] < start or ("total" not in h and h["step"] == start)]
+
+
+def _stale_validations(step: int, best: dict, config: TrainConfig) -> int:
+    """Validations since the best one, at step ``step``."""
+    return (step - best.get("step", 0)) // config.val_every
 
 
 def _stop_together(stop: bool, world: int, dev: torch.device) -> bool:
@@ -312,9 +321,8 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
     val_objects = validation_objects(roots, config.val_objects, config.val_views) if rank == 0 else []
     model = GPNet(model_config).to(dev)
     optim = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
-    if config.select_on not in ("success@10", "success@100", "coverage@100", "sim_success@10") or \
-            (config.select_on == "sim_success@10" and not config.val_sim):
-        raise ValueError(f"select_on {config.select_on!r}: one of success@10, success@100, coverage@100, "
+    if config.select_on not in VAL_METRICS or (config.select_on == "sim_success@10" and not config.val_sim):
+        raise ValueError(f"select_on {config.select_on!r}: one of {', '.join(VAL_METRICS[:-1])}, "
                          f"or sim_success@10 with val_sim")
     start, history, best, elapsed = 0, [], {config.select_on: -1.0}, 0.0
     last, hist_path = out / "last.pt", out / "history.jsonl"
@@ -340,7 +348,7 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
             log.warning("%s comes from an older gpnet_ros: the rest of the run draws other batches", last)
         history = _kept_history(hist_path, start) if rank == 0 else []
         log.info("resumed from %s at step %d", last, start)
-        stale = (start - best.get("step", 0)) // config.val_every
+        stale = _stale_validations(start, best, config)
         if payload.get("stopped_early") and config.patience > 0 and stale >= config.patience:
             log.info("%s stopped early (%d validations without a better one, patience %d): nothing to resume",
                      last, stale, config.patience)
@@ -407,7 +415,7 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
                 if metrics[config.select_on] > best.get(config.select_on, -1.0):
                     best = {**metrics, "step": done}
                     save_checkpoint(out / "best.pt", model, {**meta, "metrics": best, "step": done})
-                stale = (done - best.get("step", 0)) // config.val_every
+                stale = _stale_validations(done, best, config)
                 stop = config.patience > 0 and stale >= config.patience
                 if done % config.val_every == 0:
                     stop = _stop_together(stop, world, dev)
