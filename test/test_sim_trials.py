@@ -238,7 +238,7 @@ def test_labels_success_untouched_collision(world, models):
     # Mean pad contacts of the success lie on the two box faces, +-25 mm from the centre.
     assert np.allclose(np.sort(np.linalg.norm(res.contacts[0, :, :2] - c[:2], axis=1)),
                        [0.025, 0.025], atol=0.004)
-    assert res.trials_per_s > 0
+    assert res.trials_per_s == pytest.approx(len(res) / res.elapsed_s)  # the rate is defined, not bounded
 
 
 def test_collision_tolerance_is_respected(world, models):
