@@ -106,10 +106,32 @@ def contact_matches(points: np.ndarray, gt: GroundTruth, max_distance: float) ->
     return [np.asarray(m, dtype=np.int64) for m in tree.query_ball_point(points, max_distance)]
 
 
+def match_pairs(matches: list[np.ndarray], owner_contact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every (owner, ground-truth row) pair, flattened: owner ``i`` (e.g. a proposal) pairs with
+    each row of ``matches[owner_contact[i]]``. Returns (owner (M,), row (M,)), owners ascending
+    and each owner's rows in their order in ``matches``."""
+    lengths = np.fromiter((len(m) for m in matches), dtype=np.int64, count=len(matches))
+    flat = np.concatenate([np.asarray(m, dtype=np.int64) for m in matches]) if len(matches) else np.zeros(0, np.int64)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    count = lengths[owner_contact]
+    owner = np.repeat(np.arange(len(owner_contact)), count)
+    first = np.repeat(np.cumsum(count) - count, count)               # index of each owner's first pair
+    rows = flat[np.repeat(starts[owner_contact], count) + np.arange(len(owner)) - first]
+    return owner, rows
+
+
+def group_rank(sorted_owner: np.ndarray) -> np.ndarray:
+    """For owners sorted ascending, each entry's position within its owner's run (0, 1, ...)."""
+    idx = np.arange(len(sorted_owner))
+    new = np.concatenate([[True], sorted_owner[1:] != sorted_owner[:-1]]) if len(idx) else np.zeros(0, bool)
+    return idx - np.maximum.accumulate(np.where(new, idx, 0))
+
+
 def proposal_targets(contacts: np.ndarray, anchors: np.ndarray, pair_contact: np.ndarray, pair_anchor: np.ndarray,
                      matches: list[np.ndarray], gt: GroundTruth, config: ProposalConfig) -> ProposalTargets:
     """Targets of the proposals (pair_contact[i], pair_anchor[i]); ``matches[c]`` lists the
-    ground-truth rows whose contact matches contact ``c`` (see :func:`contact_matches`)."""
+    ground-truth rows whose contact matches contact ``c`` (see :func:`contact_matches`).
+    Computed on the flat (proposal, matching row) pairs, without a loop over proposals."""
     p = len(pair_contact)
     kp = config.max_pitch_targets
     ap = np.zeros(p, dtype=np.float32)
@@ -118,27 +140,21 @@ def proposal_targets(contacts: np.ndarray, anchors: np.ndarray, pair_contact: np
     pitch = np.zeros((p, kp), dtype=np.float32)
     pmask = np.zeros((p, kp), dtype=bool)
     rad = config.positive_radius
-    for c in np.unique(pair_contact):
-        rows = matches[c]
-        if len(rows) == 0:
-            continue
-        sel = np.nonzero(pair_contact == c)[0]
-        a = anchors[pair_anchor[sel]]                                   # (s,3)
-        d = np.linalg.norm(gt.centre[rows][None] - a[:, None], axis=2)  # (s, r)
-        near = d <= rad
-        ap[sel] = near.any(axis=1)
-        pos = near & gt.positive[rows][None]
-        has = pos.any(axis=1)
-        if not has.any():
-            continue
-        for s_i in np.nonzero(has)[0]:
-            cand = np.nonzero(pos[s_i])[0]
-            order = cand[np.argsort(d[s_i, cand])]
-            best = rows[order[0]]
-            q = sel[s_i]
-            reg[q] = True
-            offset[q] = (gt.centre[best] - a[s_i]) / rad
-            take = rows[order[:kp]]
-            pitch[q, :len(take)] = gt.pitch[take]
-            pmask[q, :len(take)] = True
+    owner, rows = match_pairs(matches, np.asarray(pair_contact))
+    a = anchors[pair_anchor[owner]]
+    d = np.linalg.norm(gt.centre[rows] - a, axis=1)
+    near = d <= rad
+    ap[owner[near]] = 1.0
+    pos = near & gt.positive[rows]
+    owner, rows, d = owner[pos], rows[pos], d[pos]
+    order = np.lexsort((d, owner))                                    # by proposal, nearest first
+    owner, rows = owner[order], rows[order]
+    rank = group_rank(owner)
+    first = rank == 0
+    q = owner[first]
+    reg[q] = True
+    offset[q] = (gt.centre[rows[first]] - anchors[pair_anchor[q]]) / rad
+    take = rank < kp
+    pitch[owner[take], rank[take]] = gt.pitch[rows[take]]
+    pmask[owner[take], rank[take]] = True
     return ProposalTargets(ap, reg, offset, pitch, pmask)

@@ -17,7 +17,8 @@ from gpnet_ros.core.grasp_geometry import contacts_to_pose, rotation_angle_rows
 from gpnet_ros.core.reserved_objects import check_dataset_source
 from gpnet_ros.data.storage import read_manifest, read_record
 from gpnet_ros.model.proposals import (GroundTruth, ProposalConfig, ProposalTargets, anchor_grid, contact_matches,
-                                       proposal_pairs, proposal_targets, prune_anchors)
+                                       group_rank, match_pairs, proposal_pairs, proposal_targets,
+                                       prune_anchors)
 from gpnet_ros.sim.trial import TrialLabel
 
 #: Crop of the official code: |x|, |y| < 0.11 m, 2 mm < z < 0.22 m (object frame).
@@ -154,22 +155,20 @@ def classification_labels(sample: CloudSample, pair_rows: np.ndarray, centres: n
     R_pred = np.zeros((len(pair_rows), 3, 3))
     if ok.any():
         R_pred[ok] = contacts_to_pose(contacts[ok], other[ok], pitch[ok]).rotations
-    for q in np.nonzero(ok)[0]:
-        rows = sample.matches[sample.pair_contact[pair_rows[q]]]
-        if len(rows) == 0:
-            continue
-        d = np.linalg.norm(sample.gt.centre[rows] - centres[q], axis=1)
-        near = d <= 2 * max_distance
-        if not near.any():
-            continue
-        rows, d = rows[near], d[near]
-        ang = rotation_angle_rows(np.repeat(R_pred[q][None], len(rows), 0), sample.gt_rotations[rows])
-        cost = d / max_distance + ang / max_angle
-        posm = sample.gt.positive[rows]
-        if not posm.any():
-            continue
-        best_pos = np.argmin(np.where(posm, cost, np.inf))
-        within = d[best_pos] <= max_distance and ang[best_pos] <= max_angle
-        best_neg = np.min(cost[~posm]) if (~posm).any() else np.inf
-        out[q] = float(within and cost[best_pos] <= best_neg)
+    qs = np.nonzero(ok)[0]
+    owner, rows = match_pairs(sample.matches, sample.pair_contact[pair_rows[qs]])   # owner: index into qs
+    d = np.linalg.norm(sample.gt.centre[rows] - centres[qs][owner], axis=1)
+    near = d <= 2 * max_distance
+    owner, rows, d = owner[near], rows[near], d[near]
+    ang = rotation_angle_rows(R_pred[qs][owner], sample.gt_rotations[rows])
+    cost = d / max_distance + ang / max_angle
+    posm = sample.gt.positive[rows]
+    best_neg = np.full(len(qs), np.inf)
+    np.minimum.at(best_neg, owner[~posm], cost[~posm])
+    # the nearest positive of each grasp (ties: the first in match order, as argmin takes it)
+    order = np.lexsort((np.where(posm, cost, np.inf), owner))
+    best = order[group_rank(owner[order]) == 0]
+    best = best[posm[best]]
+    within = (d[best] <= max_distance) & (ang[best] <= max_angle)
+    out[qs[owner[best]]] = (within & (cost[best] <= best_neg[owner[best]])).astype(np.float32)
     return out

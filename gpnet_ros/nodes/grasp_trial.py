@@ -148,10 +148,10 @@ class GraspTrial(Node):
                     rec = self._trial(spec, i, t, pose_seed)
                 except RuntimeError as exc:  # a node gone for good (respawned ones are retried): this trial fails
                     rec = _failed_record(self._names.get(spec, spec), t, pose_seed, f"error: {exc}")
-                records.append(rec)
+                records.append(rec)  # on disk before the line that reports it
+                write_results_json({planner or self._planner_seen or "planner": records}, out, complete=False)
                 self.get_logger().info(f"{rec['object']} trial {t + 1}/{trials}: "
                                        f"{'SUCCESS' if rec['success'] else 'fail'} {rec['reason']}")
-                write_results_json({planner or self._planner_seen or "planner": records}, out, complete=False)
         name = planner or self._planner_seen or "planner"
         write_report({name: records}, out)
         print(markdown_table({name: records}), flush=True)
