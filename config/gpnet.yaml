@@ -1,25 +1,7 @@
-# Default GPNet model and training configuration (gpnet train --config config/gpnet.yaml).
-# Keys not given keep the defaults of GPNetConfig / TrainConfig (gpnet_ros/model/).
-model:
-  num_points: 1024          # cloud size fed to PointNet++
-  neighbours: 48            # candidates of the anchor-dependent neighbourhood, eq. (7) ...
-  neighbour_stride: 5       # ... every 5th of the 240 nearest points (reach ~3.5 cm, eps 3.8 cm)
-  direction_bins: 12        # eq. (7) pooled once per contact for 12 directions (0: exact per proposal)
-  naive: false              # true: GPNet-Naive (no anchor coordinates in proposal features)
-  proposals:
-    grid_num: 10            # r: anchors per axis
-    grid_size: 0.22         # b: cube side, metres
-    pair_max_distance: 0.075
+# GPNet model and training configuration (gpnet train --config config/gpnet.yaml). The defaults
+# live in one place, GPNetConfig (gpnet_ros/model/gpnet.py), ProposalConfig
+# (gpnet_ros/model/proposals.py) and TrainConfig (gpnet_ros/training/train.py): a file names only
+# what it changes. This one is the v1 schedule (dataset v1, 3000 steps at lr 1e-3).
+model: {}
 train:
-  steps: 3000
-  batch_size: 4
-  lr: 0.001
-  weight_decay: 0.0001
-  alpha: 1.0                # L_CLS weight
-  beta: 1.0                 # L_REG weight
-  num_contacts: 128
-  num_ap: 600               # positives:negatives 3:7
-  checkpoint_every: 250
-  val_every: 500
-  val_objects: 40           # all 40 test objects, 2 views each, rule-based success@10% selects best.pt
-  seed: 0
+  val_objects: 40           # dataset v1 had no val split: its 40 test objects, 2 views each (superseded by v2)

@@ -5,11 +5,12 @@ The pip set-up has no `ros2 launch`; `make demo` / `gpnet demo` use the project'
 starts the same graph once: sim_robot, segmentation_node, grasp_server, ur5_executor and
 grasp_trial (which exits when the protocol is done).
 """
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
+
+from launch import LaunchDescription
 
 
 def generate_launch_description():
@@ -20,7 +21,8 @@ def generate_launch_description():
         DeclareLaunchArgument("planner", default_value="gpnet"),
         DeclareLaunchArgument("trials", default_value="3"),
         DeclareLaunchArgument("gui", default_value="false"),
-        Node(package="gpnet_ros", executable="sim_robot", parameters=[{"camera_period": 0.0, "gui": ParameterValue(gui, value_type=bool)}]),
+        Node(package="gpnet_ros", executable="sim_robot",
+             parameters=[{"camera_period": 0.0, "gui": ParameterValue(gui, value_type=bool)}]),
         Node(package="gpnet_ros", executable="segmentation_node"),
         Node(package="gpnet_ros", executable="grasp_server", parameters=[{"planner": planner}]),
         Node(package="gpnet_ros", executable="ur5_executor", parameters=[{"use_sim_time": True}]),

@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from gpnet_ros.launch.processes import ensure_ament_prefix
+from gpnet_ros.core.ament_prefix import ensure_ament_prefix
 
 ensure_ament_prefix()  # `pytest` run by hand in .venv: the venv is the ROS prefix
 

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from gpnet_ros.core.grasp_set import GraspSet
-from gpnet_ros.planning.antipodal_planner import AntipodalPlanner, HeightMap, voxel_downsample
+from gpnet_ros.gripper.checks import HeightMap, voxel_downsample
+from gpnet_ros.gripper.spec import GripperSpec
+from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
 from gpnet_ros.planning.nms import nms
-from gpnet_ros.sim.gripper import GripperSpec
 
 SPEC = GripperSpec()
 
@@ -184,7 +185,7 @@ def test_wide_box_with_a_fin_is_grasped_only_at_the_fin():
     # Every grasp pinches the fin: the contacts' midpoint (the centre moved forward along the
     # approach by the grasp's depth, one of the planner's depths) over it, above the base's top.
     planner = AntipodalPlanner()
-    mids = grasps.centres[:, None, :] + planner.depths()[None, :, None] * grasps.rotations[:, None, :, 2]
+    mids = grasps.centres[:, None, :] + planner.checks.depths()[None, :, None] * grasps.rotations[:, None, :, 2]
     on_fin = ((np.abs(mids[..., 0]) <= 0.01) & (mids[..., 2] >= 0.04)).any(axis=1)
     # (deep grasps reach a few others: between the base's +x face low down and the fin's -x
     # face, each contact near a pad's tip)
@@ -203,7 +204,8 @@ def test_flat_object_is_grasped_at_a_depth_that_keeps_the_pads_above_the_table()
     assert len(AntipodalPlanner(max_depth=0.0).plan(pts, np.random.default_rng(0))) == 0
     planner = AntipodalPlanner()
     grasps = planner.plan(pts, np.random.default_rng(0))
-    assert len(grasps) > 0 and planner.clear_of_table(grasps).all()
+    # the independent gripper model: every box corner above the table (z = 0) at full stroke
+    assert len(grasps) > 0 and np.all(lowest_gripper_z(grasps) >= 0.0)
     # not backed away beyond max_depth (contacts lie at most 12 mm high): they stay on the pads;
     # top-down ones sit at least one depth step above the contacts (at most 6 mm high there)
     assert np.all(grasps.centres[:, 2] <= 0.012 + planner.max_depth + 1e-6)
@@ -220,9 +222,9 @@ def test_gripper_never_sweeps_through_a_neighbouring_object():
     assert len(grasps) > 0
     check_common(grasps, pts, [-0.0475, -0.025, 0.0], [0.0475, 0.025, 0.08])
     # No part of the open gripper (sample points through its boxes) lies inside either box.
-    planner = AntipodalPlanner()
-    local, side = planner._samples("volume")
-    world = planner._to_world(grasps.centres, grasps.rotations, planner._opening(grasps.widths), local, side)
+    checks = AntipodalPlanner().checks
+    local, side = checks.box_samples("volume")
+    world = checks.to_world(grasps.centres, grasps.rotations, checks.opening(grasps.widths), local, side)
     for cx in (-0.0275, 0.0275):
         inside = (np.abs(world[..., 0] - cx) < 0.02 - 0.001) & (np.abs(world[..., 1]) < 0.025 - 0.001) \
             & (world[..., 2] < 0.08 - 0.001)
@@ -305,9 +307,10 @@ def world():
 
 @pytest.mark.parametrize("category,seed", [("cuboid", 0), ("soda_can", 0), ("cylinder", 3)])
 def test_top_grasps_lift_the_object_in_simulation(world, tmp_path, category, seed):
-    from gpnet_ros.data.views import render_views
+    from gpnet_ros.core.trial_label import TrialLabel
     from gpnet_ros.objects.procedural import generate_object
-    from gpnet_ros.sim.trial import TrialConfig, TrialLabel, run_trials
+    from gpnet_ros.sim.trial import TrialConfig, run_trials
+    from gpnet_ros.sim.views import render_views
 
     model = generate_object(category, seed, tmp_path)
     stable = world.settle(model, seed)
@@ -328,8 +331,8 @@ def test_collision_free_accepts_the_planners_own_grasps_and_rejects_ones_through
     pts = box_faces((0.05, 0.06, 0.10), ("top", "+x", "+y", "-x"), 2048, rng)
     planner = AntipodalPlanner()
     own = planner.plan(pts, np.random.default_rng(0))
-    kept = planner.collision_free(pts, own)  # already at their depth: kept as they are
+    kept = planner.checks.collision_free(pts, own)  # already at their depth: kept as they are
     assert len(own) > 0 and np.array_equal(kept.centres, own.centres) and np.array_equal(kept.scores, own.scores)
     low = GraspSet(GraspPoses(own.centres - [0.0, 0.0, 0.2], own.rotations, own.widths), own.scores)
-    assert len(planner.collision_free(pts, low)) == 0
-    assert len(planner.collision_free(pts, GraspSet.empty())) == 0
+    assert len(planner.checks.collision_free(pts, low)) == 0
+    assert len(planner.checks.collision_free(pts, GraspSet.empty())) == 0

@@ -15,13 +15,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from cli_runs import REPO, free_port, gpnet, kill_when, run
+
+from gpnet_ros.core.trial_label import TrialLabel
 from gpnet_ros.data.generate import GenerateConfig, generate_dataset
 from gpnet_ros.data.inspect import describe_record, draw_record
 from gpnet_ros.data.storage import DatasetError, read_manifest, read_record, split_objects, verify_dataset
 from gpnet_ros.objects.procedural import generate_objects
-from gpnet_ros.sim.trial import TrialLabel
 
 CONFIG = GenerateConfig(grasps_per_object=60, views=3, seed=3)
 # the same parameters on the command line (the others are the CLI's defaults = GenerateConfig's)

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-
 from cli_runs import REPO
+
 from gpnet_ros.core.grasp_geometry import GraspPoses, contacts_to_pose
 from gpnet_ros.core.reserved_objects import ReservedObjectError, check_dataset_source, random_urdf_index
 from gpnet_ros.data.generate import GenerateConfig, generate_dataset
@@ -141,9 +141,9 @@ def shards(tmp_path_factory):
 
 
 def test_ground_truth_is_the_tcp_the_trial_reached(shards):
+    from gpnet_ros.core.trial_label import TrialLabel
     from gpnet_ros.data.storage import read_record
     from gpnet_ros.eval.harness import dataset_objects
-    from gpnet_ros.sim.trial import TrialLabel
 
     obj = dataset_objects(shards[0], "train", views=1)[0]
     entry = next(e for e in read_manifest(shards[0])["objects"] if e["name"] == obj.name)
@@ -187,7 +187,7 @@ def test_training_pools_shards_and_selects_on_their_val_splits(shards, tmp_path)
     from test_training import CONFIG, SMALL
 
     from gpnet_ros.model.checkpoint import read_checkpoint
-    from gpnet_ros.model.train import TrainingError, train, validation_objects
+    from gpnet_ros.training.train import TrainingError, train, validation_objects
 
     val = validation_objects(list(shards), 4, views=1)
     assert {o.category for o in val} == {"cuboid", "random_urdfs"}  # one from each shard
@@ -239,7 +239,6 @@ def test_eval_cli_takes_several_shards_and_a_val_split(shards, tmp_path):
 
 def test_data_objects_refuses_pybullet_data_models_and_reserved_ranges(tmp_path):
     import pybullet_data
-
     from cli_runs import gpnet, run
 
     mug = Path(pybullet_data.getDataPath()) / "objects" / "mug.urdf"

@@ -62,10 +62,10 @@ def test_empty_inputs():
 
 def test_sim_success_known_good_is_one_and_mid_air_is_zero(tmp_path):
     from gpnet_ros.core.grasp_geometry import contacts_to_pose
+    from gpnet_ros.core.trial_label import TrialLabel
     from gpnet_ros.eval.harness import simulate
     from gpnet_ros.eval.metrics import rates_at_k
     from gpnet_ros.objects.procedural import generate_object
-    from gpnet_ros.sim.trial import TrialLabel
     from gpnet_ros.sim.world import TrialWorld
 
     model = generate_object("cylinder", 3, tmp_path)
@@ -115,7 +115,8 @@ def test_report_compares_each_planner_with_the_baseline_object_by_object():
 
     def planner(sim10):
         rows = {f"o{i}": {"category": "c", "rule_success": None, "rule_coverage": None,
-                          "sim_success": {"10": v}, "grasps_per_view": 1.0, "statuses": []} for i, v in enumerate(sim10)}
+                          "sim_success": {"10": v}, "grasps_per_view": 1.0, "statuses": []}
+                for i, v in enumerate(sim10)}
         rates = {"rule_success": None, "rule_coverage": None, "sim_success": {"10": float(np.mean(sim10))}}
         return {"overall": rates, "overall_graspable": rates, "by_category": {"c": rates}, "per_object": rows,
                 "counts": {"objects": len(sim10), "views": len(sim10), "grasps_evaluated": 1}, "latency_median_s": 0.1}

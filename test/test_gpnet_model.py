@@ -11,11 +11,12 @@ from gpnet_ros.model.checkpoint import CheckpointError, load_model, save_checkpo
 from gpnet_ros.model.gpnet import GPNet, GPNetConfig
 from gpnet_ros.model.pointnet2 import PointNet2Config
 from gpnet_ros.model.proposals import GroundTruth, ProposalConfig, anchor_grid, proposal_pairs, proposal_targets
-from gpnet_ros.model.train import TrainConfig, training_step
 from gpnet_ros.model.training_data import ObjectData, make_sample
+from gpnet_ros.training.train import TrainConfig, training_step
 
 SMALL = GPNetConfig(num_points=256, neighbours=16, local_dim=32, head_hidden=32,
-                    backbone=PointNet2Config(npoints=(64, 16), radii=((0.1, 0.2), (0.3, 0.6)), nsamples=((8, 16), (8, 16)),
+                    backbone=PointNet2Config(npoints=(64, 16), radii=((0.1, 0.2), (0.3, 0.6)),
+                                             nsamples=((8, 16), (8, 16)),
                                              sa_mlps=(((16, 32), (16, 32)), ((32, 64), (32, 64))),
                                              fp_mlps=((32, 32), (64, 64))))
 
@@ -47,7 +48,7 @@ def test_targets_on_a_hand_made_case():
     pc, pa = proposal_pairs(contacts, anchors, cfg.pair_max_distance)
     matches = [np.array([0]), np.array([1]), np.array([], dtype=int)]  # contact-first rows of gt
     t = proposal_targets(contacts, anchors, pc, pa, matches, gt, cfg)
-    by = {(int(c), int(a)): i for i, (c, a) in enumerate(zip(pc, pa))}
+    by = {(int(c), int(a)): i for i, (c, a) in enumerate(zip(pc, pa, strict=True))}
     assert t.ap_label[by[(0, 0)]] == 1 and t.reg_mask[by[(0, 0)]]
     np.testing.assert_allclose(t.offset[by[(0, 0)]], 0.0, atol=1e-7)
     assert t.pitch[by[(0, 0)], 0] == pytest.approx(0.3)
@@ -73,9 +74,10 @@ def test_loss_decreases_when_overfitting_one_object():
     torch.manual_seed(0)
     model = GPNet(SMALL)
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
-    sample = make_sample(_box_object(), 0, SMALL.num_points, 48, SMALL.proposals, np.random.default_rng(1), augment=False)
+    sample = make_sample(_box_object(), 0, SMALL.num_points, 48, SMALL.proposals, np.random.default_rng(1),
+                         augment=False)
     first = last = None
-    for step in range(40):
+    for _ in range(40):
         losses = training_step(model, [sample], TrainConfig(), torch.device("cpu"))
         opt.zero_grad()
         losses["total"].backward()
@@ -215,10 +217,12 @@ def test_binned_model_trains_and_round_trips(tmp_path):
     save_checkpoint(tmp_path / "b.pt", model, {})
     loaded, _ = load_model(tmp_path / "b.pt")
     assert loaded.config == BINNED
+    want, got = model.state_dict(), loaded.state_dict()
+    assert want.keys() == got.keys() and all(torch.equal(want[k], got[k]) for k in want)
 
 
 def test_planner_ranking_and_gripper_checks():
-    from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
+    from gpnet_ros.gripper.checks import GripperChecks
     from gpnet_ros.planning.gpnet_planner import GPNetPlanner
 
     torch.manual_seed(3)
@@ -232,7 +236,7 @@ def test_planner_ranking_and_gripper_checks():
     # the same grasps; the product multiplies in the antipodal probability (< 1)
     assert len(by_score) > 50 and np.array_equal(by_score.centres, by_product.centres)
     assert np.all(by_product.scores < by_score.scores) and np.all(by_product.scores > 0)
-    checker = AntipodalPlanner()
+    checker = GripperChecks()   # the antipodal baseline's gripper model, full stroke
     on_table = plan(rank="product", checks="table")
     clear = checker.clear_of_table(by_product)
     assert 0 < clear.sum() < len(by_product)        # this cloud reaches the table: some go
@@ -289,7 +293,7 @@ def test_loading_zeroes_tiny_weights_without_changing_the_grasps():
         return sum(int(((p.abs() < TINY) & (p != 0)).sum()) for p in m.parameters())
 
     assert tiny(raw) > 1000 and tiny(loaded) == 0
-    for a, b in zip(raw.parameters(), loaded.parameters()):   # nothing else moved
+    for a, b in zip(raw.parameters(), loaded.parameters(), strict=True):   # nothing else moved
         big = a.abs() >= TINY
         assert torch.equal(a[big], b[big]) and torch.all(b[~big] == 0)
     pts = _box_object().views[0]
@@ -301,12 +305,16 @@ def test_loading_zeroes_tiny_weights_without_changing_the_grasps():
     assert zero_tiny_weights(loaded) == 0 and zero_tiny_weights(raw) == n and tiny(raw) == 0
 
 
-def test_last_timing_describes_the_last_cloud_only():
+def test_stage_timings_travel_with_the_grasps_they_describe():
     from gpnet_ros.planning.gpnet_planner import GPNetPlanner
+    from gpnet_ros.planning.registry import PlanRequest, plan_grasps
 
-    torch.manual_seed(0)
-    planner = GPNetPlanner(GPNet(SMALL).eval(), min_keep=5, checks="none")
-    planner.plan(_box_object().views[0], np.random.default_rng(0))
-    assert planner.last_timing["proposals_evaluated"] > 0 and planner.last_timing["backbone"] > 0
-    assert len(planner.plan(np.zeros((5, 3)), np.random.default_rng(0))) == 0   # too few points
-    assert planner.last_timing == {"proposals_evaluated": 0}
+    planner = GPNetPlanner.from_checkpoint(min_keep=5)   # the shipped model: every stage runs
+    grasps = planner.plan(_box_object().views[0], np.random.default_rng(0))
+    assert len(grasps) > 2 and grasps.stats["proposals_evaluated"] > 0 and grasps.stats["backbone"] > 0
+    assert {"proposals", "classification", "checks"} <= set(grasps.stats)
+    assert grasps.subset(slice(0, 2)).stats == {}   # a subset is no longer the planner's output
+    empty = planner.plan(np.zeros((5, 3)), np.random.default_rng(0))   # too few points: no stage ran
+    assert len(empty) == 0 and empty.stats == {"proposals_evaluated": 0}
+    result = plan_grasps(planner, PlanRequest(points=_box_object().views[0], frame="object"))
+    assert result.planner_stats["backbone"] > 0 and set(result.timings_s) == {"prepare", "planner", "nms"}

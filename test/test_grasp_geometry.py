@@ -1,8 +1,10 @@
 """Tests for gpnet_ros.core.grasp_geometry (pure numpy, no ROS)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
-from hypothesis import given, settings, assume
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from scipy.spatial.transform import Rotation
@@ -238,7 +240,7 @@ def test_flip_distances_are_zero():
     assert ang.shape == (50, 50)
     np.testing.assert_allclose(np.diag(ang), 0.0, atol=1e-6)
     np.testing.assert_allclose(np.diag(gg.euler_max_difference(g.rotations, F)), 0.0, atol=1e-9)
-    np.testing.assert_allclose(np.diag(gg.centre_distance(g.centres, g.centres)), 0.0, atol=0)
+    assert np.all(np.diag(gg.grasp_match(g.centres, g.rotations, g.centres, F, 0.0, 1e-6)))  # a twin matches
     assert np.all(np.diag(gg.euler_angle_close(g.rotations, F, 1e-6)))
 
 
@@ -387,7 +389,7 @@ def test_grasp_poses_container():
     np.testing.assert_array_equal(s.centres, g.centres[[1, 3]])
     assert len(g.subset(0)) == 1
     assert len(g.subset(np.array([True, False] * 3))) == 3
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         g.centres = np.zeros((6, 3))
     with pytest.raises(ValueError):
         g.centres[0, 0] = 5.0  # read-only
@@ -428,14 +430,17 @@ def test_bad_input_raises_value_error(call):
         call()
 
 
-def test_large_pairwise_is_fast_enough():
+def test_large_pairwise_shapes_ranges_and_values():
     rng = np.random.default_rng(0)
     Ra = Rotation.random(500, random_state=rng).as_matrix()
     Rb = Rotation.random(400, random_state=rng).as_matrix()
     ang = gg.rotation_angle(Ra, Rb)
-    assert ang.shape == (500, 400)
+    assert ang.shape == (500, 400) and np.all(ang >= 0) and np.all(ang <= np.pi + 1e-12)
     em = gg.euler_max_difference(Ra, Rb)
-    assert em.shape == (500, 400) and np.all(em <= np.pi + 1e-12)
+    assert em.shape == (500, 400) and np.all(em >= 0) and np.all(em <= np.pi + 1e-12)
+    i, j = rng.integers(0, 500, 50), rng.integers(0, 400, 50)   # sampled pairs: the row-wise values
+    np.testing.assert_allclose(ang[i, j], gg.rotation_angle_rows(Ra[i], Rb[j]), atol=1e-9)
+    np.testing.assert_allclose(em[i, j], gg.euler_max_difference_rows(Ra[i], Rb[j]), atol=1e-9)
 
 
 def test_row_wise_distances_equal_the_pairwise_diagonal():

@@ -23,8 +23,10 @@ def _wrap(a):
 def test_generated_urdf_matches_the_dh_model():
     cid = p.connect(p.DIRECT)
     try:
-        rid = p.loadURDF(str(write_ur5_urdf(cache_dir=Path(tempfile.mkdtemp()))), useFixedBase=True, physicsClientId=cid)
-        links = [p.getJointInfo(rid, j, physicsClientId=cid)[12].decode() for j in range(p.getNumJoints(rid, physicsClientId=cid))]
+        rid = p.loadURDF(str(write_ur5_urdf(cache_dir=Path(tempfile.mkdtemp()))), useFixedBase=True,
+                         physicsClientId=cid)
+        links = [p.getJointInfo(rid, j, physicsClientId=cid)[12].decode()
+                 for j in range(p.getNumJoints(rid, physicsClientId=cid))]
         tool0 = links.index("tool0")
         rng = np.random.default_rng(0)
         for _ in range(20):
@@ -58,6 +60,8 @@ def test_ik_nearest_picks_the_branch_closest_to_the_current_joints_and_respects_
     assert np.allclose(near, q, atol=1e-5)
     other = ik_nearest(T, q, LIMITS, accept=lambda s: np.abs(s - q).max() > 0.5)
     assert other is not None and np.allclose(forward_kinematics(other), T, atol=1e-6)
+    assert np.abs(other - q).max() > 0.5                       # another branch, as accept asked
+    assert ik_nearest(T, q, LIMITS, accept=lambda s: False) is None
     far = np.eye(4)
     far[:3, 3] = (2.0, 0.0, 0.0)
     assert ik_nearest(far, q, LIMITS) is None
@@ -91,6 +95,11 @@ def test_stop_from_mid_motion_reaches_rest_within_limits():
     stop = plan_stop(traj.positions[k], traj.velocities[k], traj.accelerations[k], LIMITS, 0.005)
     _check_limits(stop, LIMITS, 0.005)
     assert np.allclose(stop.velocities[-1], 0, atol=1e-9) and stop.duration < traj.duration
+    # it brakes from the state it was given (not from rest): same start, and no faster than
+    # the acceleration limit allows
+    np.testing.assert_allclose(stop.positions[0], traj.positions[k], atol=1e-9)
+    np.testing.assert_allclose(stop.velocities[0], traj.velocities[k], atol=1e-6)
+    assert stop.duration >= (np.abs(traj.velocities[k]) / np.asarray(LIMITS.acceleration)).max() - 0.005
 
 
 def test_bad_motion_requests_are_clear_errors():

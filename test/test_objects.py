@@ -19,6 +19,7 @@ from gpnet_ros.objects import (
     DecompositionParams,
     ObjectModel,
     convex_parts,
+    decomposition,
     generate_object,
     generate_objects,
     load_mesh_object,
@@ -28,7 +29,6 @@ from gpnet_ros.objects import (
     sample_mesh,
     write_object,
 )
-from gpnet_ros.objects import decomposition
 from gpnet_ros.objects.procedural import (
     DENSITY_RANGE,
     FRICTION_RANGE,

@@ -12,7 +12,8 @@ from gpnet_ros.planning.registry import PlanRequest, PlanStatus, plan_grasps
 
 def _set(centres, eulers, scores):
     n = len(centres)
-    return GraspSet(GraspPoses(np.asarray(centres, float), euler_to_rotation(np.asarray(eulers, float)).reshape(n, 3, 3),
+    return GraspSet(GraspPoses(np.asarray(centres, float),
+                               euler_to_rotation(np.asarray(eulers, float)).reshape(n, 3, 3),
                                np.full(n, 0.05)), scores)
 
 
@@ -26,13 +27,15 @@ def test_nms_keeps_best_of_near_duplicates_and_far_apart_ones():
 
 
 def test_nms_respects_jaw_symmetry():
+    """Turned 180 deg about its approach axis a grasp is the same grasp (suppressed); turned 90 deg
+    it closes across the other way (kept), under both rotation rules."""
     g = _set([[0, 0, 0], [0, 0, 0]], [[0, 0, 0], [0, 0, 0]], [0.9, 0.8])
-    flipped = GraspSet(GraspPoses(g.centres, g.rotations @ np.diag([1.0, 1, 1]), g.widths), g.scores)
-    assert len(nms(flipped)) == 1
-    R = g.rotations.copy()
-    R[1] = R[1] @ np.diag([-1.0, -1.0, 1.0])  # 180 deg about the approach axis: the same grasp
-    assert len(nms(GraspSet(GraspPoses(g.centres, R, g.widths), g.scores))) == 1
-    assert len(nms(GraspSet(GraspPoses(g.centres, R, g.widths), g.scores), rule="geodesic")) == 1
+    quarter = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    for turn, kept in ((np.diag([-1.0, -1.0, 1.0]), 1), (quarter, 2)):
+        R = g.rotations.copy()
+        R[1] = R[1] @ turn
+        for rule in ("euler", "geodesic"):
+            assert len(nms(GraspSet(GraspPoses(g.centres, R, g.widths), g.scores), rule=rule)) == kept, (kept, rule)
 
 
 def test_plan_grasps_object_frame_round_trip_and_bad_inputs():
@@ -55,9 +58,18 @@ def test_plan_grasps_object_frame_round_trip_and_bad_inputs():
 
 
 def test_plan_grasps_bounds_huge_clouds():
+    from gpnet_ros.planning.registry import MAX_POINTS
+
+    seen = []
+
+    class Counting(RandomPlanner):
+        def plan(self, points, rng):
+            seen.append(len(points))
+            return super().plan(points, rng)
+
     pts = np.random.default_rng(1).uniform(-0.05, 0.05, (300_000, 3)) + [0, 0, 0.05]
-    res = plan_grasps(RandomPlanner(num_grasps=50), PlanRequest(points=pts))
-    assert res.status is PlanStatus.OK
+    res = plan_grasps(Counting(num_grasps=50), PlanRequest(points=pts))
+    assert res.status is PlanStatus.OK and seen == [MAX_POINTS]   # the planner saw a subsample
 
 
 class _Broken:

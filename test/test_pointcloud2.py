@@ -83,7 +83,7 @@ def test_offsets_padding_and_rgb_field():
     # then 12 bytes of padding -> point_step 32.  Padding filled with junk.
     rgbs = [0x00FF8040, 0x00010203, 0x00FFFFFF]
     chunks = []
-    for (x, y, z), rgb in zip(XYZ3, rgbs):
+    for (x, y, z), rgb in zip(XYZ3, rgbs, strict=True):
         rgb_f = struct.unpack("<f", struct.pack("<I", rgb))[0]
         chunks.append(struct.pack("<fff4sf12s", x, y, z, b"\xde\xad\xbe\xef",
                                   rgb_f, b"\xab" * 12))
@@ -176,7 +176,7 @@ def test_nan_points_dropped_or_kept():
     pts = [(1, 2, 3), (nan, 0, 0), (4, 5, 6), (0, 0, inf), (7, 8, 9)]
     intensity = [10.0, 20.0, 30.0, 40.0, 50.0]
     data = b"".join(struct.pack("<ffff", *p, i)
-                    for p, i in zip(pts, intensity))
+                    for p, i in zip(pts, intensity, strict=True))
     fields = [field("x", 0), field("y", 4), field("z", 8),
               field("intensity", 12)]
     msg = wire(make_cloud(fields, data, width=5, point_step=16))
@@ -200,7 +200,7 @@ def test_integer_xyz_and_count_gt_one_extra():
     pts = [(-1000, 0, 32767), (5, -6, 7)]
     normals = [(0.0, 0.0, 1.0), (0.6, 0.8, 0.0)]
     data = b"".join(struct.pack("<hhh2sfff", *p, b"\x00\x00", *n)
-                    for p, n in zip(pts, normals))
+                    for p, n in zip(pts, normals, strict=True))
     fields = [field("x", 0, PointField.INT16), field("y", 2, PointField.INT16),
               field("z", 4, PointField.INT16), field("normal", 8, F32, 3)]
     msg = make_cloud(fields, data, width=2, point_step=20)

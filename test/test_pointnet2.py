@@ -71,7 +71,7 @@ def ref_fps(xyz: torch.Tensor, npoint: int, start: list[int]) -> list[list[int]]
 
 def ref_ball_query(xyz: torch.Tensor, new_xyz: torch.Tensor, radius: float, nsample: int) -> list:
     out = []
-    for cloud, centres in zip(xyz.tolist(), new_xyz.tolist()):
+    for cloud, centres in zip(xyz.tolist(), new_xyz.tolist(), strict=True):
         rows = []
         for c in centres:
             found = []
@@ -91,14 +91,15 @@ def ref_ball_query(xyz: torch.Tensor, new_xyz: torch.Tensor, radius: float, nsam
 
 def ref_interpolate(unknown: torch.Tensor, known: torch.Tensor, feats: torch.Tensor) -> list:
     out = []
-    for u_cloud, k_cloud, f_cloud in zip(unknown.tolist(), known.tolist(), feats.tolist()):
+    for u_cloud, k_cloud, f_cloud in zip(unknown.tolist(), known.tolist(), feats.tolist(), strict=True):
         rows = []
         for u in u_cloud:
             by_dist = sorted((math.sqrt(_d2(u, k)), j) for j, k in enumerate(k_cloud))[:3]
             weights = [1.0 / (d + 1e-8) for d, _ in by_dist]
             total = sum(weights)
             rows.append(
-                [sum(w * f_cloud[j][c] for w, (_, j) in zip(weights, by_dist)) / total for c in range(len(f_cloud[0]))]
+                [sum(w * f_cloud[j][c] for w, (_, j) in zip(weights, by_dist, strict=True)) / total
+                 for c in range(len(f_cloud[0]))]
             )
         out.append(rows)
     return out
@@ -157,7 +158,7 @@ def test_ball_query_chunked_equals_unchunked(monkeypatch):
     whole_nn = three_nn(new_xyz, xyz)
     monkeypatch.setattr(pn2, "_MAX_PAIRS", 2 * 40 * 3)  # chunks of 3 centres
     chunked = ball_query_multi(xyz, new_xyz, [0.3, 0.6], [5, 9])
-    assert all(torch.equal(a, b) for a, b in zip(whole, chunked))
+    assert all(torch.equal(a, b) for a, b in zip(whole, chunked, strict=True))
     assert torch.equal(whole[1], ball_query(xyz, new_xyz, 0.6, 9))
     chunked_nn = three_nn(new_xyz, xyz)
     assert torch.equal(whole_nn.idx, chunked_nn.idx) and torch.equal(whole_nn.dist, chunked_nn.dist)

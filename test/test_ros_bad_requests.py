@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import spin_until
 from geometry_msgs.msg import Pose
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -21,13 +22,18 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
-from conftest import spin_until
 from gpnet_msgs.action import ExecuteGrasp
 from gpnet_msgs.msg import Grasp, GraspArray, TablePlane
 from gpnet_msgs.srv import GetObjectState, GripperCommand, PlanGrasps, ResetScene
-from gpnet_ros.core.request_checks import (execute_goal_problem, grasp_candidate_problem, gripper_command_problem,
-                                           pose_problem, quaternion_problem, seed_problem)
-from gpnet_ros.launch.perception_demo import box_cloud
+from gpnet_ros.core.request_checks import (
+    execute_goal_problem,
+    grasp_candidate_problem,
+    gripper_command_problem,
+    pose_problem,
+    quaternion_problem,
+    seed_problem,
+)
+from gpnet_ros.core.synthetic_clouds import box_cloud
 from gpnet_ros.launch.processes import NodeProcess, ros_environment
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
 from gpnet_ros.ros.pointcloud2 import cloud_to_xyz, xyz_to_cloud
@@ -117,13 +123,13 @@ def _set_params(node, node_name: str, /, **values):
     """SetParameters on ``node_name`` one parameter at a time: {name: SetParametersResult}."""
     client = node.create_client(SetParameters, f"{node_name}/set_parameters")
     req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
-    return dict(zip(values, _call(node, client, req).results))
+    return dict(zip(values, _call(node, client, req).results, strict=True))
 
 
 def _get_params(node, node_name: str, *names):
     client = node.create_client(GetParameters, f"{node_name}/get_parameters")
     res = _call(node, client, GetParameters.Request(names=list(names)))
-    return {n: parameter_value_to_python(v) for n, v in zip(names, res.values)}
+    return {n: parameter_value_to_python(v) for n, v in zip(names, res.values, strict=True)}
 
 
 def _refused(results: dict, *words):
@@ -242,7 +248,7 @@ def test_robot_side_refuses_bad_requests_and_keeps_serving(ros_node, ros_domain,
         r = _execute(ros_node, execute, [g for g, _ in bad])
         assert not r.success and r.grasp_index == -1 and "no valid candidate: all 7 refused" in r.reason, r.reason
         assert list(r.skipped_indices) == list(range(7))
-        for (_, word), why in zip(bad, r.skipped_reasons):
+        for (_, word), why in zip(bad, r.skipped_reasons, strict=True):
             assert word in why, (word, why)
 
         # the next good goal succeeds: bad candidates first, then a good one whose quaternion is

@@ -6,11 +6,13 @@ import json
 
 import numpy as np
 import pytest
+from conftest import call_service as _call
+from conftest import run_goal as _run_goal
+from conftest import spin_until
 from rclpy.callback_groups import ReentrantCallbackGroup
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
-from conftest import call_service as _call, run_goal as _run_goal, spin_until
 from gpnet_msgs.action import ExecuteGrasp
 from gpnet_msgs.msg import Grasp, GraspArray
 from gpnet_msgs.srv import GetObjectState, ResetScene

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import call_service, run_goal, spin_until
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -17,7 +18,6 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Header
 
-from conftest import call_service, run_goal, spin_until
 from gpnet_msgs.action import ExecuteGrasp
 from gpnet_msgs.msg import Grasp, GraspArray
 from gpnet_msgs.srv import ResetScene

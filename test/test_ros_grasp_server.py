@@ -3,15 +3,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import spin_until
 from geometry_msgs.msg import PoseArray
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
 
-from conftest import spin_until
 from gpnet_msgs.msg import GraspArray
 from gpnet_msgs.srv import PlanGrasps
-from gpnet_ros.launch.perception_demo import box_cloud
+from gpnet_ros.core.synthetic_clouds import box_cloud
 from gpnet_ros.launch.processes import NodeProcess, ros_environment
 from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
 

@@ -7,9 +7,9 @@ import textwrap
 
 import numpy as np
 import pytest
+from conftest import spin_until
 from std_msgs.msg import Header
 
-from conftest import spin_until
 from gpnet_msgs.msg import GraspArray
 from gpnet_ros.core.grasp_geometry import contacts_to_pose
 from gpnet_ros.core.grasp_set import GraspSet

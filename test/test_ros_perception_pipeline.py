@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import spin_until
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -13,11 +14,10 @@ from scipy.spatial import cKDTree
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
-from conftest import spin_until
 from gpnet_msgs.msg import GraspArray, TablePlane
 from gpnet_msgs.srv import PlanGrasps
-from gpnet_ros.nodes.node_runner import LATCHED
 from gpnet_ros.launch.processes import NodeProcess, config_file, ros_environment
+from gpnet_ros.nodes.node_runner import LATCHED
 from gpnet_ros.ros.pointcloud2 import cloud_to_xyz, xyz_to_cloud
 from gpnet_ros.sim.scene_camera import procedural_scene
 

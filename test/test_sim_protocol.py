@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gpnet_ros.eval.grasp_protocol import run_trial
 from gpnet_ros.objects.procedural import generate_object
 from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
-from gpnet_ros.sim.grasp_protocol import run_trial
 from gpnet_ros.sim.robot_world import RobotCell
 from gpnet_ros.trajectories.grasp_execution import GraspExecutor
 

@@ -11,9 +11,10 @@ import pytest
 import trimesh
 
 from gpnet_ros.core.grasp_geometry import GraspPoses, contacts_to_pose
+from gpnet_ros.core.trial_label import TrialLabel
+from gpnet_ros.gripper.spec import LEFT_FINGER_LINK, RIGHT_FINGER_LINK, GripperSpec
 from gpnet_ros.objects.model import ObjectModel
-from gpnet_ros.sim.gripper import LEFT_FINGER_LINK, RIGHT_FINGER_LINK, GripperSpec
-from gpnet_ros.sim.trial import TrialConfig, TrialLabel, run_trials
+from gpnet_ros.sim.trial import TrialConfig, run_trials
 from gpnet_ros.sim.world import StablePose, TrialWorld
 
 BOX = (0.05, 0.05, 0.08)
@@ -227,7 +228,7 @@ def test_labels_success_untouched_collision(world, models):
     grasps.append((np.array([0.2, 0.2, 0.005]), side, 0.05))
     # The same side grasp raised to 0.1 m touches nothing.
     grasps.append((np.array([0.2, 0.2, 0.1]), side, 0.05))
-    g = _grasps(*(np.array(v) for v in zip(*grasps)))
+    g = _grasps(*(np.array(v) for v in zip(*grasps, strict=True)))
     res = run_trials(world, sp, g, TrialConfig())
     assert [TrialLabel(v) for v in res.labels] == [
         TrialLabel.SUCCESS, TrialLabel.UNTOUCHED, TrialLabel.COLLISION,

@@ -1,4 +1,4 @@
-"""`gpnet_ros.model.train.train` end to end on a tiny seeded dataset: checkpoints, history,
+"""`gpnet_ros.training.train.train` end to end on a tiny seeded dataset: checkpoints, history,
 curves, validation, resume (also after SIGKILL), fine-tuning from --init, the tiny-weight
 zeroing, and DDP with torchrun (2 processes, gloo on CPU)."""
 from __future__ import annotations
@@ -11,18 +11,19 @@ from dataclasses import asdict, replace
 import pytest
 import torch
 import yaml
-
 from cli_runs import free_port, gpnet, kill_when, run
+
 from gpnet_ros.data.generate import GenerateConfig, generate_dataset
 from gpnet_ros.model.checkpoint import load_model, read_checkpoint, save_checkpoint
 from gpnet_ros.model.gpnet import GPNet, GPNetConfig
 from gpnet_ros.model.pointnet2 import PointNet2Config
 from gpnet_ros.model.tiny_weights import TINY
-from gpnet_ros.model.train import TrainConfig, TrainingError, train
 from gpnet_ros.objects.procedural import generate_objects
+from gpnet_ros.training.train import TrainConfig, TrainingError, train
 
 SMALL = GPNetConfig(num_points=256, neighbours=16, local_dim=32, head_hidden=32,
-                    backbone=PointNet2Config(npoints=(64, 16), radii=((0.1, 0.2), (0.3, 0.6)), nsamples=((8, 16), (8, 16)),
+                    backbone=PointNet2Config(npoints=(64, 16), radii=((0.1, 0.2), (0.3, 0.6)),
+                                             nsamples=((8, 16), (8, 16)),
                                              sa_mlps=(((16, 32), (16, 32)), ((32, 64), (32, 64))),
                                              fp_mlps=((32, 32), (64, 64))))
 CONFIG = TrainConfig(steps=4, batch_size=2, num_contacts=32, num_ap=60, num_reg=32, checkpoint_every=2, val_every=2,
@@ -207,7 +208,7 @@ def test_torchrun_two_processes_match_one_over_the_same_global_batch(dataset, tm
     assert "step 3 validation" in rank_log["0", "stderr.log"] and "validation" not in rank_log["1", "stderr.log"]
     rows, ref = _history(out / "history.jsonl"), _history(single / "history.jsonl")
     assert [r["step"] for r in rows] == [r["step"] for r in ref] == [0, 1, 2, 3]  # each row once
-    for r, s in zip(rows[:3], ref[:3]):
+    for r, s in zip(rows[:3], ref[:3], strict=True):
         for key in ("total", "ap", "reg", "cls"):
             assert r[key] == pytest.approx(s[key], rel=DDP_LOSS_RTOL), (r["step"], key)
     last = read_checkpoint(out / "last.pt")

@@ -1,4 +1,4 @@
-"""Tests of gpnet_ros.data.views with real PyBullet TinyRenderer renders (seeded)."""
+"""Tests of gpnet_ros.sim.views with real PyBullet TinyRenderer renders (seeded)."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from gpnet_ros.data.views import (
+from gpnet_ros.sim.views import (
     CameraIntrinsics,
     View,
     ViewRenderer,
@@ -151,7 +151,7 @@ def test_backprojection_matches_depth(renderer):
     np.testing.assert_allclose(v, vi, atol=1e-3)
     assert valid[vi, ui].all()
     np.testing.assert_allclose(depth[vi, ui], pc[:, 2], atol=1e-4)
-    assert len(set(zip(vi.tolist(), ui.tolist()))) == len(pc)
+    assert len(set(zip(vi.tolist(), ui.tolist(), strict=True))) == len(pc)
     assert renderer.render(T_oc, intr, T_WORLD_OBJECT).depth is None
 
 
@@ -224,7 +224,7 @@ def test_render_views(box_path):
         cam_dist = np.linalg.norm(view.T_object_camera[:3, 3] - [0, 0, BOX[2] / 2])
         assert 0.35 <= cam_dist <= 0.6
     again = render_views(box_path, T_wm, T_WORLD_OBJECT, 4, 9, depth_noise_std=0.001)
-    for a, b in zip(views, again):
+    for a, b in zip(views, again, strict=True):
         np.testing.assert_array_equal(a.points, b.points)
     with pytest.raises(RuntimeError):
         render_views(box_path, T_wm, T_WORLD_OBJECT, 1, 0, min_points=10**6, max_attempts_per_view=2)

@@ -20,6 +20,7 @@ import tempfile
 import threading
 import time
 from dataclasses import asdict, dataclass, field
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -119,8 +120,8 @@ def organise(points: np.ndarray, intrinsics) -> np.ndarray:
 def organised_scenes(width: int, height: int, count: int = 6, seed: int = 0) -> list[np.ndarray]:
     """``count`` organised (height*width, 3) float32 scene clouds: a 40-degree camera 0.5 m from
     a procedural object on a table, seen from several sides, 1 mm depth noise (seeded)."""
-    from gpnet_ros.data.views import CameraIntrinsics
     from gpnet_ros.sim.scene_camera import CameraPose, procedural_scene
+    from gpnet_ros.sim.views import CameraIntrinsics
 
     cats = ("soda_can", "mug", "toy_car", "bottle", "bowl", "cuboid")
     intr = CameraIntrinsics.from_fov(width, height, 40.0)
@@ -373,7 +374,7 @@ def run_load_bench(config: LoadConfig = LoadConfig(), progress=None) -> LoadResu
     return LoadResult(
         config=config, points_per_cloud=config.width * config.height, sent=count, send_seconds=t_end - t0,
         stages=stages, object_clouds_seen=len(objects), answers_seen=len(answers),
-        answers_in_order=all(a < b for a, b in zip(stamps, stamps[1:])),
+        answers_in_order=all(a < b for a, b in pairwise(stamps)),
         answers_after_flood=sum(1 for _, t in answers if t > t_end),
         last_sent_answered=last in set(stamps), newest_object_answered=bool(objects) and max(objects) in set(stamps),
         end_to_end_ms=_percentiles([(t - sent_at[k]) * 1e3 for k, t in answers]),

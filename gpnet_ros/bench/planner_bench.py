@@ -13,10 +13,11 @@ import numpy as np
 from gpnet_ros.planning.registry import PlanRequest, available_planners, plan_grasps
 
 
-def bench_clouds(sizes=(1024, 4096), categories=("soda_can", "mug", "toy_car"), seed: int = 0) -> dict[int, list[np.ndarray]]:
+def bench_clouds(sizes=(1024, 4096), categories=("soda_can", "mug", "toy_car"),
+                 seed: int = 0) -> dict[int, list[np.ndarray]]:
     """Object-frame partial clouds of exactly each size (one rendered view per object)."""
-    from gpnet_ros.data.views import CameraIntrinsics, render_views
     from gpnet_ros.objects.procedural import generate_object
+    from gpnet_ros.sim.views import CameraIntrinsics, render_views
     from gpnet_ros.sim.world import TrialWorld
 
     rng = np.random.default_rng(seed)

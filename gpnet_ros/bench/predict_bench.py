@@ -41,9 +41,9 @@ def run_predict_bench(model_path: Path | None = None, sizes=(1024, 2048), repeat
             for i, cloud in enumerate(cs):
                 for c, planner in planners.items():
                     t0 = time.perf_counter()
-                    plan_grasps(planner, PlanRequest(points=cloud, frame="object", seed=r * 17 + i))
+                    result = plan_grasps(planner, PlanRequest(points=cloud, frame="object", seed=r * 17 + i))
                     times[c].append(time.perf_counter() - t0)
-                    stages[c].append(dict(planner.last_timing))
+                    stages[c].append(result.planner_stats)
         out["sizes"][n] = {}
         for c in checks:
             ts = sorted(times[c])
@@ -62,7 +62,8 @@ def print_predict_bench(r: dict) -> None:
         base_name, first = next(iter(by_checks.items()))
         for c, v in by_checks.items():
             ratio = "" if v is first else f"   ({v['median_s'] / first['median_s']:.2f}x checks={base_name})"
-            print(f"  {n:5d} points, checks={c:5s}: median {v['median_s'] * 1e3:6.1f} ms   p95 {v['p95_s'] * 1e3:6.1f} ms   "
+            print(f"  {n:5d} points, checks={c:5s}: median {v['median_s'] * 1e3:6.1f} ms   "
+                  f"p95 {v['p95_s'] * 1e3:6.1f} ms   "
                   f"({v['runs']} runs, {v['proposals_evaluated']:.0f} proposals){ratio}")
             print("        stages (median): " + ", ".join(f"{k} {t * 1e3:.1f} ms" for k, t in v["stages_s"].items()))
     print(f"  peak memory (process RSS): {r['peak_rss_mb']:.0f} MB")

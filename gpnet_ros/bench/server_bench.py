@@ -22,8 +22,8 @@ STAGES = ("end_to_end", "segmentation", "inference", "nms", "server_other", "tra
 def bench_scenes(points: int, count: int = 6, seed: int = 0) -> list[np.ndarray]:
     """Camera-frame scene clouds of ``points`` points (a 640x480, 40-degree camera 0.5 m away,
     1 mm depth noise, randomly thinned): procedural objects seen from several sides."""
-    from gpnet_ros.data.views import CameraIntrinsics
     from gpnet_ros.sim.scene_camera import CameraPose, procedural_scene
+    from gpnet_ros.sim.views import CameraIntrinsics
 
     cats = ("soda_can", "mug", "toy_car", "bottle", "bowl", "cuboid")
     intr = CameraIntrinsics.from_fov(640, 480, 40.0)
@@ -51,7 +51,8 @@ def run_server_bench(clouds: int = 60, points: int = 20000, planner: str = "gpne
     env = ros_environment(domain_id)
     logs = Path(tempfile.mkdtemp(prefix="gpnet_bench_server_"))
     procs = [NodeProcess("segmentation_node", [], env=env, log_path=logs / "segmentation_node.log").start(),
-             NodeProcess("grasp_server", ["-p", f"planner:={planner}"], env=env, log_path=logs / "grasp_server.log").start()]
+             NodeProcess("grasp_server", ["-p", f"planner:={planner}"], env=env,
+                         log_path=logs / "grasp_server.log").start()]
     rclpy.init(domain_id=domain_id)
     node = rclpy.create_node("gpnet_bench_server")
     got: dict[tuple, float] = {}
@@ -90,7 +91,8 @@ def run_server_bench(clouds: int = 60, points: int = 20000, planner: str = "gpne
             t0 = time.perf_counter()
             pub.publish(cloud)
             k = key(h.stamp)
-            ok = spin_until(lambda: k in got and {"segmentation_node", "grasp_server"} <= set(diag.get(k, {})), timeout)
+            ok = spin_until(lambda k=k: k in got and {"segmentation_node", "grasp_server"} <= set(diag.get(k, {})),
+                            timeout)
             if not ok:
                 misses += 1
                 continue

@@ -24,7 +24,8 @@ def add_parser(sub) -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--checks", action="append", choices=("cloud", "table", "none"), default=None,
-                   help="planner gripper checks to measure side by side (repeatable; default: none, the baseline, and cloud)")
+                   help="planner gripper checks to measure side by side "
+                        "(repeatable; default: none, the baseline, and cloud)")
     p.set_defaults(func=_predict)
     p = bsub.add_parser("server", help="scene cloud -> /grasps latency across processes (segmentation + grasp_server)")
     p.add_argument("--clouds", type=int, default=60)

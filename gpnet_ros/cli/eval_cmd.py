@@ -73,7 +73,8 @@ def _run(args: argparse.Namespace) -> int:
         results = evaluate(planners, objects, config)
         out = args.out / key if len(sections) > 1 else args.out
         title = (args.title + " — " if args.title else "") + desc
-        paths = write_report(results, out, title, data={"description": desc, "split": args.split if key == "dataset" else None})
+        paths = write_report(results, out, title,
+                             data={"description": desc, "split": args.split if key == "dataset" else None})
         print(markdown_table(results, title))
         print(f"wrote {paths['json']}, {paths['table']}, {paths['plot']}")
     return 0

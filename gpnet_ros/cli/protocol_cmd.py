@@ -41,11 +41,11 @@ def add_parser(sub) -> None:
 def _run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from gpnet_ros.eval.grasp_protocol import run_trial
+    from gpnet_ros.eval.protocol_objects import DEFAULT_OBJECTS
     from gpnet_ros.eval.protocol_report import markdown_table, write_report
-    from gpnet_ros.nodes.grasp_trial import DEFAULT_OBJECTS
     from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
     from gpnet_ros.planning.registry import available_planners
-    from gpnet_ros.sim.grasp_protocol import run_trial
     from gpnet_ros.sim.robot_world import RobotCell
 
     specs = args.object or DEFAULT_OBJECTS

@@ -1,4 +1,4 @@
-"""``gpnet train``: train GPNet on a dataset (see gpnet_ros.model.train)."""
+"""``gpnet train``: train GPNet on a dataset (see gpnet_ros.training.train)."""
 from __future__ import annotations
 
 import argparse
@@ -27,7 +27,7 @@ def add_parser(sub) -> None:
 def _run(args: argparse.Namespace) -> int:
     from gpnet_ros.data.storage import DatasetError
     from gpnet_ros.model.checkpoint import CheckpointError
-    from gpnet_ros.model.train import TrainingError, load_config, train
+    from gpnet_ros.training.train import TrainingError, load_config, train
 
     model_config, train_config = load_config(args.config)
     if args.naive:

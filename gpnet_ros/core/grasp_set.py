@@ -1,12 +1,13 @@
 """Ranked grasps: the value every planner returns and every consumer (NMS, evaluation, ROS
 messages) takes.
 
-Frames: all poses are in one parent frame named by ``frame`` (the object frame of DESIGN.md
+Frames: all poses are in one parent frame named by ``frame`` (the object frame of docs/ARCHITECTURE.md
 for planners: origin on the table under the object's centre, z up). Units metres, radians.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
+from typing import Mapping
 
 import numpy as np
 
@@ -22,17 +23,23 @@ class GraspSet:
             widths ``(N,)``, in ``frame``.
         scores: ``(N,)`` confidences, higher is better (planner-specific scale; GPNet in [0, 1]).
         frame: name of the parent frame ("object", "world", or a ROS frame id).
+        stats: what the planner measured while making these grasps (stage seconds, counts);
+            only a planner's own output carries them (subsets and transforms start empty).
     """
 
     poses: GraspPoses
     scores: np.ndarray
     frame: str = "object"
+    stats: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         s = np.asarray(self.scores, dtype=float).reshape(-1)
         if s.shape != (len(self.poses),):
             raise ValueError(f"scores must have shape ({len(self.poses)},), got {np.shape(self.scores)}")
         object.__setattr__(self, "scores", s)
+
+    def with_stats(self, stats: Mapping[str, float]) -> "GraspSet":
+        return replace(self, stats=dict(stats))
 
     @staticmethod
     def empty(frame: str = "object") -> "GraspSet":

@@ -42,7 +42,7 @@ converts to poses with :func:`gpnet_ros.core.grasp_geometry.contacts_to_pose`.
 
 Frames and units: metres, radians; everything in the mesh's frame. For the
 ground rule the mesh must already be placed in the world / object frame with
-the table plane at ``z = 0`` (DESIGN.md section 2).
+the table plane at ``z = 0`` (docs/ARCHITECTURE.md).
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ Per object, following the paper's appendix "The Dataset Acquisition Framework":
      (data.views);
   8. one atomic .npz per object (data.storage). ``grasp_centres`` stay the contacts' midpoints
      (what the network regresses); ``grasp_depths`` holds each trial's depth.
-All arrays are in the OBJECT frame (DESIGN.md). Everything depends only on the seeds: an
+All arrays are in the OBJECT frame (docs/ARCHITECTURE.md). Everything depends only on the seeds: an
 interrupted run (even one killed with SIGKILL) resumes and ends with the same manifest as an
 uninterrupted one, whatever the worker count or engine (processes or Ray). Every file is written
 atomically; on resume a file that cannot be read, or that differs from the checksum an earlier
@@ -47,7 +47,8 @@ from gpnet_ros import __version__
 from gpnet_ros.core.atomic_io import atomic_write_text
 from gpnet_ros.data.storage import (FORMAT_VERSION, DatasetError, canonical_json, read_record, sha256_file,
                                     split_objects, write_manifest, write_record)
-from gpnet_ros.sim.trial import TrialConfig, TrialLabel
+from gpnet_ros.core.trial_label import TrialLabel
+from gpnet_ros.sim.trial import TrialConfig
 
 log = logging.getLogger(__name__)
 GENERATOR_VERSION = 2
@@ -89,7 +90,7 @@ def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[d
     from gpnet_ros.core.ferrari_canny import ferrari_canny_batch
     from gpnet_ros.core.grasp_geometry import rotation_to_quat_xyzw
     from gpnet_ros.data.candidates import remove_near_duplicates, sample_grasp_candidates
-    from gpnet_ros.data.views import render_views
+    from gpnet_ros.sim.views import render_views
     from gpnet_ros.objects.model import read_object
     from gpnet_ros.core.grasp_geometry import GraspPoses, backed_off, depth_steps
     from gpnet_ros.core.reserved_objects import check_dataset_source

@@ -9,8 +9,8 @@ import numpy as np
 from gpnet_ros.core.grasp_geometry import quat_xyzw_to_rotation
 from gpnet_ros.core.gripper_outline import gripper_segments
 from gpnet_ros.data.storage import ObjectRecord
-from gpnet_ros.figures import pyplot, save_figure
-from gpnet_ros.sim.trial import TrialLabel
+from gpnet_ros.core.figures import pyplot, save_figure
+from gpnet_ros.core.trial_label import TrialLabel
 
 LABEL_COLOURS = {TrialLabel.SUCCESS: "tab:green", TrialLabel.FAILURE: "tab:orange",
                  TrialLabel.COLLISION: "tab:red", TrialLabel.UNTOUCHED: "tab:gray"}

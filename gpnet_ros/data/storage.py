@@ -1,6 +1,6 @@
 """On-disk format of the grasp dataset: one ``.npz`` per object plus ``manifest.json``.
 
-Per-object file ``<root>/grasps/<name>.npz`` (all poses in the OBJECT frame of DESIGN.md:
+Per-object file ``<root>/grasps/<name>.npz`` (all poses in the OBJECT frame of docs/ARCHITECTURE.md:
 origin on the table under the object's centre of mass, z up; metres; quaternions x, y, z, w):
 
   grasp_centres (K,3) f4, grasp_quats_xyzw (K,4) f4, grasp_widths (K,) f4,

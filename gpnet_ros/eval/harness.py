@@ -24,11 +24,12 @@ import numpy as np
 
 from gpnet_ros.core.grasp_geometry import backed_off, quat_xyzw_to_rotation
 from gpnet_ros.core.grasp_set import GraspSet
+from gpnet_ros.core.trial_label import TrialLabel
 from gpnet_ros.data.storage import read_manifest, read_record
 from gpnet_ros.eval.metrics import KS, rates_at_k, rule_based
 from gpnet_ros.objects.model import ObjectModel
 from gpnet_ros.planning.registry import Planner, PlanRequest, plan_grasps
-from gpnet_ros.sim.trial import TrialConfig, TrialLabel
+from gpnet_ros.sim.trial import TrialConfig
 from gpnet_ros.sim.world import StablePose
 
 log = logging.getLogger(__name__)
@@ -93,8 +94,8 @@ def dataset_objects(root: Path, split: str = "test", views: int = 4) -> list[Eva
 
 def file_objects(paths: list[Path], cache_dir: Path, views: int = 4, seed: int = 0) -> list[EvalObject]:
     """Mesh/URDF/object-JSON files: load, settle (seeded), render ``views`` views. No ground truth."""
-    from gpnet_ros.data.views import render_views
     from gpnet_ros.objects.loaders import load_object
+    from gpnet_ros.sim.views import render_views
     from gpnet_ros.sim.world import TrialWorld
 
     out = []

@@ -54,7 +54,8 @@ class RuleBasedResult:
 
 
 def rule_based(pred: GraspSet, gt_centres: np.ndarray, gt_rotations: np.ndarray, ks=KS,
-               max_distance: float = 0.025, max_angle: float = np.deg2rad(30.0), rule: str = "euler") -> RuleBasedResult:
+               max_distance: float = 0.025, max_angle: float = np.deg2rad(30.0),
+               rule: str = "euler") -> RuleBasedResult:
     """Rule-based success and coverage rates@k% of ranked predictions against the object's
     POSITIVE ground-truth grasps. With no predictions both rates are 0."""
     M = match_matrix(pred.centres, pred.rotations, gt_centres, gt_rotations, max_distance, max_angle, rule)
@@ -89,7 +90,8 @@ def paired_difference(a, b, resamples: int = 2000, level: float = 0.95, seed: in
     objects with replacement (objects, not views: an object's views are not independent)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if a.ndim != 1 or a.shape != b.shape or len(a) == 0:
-        raise ValueError(f"paired_difference needs two equal-length, non-empty 1-D sequences, got {a.shape} and {b.shape}")
+        raise ValueError(f"paired_difference needs two equal-length, non-empty 1-D sequences, "
+                         f"got {a.shape} and {b.shape}")
     d = a - b
     rng = np.random.default_rng(seed)
     means = d[rng.integers(0, len(d), size=(resamples, len(d)))].mean(axis=1)

@@ -1,6 +1,6 @@
 """Reports of the lift protocol (the paper's Table 4 in simulation): per-object k/n, overall %,
 timing, failure reasons; markdown, JSON and a PNG of one camera frame per trial with the
-executed grasp drawn. ROS-free: records are plain dicts (see gpnet_ros.sim.grasp_protocol).
+executed grasp drawn. ROS-free: records are plain dicts (see gpnet_ros.eval.grasp_protocol).
 
 A record: object, trial, success, reason, grasp_index, planning_s, execution_s, sim_time_s,
 cloud_camera (M,3) optional, grasp_camera (4,4) optional, width.
@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from gpnet_ros.core.atomic_io import atomic_write_text
+from gpnet_ros.core.figures import pyplot, save_figure
 from gpnet_ros.core.gripper_outline import gripper_segments
-from gpnet_ros.figures import pyplot, save_figure
 
 
 def summarize(records: list[dict]) -> dict:
@@ -55,7 +55,8 @@ def markdown_table(results: dict[str, list[dict]]) -> str:
             cells.append(f"{s['success']}/{s['trials']}" if s else "-")
         lines.append(f"| {o} | " + " | ".join(cells) + " |")
     lines.append("| **overall** | " + " | ".join(
-        f"**{100 * sums[p]['success_rate']:.1f}%** ({sums[p]['successes']}/{sums[p]['trials']})" for p in planners) + " |")
+        f"**{100 * sums[p]['success_rate']:.1f}%** ({sums[p]['successes']}/{sums[p]['trials']})"
+        for p in planners) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -78,7 +79,8 @@ def write_report(results: dict[str, list[dict]], out_dir: Path, title: str = "Li
     sums = write_results_json(results, out_dir)
     md = [f"# {title}\n", markdown_table(results)]
     for p, s in sums.items():
-        md.append(f"\n{p}: median planning {s['median_planning_s']:.2f} s, median execution {s['median_execution_s']:.2f} s "
+        md.append(f"\n{p}: median planning {s['median_planning_s']:.2f} s, "
+                  f"median execution {s['median_execution_s']:.2f} s "
                   f"wall, simulation {s['sim_speedup']:.1f}x faster than real time during execution; failures: "
                   + (", ".join(f"{k} ({v})" for k, v in s["failure_reasons"].items()) or "none") + "\n")
     atomic_write_text(out_dir / "results.md", "".join(md))

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from gpnet_ros import __version__
+from gpnet_ros.core.figures import pyplot, save_figure
 from gpnet_ros.eval.metrics import paired_difference
-from gpnet_ros.figures import pyplot, save_figure
 
 METRICS = (("rule_success", "success"), ("rule_coverage", "coverage"), ("sim_success", "sim success"))
 #: (metric, k) pairs of the paired comparison against the reference planner.
@@ -56,7 +56,8 @@ def markdown_table(results: dict, title: str = "") -> str:
     cats = sorted({c for r in results["planners"].values() for c in r["by_category"]})
     if len(cats) > 1 or results["planners"]:
         lines += ["Per category (sim success@10% / rule-based success@10% / coverage@100%):", "",
-                  "| category | " + " | ".join(results["planners"]) + " |", "|" + "---|" * (len(results["planners"]) + 1)]
+                  "| category | " + " | ".join(results["planners"]) + " |",
+                  "|" + "---|" * (len(results["planners"]) + 1)]
         for c in cats:
             cells = []
             for r in results["planners"].values():
@@ -98,7 +99,7 @@ def _paired_lines(results: dict, reference: str = "antipodal") -> list[str]:
             if not pairs:
                 cells.append("–")
                 continue
-            d = paired_difference(*zip(*pairs))
+            d = paired_difference(*zip(*pairs, strict=True))
             cells.append(f"{d.mean:+.3f} [{d.low:+.3f}, {d.high:+.3f}]")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines + [""]
@@ -113,7 +114,7 @@ def plot(results: dict, png: Path, title: str = "") -> Path:
 
     ks = results["config"]["ks"]
     fig, axes = plt.subplots(1, 3, figsize=(14, 4), sharey=True)
-    for ax, (m, label) in zip(axes, METRICS):
+    for ax, (m, label) in zip(axes, METRICS, strict=True):
         for name, r in results["planners"].items():
             d = r["overall"][m]
             if d is None:

@@ -3,8 +3,8 @@
 Frames: ``base`` is the DH base frame of the arm (z up along joint 1; it differs from the
 ROS ``ur_description`` ``base_link`` by 180 degrees about z); ``tool0`` is the flange frame
 (z out of the flange). The gripper TCP sits ``tcp_offset`` along tool0's z (Robotiq 2F-85 on
-the flange: 0.14 m, see gpnet_ros.sim.gripper.GripperSpec.tcp_depth). Grasp poses follow
-DESIGN.md: TCP +z = approach, +x = closing axis, so T_base_tcp = T_base_tool0 @ Tz(tcp_offset).
+the flange: 0.14 m, see gpnet_ros.gripper.spec.GripperSpec.tcp_depth). Grasp poses follow
+docs/ARCHITECTURE.md: TCP +z = approach, +x = closing axis, so T_base_tcp = T_base_tool0 @ Tz(tcp_offset).
 Joint order: shoulder_pan, shoulder_lift, elbow, wrist_1, wrist_2, wrist_3 (radians).
 """
 from __future__ import annotations
@@ -19,6 +19,9 @@ JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
 DH_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
 DH_A = (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)
 DH_ALPHA = (np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0)
+#: Capsule radius of each arm link (shoulder ... wrist_3), metres: the simulated arm's collision
+#: shapes and the executor's table-clearance check use the same values.
+LINK_RADII = (0.06, 0.054, 0.045, 0.04, 0.04, 0.035)
 
 
 @dataclass(frozen=True)

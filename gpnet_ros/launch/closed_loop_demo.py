@@ -18,8 +18,8 @@ import os
 import time
 from pathlib import Path
 
+from gpnet_ros.eval.protocol_objects import DEFAULT_OBJECTS
 from gpnet_ros.launch.processes import NodeProcess, Supervisor, ros_environment
-from gpnet_ros.nodes.grasp_trial import DEFAULT_OBJECTS
 
 
 def _yaml_list(items: list[str]) -> str:
@@ -73,7 +73,8 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
     env = ros_environment(domain_id)
     nodes = [
         NodeProcess("sim_robot", ["-p", "camera_period:=0.0", "-p", f"real_time_factor:={real_time_factor}",
-                                  "-p", f"gui:={'true' if gui else 'false'}"], env=env, log_path=logs / "sim_robot.log"),
+                                  "-p", f"gui:={'true' if gui else 'false'}"],
+                    env=env, log_path=logs / "sim_robot.log"),
         NodeProcess("segmentation_node", [], env=env, log_path=logs / "segmentation_node.log"),
         NodeProcess("grasp_server", ["-p", f"planner:={planners[0]}"], env=env, log_path=logs / "grasp_server.log"),
         NodeProcess("ur5_executor", ["-p", "use_sim_time:=true"], env=env, log_path=logs / "ur5_executor.log"),
@@ -95,7 +96,8 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
                                                 "-p", f"planner:={planner}", "-p", f"out_dir:={run_out}"],
                                 env=env, log_path=logs / f"grasp_trial_{planner}.log").start()
             follower = _TrialLines(trial.log_path)
-            finished = supervisor.wait_while(lambda: follower.print_new() or trial.alive(), 3600.0)
+            finished = supervisor.wait_while(
+                lambda follower=follower, trial=trial: follower.print_new() or trial.alive(), 3600.0)
             if not finished:
                 trial.stop()
             follower.print_new()

@@ -7,7 +7,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,14 +14,9 @@ from typing import Callable
 
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 
+from gpnet_ros.core.ament_prefix import ensure_ament_prefix
+
 PACKAGE = "gpnet_ros"
-
-
-def ensure_ament_prefix() -> None:
-    """Default AMENT_PREFIX_PATH to this interpreter's prefix when it is unset and the prefix
-    is a ROS install (the pip set-up: .venv holds share/ament_index)."""
-    if not os.environ.get("AMENT_PREFIX_PATH") and (Path(sys.prefix) / "share" / "ament_index").is_dir():
-        os.environ["AMENT_PREFIX_PATH"] = sys.prefix
 
 
 def executable_path(name: str, package: str = PACKAGE) -> Path:

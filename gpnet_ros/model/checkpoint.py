@@ -39,7 +39,8 @@ def read_checkpoint(path: Path, map_location="cpu") -> dict:
     try:
         payload = torch.load(path, map_location=map_location, weights_only=False)
     except Exception as exc:  # truncated zip, pickle errors, ...
-        raise CheckpointError(f"GPNet checkpoint {path} is truncated or corrupt ({exc.__class__.__name__}: {exc})") from exc
+        raise CheckpointError(f"GPNet checkpoint {path} is truncated or corrupt "
+                              f"({exc.__class__.__name__}: {exc})") from exc
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a gpnet_ros GPNet checkpoint")
     if payload.get("version") != VERSION:

@@ -53,9 +53,9 @@ def cpu_backbone() -> PointNet2Config:
 @dataclass(frozen=True)
 class GPNetConfig:
     num_points: int = 1024          # cloud size fed to the backbone
-    neighbours: int = 32            # k points per contact (candidates of eq. 7)
-    neighbour_stride: int = 1       # take every stride-th of the k*stride nearest points
-    direction_bins: int = 0         # 0: exact per-proposal eq. (7); D > 0: D direction bins
+    neighbours: int = 48            # k points per contact (candidates of eq. 7) ...
+    neighbour_stride: int = 5       # ... every stride-th of the k*stride nearest (reach ~3.5 cm, eps 3.8 cm)
+    direction_bins: int = 12        # eq. (7) pooled once per contact for D directions; 0: exact per proposal
     neighbourhood_eps: float = 0.022 * float(np.sqrt(3.0))  # eps of eq. (7), metres
     local_dim: int = 128
     head_hidden: int = 128
@@ -156,7 +156,8 @@ class GPNet(nn.Module):
         binned = self._binned_pools(rel, dist, hidden) if cfg.direction_bins > 0 else None
         return LocalContext(xyz, knn, rel, dist, hidden, c_xyz, binned)
 
-    def _binned_pools(self, rel: torch.Tensor, dist: torch.Tensor, hidden: torch.Tensor, chunk: int = 64) -> torch.Tensor:
+    def _binned_pools(self, rel: torch.Tensor, dist: torch.Tensor, hidden: torch.Tensor,
+                      chunk: int = 64) -> torch.Tensor:
         """(C,D,L): max of ``hidden`` over the neighbours eq. (7) keeps for each direction bin.
 
         With autograd, the arg-max is found on the (C,D,k,L) masked tensor without a graph and
@@ -220,7 +221,8 @@ class GPNet(nn.Module):
         return head[1:](x)
 
     def _anchor_features(self, contact_xyz: torch.Tensor, anchor_xyz: torch.Tensor) -> torch.Tensor:
-        return torch.cat([anchor_xyz / self.scale, (anchor_xyz - contact_xyz) / self.config.proposals.pair_max_distance], 1)
+        return torch.cat([anchor_xyz / self.scale,
+                          (anchor_xyz - contact_xyz) / self.config.proposals.pair_max_distance], 1)
 
     def _proposal_inputs(self, ctx: LocalContext, pair_contact: torch.Tensor, anchor_xyz: torch.Tensor):
         if self.config.naive:
@@ -258,7 +260,8 @@ class GPNet(nn.Module):
     def centres(self, anchor_xyz: torch.Tensor, offset: torch.Tensor) -> torch.Tensor:
         return anchor_xyz + offset * self.config.proposals.positive_radius
 
-    def classify(self, ctx: LocalContext, pair_contact: torch.Tensor, centre: torch.Tensor, pitch: torch.Tensor) -> torch.Tensor:
+    def classify(self, ctx: LocalContext, pair_contact: torch.Tensor, centre: torch.Tensor,
+                 pitch: torch.Tensor) -> torch.Tensor:
         """Grasp-classification logits (P,) of regressed grasps (centre (P,3), pitch (P,2));
         centre and pitch are treated as inputs (no gradient into the regression)."""
         centre, pitch = centre.detach(), pitch.detach()

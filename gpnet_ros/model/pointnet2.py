@@ -204,7 +204,7 @@ def ball_query_multi(
     _check_same_batch("xyz", xyz, "new_xyz", new_xyz)
     if len(radii) != len(nsamples) or len(radii) == 0:
         raise ValueError(f"need one nsample per radius, got {len(radii)} radii and {len(nsamples)} nsamples")
-    for radius, nsample in zip(radii, nsamples):
+    for radius, nsample in zip(radii, nsamples, strict=True):
         _check_positive_int("nsample", nsample)
         if isinstance(radius, bool) or not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius > 0):
             raise ValueError(f"radius must be a positive finite number, got {radius!r}")
@@ -216,7 +216,7 @@ def ball_query_multi(
         order = torch.arange(N, device=xyz.device)
         for chunk in _query_chunks(B, S, N):
             d2 = _square_distances(new_xyz[:, chunk], xyz)  # (B, s, N)
-            for radius, nsample, out in zip(radii, nsamples, outs):
+            for radius, nsample, out in zip(radii, nsamples, outs, strict=True):
                 k = min(nsample, N)
                 # index of each point inside the ball, N (beyond any index) outside; the k
                 # smallest keys are the first k points inside, in index order
@@ -368,7 +368,7 @@ class SharedMLP(nn.Sequential):
         if len(channels) == 0 or any(c < 1 for c in channels):
             raise ValueError(f"channels must be a non-empty list of positive ints, got {channels!r}")
         layers: list[nn.Module] = []
-        for c_in, c_out in zip([in_channels, *channels[:-1]], channels):
+        for c_in, c_out in zip([in_channels, *channels[:-1]], channels, strict=True):
             layers.append(nn.Linear(c_in, c_out, bias=norm == "none"))
             if norm != "none":
                 layers.append(_Norm(c_out, norm))
@@ -439,7 +439,7 @@ class SetAbstractionMSG(nn.Module):
         new_xyz = group(xyz, idx[..., None])[:, :, 0]  # (B, S, 3)
         pooled = []
         neighbourhoods = ball_query_multi(xyz, new_xyz, self.radii, self.nsamples)
-        for nbr, mlp in zip(neighbourhoods, self.mlps):  # nbr (B, S, K) per scale
+        for nbr, mlp in zip(neighbourhoods, self.mlps, strict=True):  # nbr (B, S, K) per scale
             x = group(xyz, nbr) - new_xyz[:, :, None, :]  # (B, S, K, 3)
             if features is not None:
                 x = torch.cat([x, group(features, nbr)], dim=-1)  # (B, S, K, 3 + C)
@@ -564,7 +564,8 @@ class PointNet2Backbone(nn.Module):
         self.config = config = config or PointNet2Config()
         self.sa = nn.ModuleList()
         channels = [config.in_channels]  # feature channels per level, 0 = input
-        for npoint, radii, nsamples, mlps in zip(config.npoints, config.radii, config.nsamples, config.sa_mlps):
+        for npoint, radii, nsamples, mlps in zip(config.npoints, config.radii, config.nsamples, config.sa_mlps,
+                                                 strict=True):
             level = SetAbstractionMSG(npoint, radii, nsamples, channels[-1], mlps, config.norm)
             self.sa.append(level)
             channels.append(level.out_channels)

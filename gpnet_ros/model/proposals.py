@@ -76,7 +76,8 @@ class GroundTruth:
     def from_arrays(c1: np.ndarray, c2: np.ndarray, centres: np.ndarray, pitch: np.ndarray,
                     positive: np.ndarray) -> "GroundTruth":
         k = len(c1)
-        return GroundTruth(np.concatenate([c1, c2]).astype(np.float64), np.concatenate([centres, centres]).astype(np.float64),
+        return GroundTruth(np.concatenate([c1, c2]).astype(np.float64),
+                           np.concatenate([centres, centres]).astype(np.float64),
                            np.concatenate([pitch, -pitch]).astype(np.float64), np.concatenate([positive, positive]),
                            np.concatenate([np.arange(k), np.arange(k)]))
 

@@ -15,11 +15,20 @@ import numpy as np
 
 from gpnet_ros.core.grasp_geometry import contacts_to_pose, rotation_angle_rows
 from gpnet_ros.core.reserved_objects import check_dataset_source
+from gpnet_ros.core.trial_label import TrialLabel
 from gpnet_ros.data.storage import read_manifest, read_record
-from gpnet_ros.model.proposals import (GroundTruth, ProposalConfig, ProposalTargets, anchor_grid, contact_matches,
-                                       group_rank, match_pairs, proposal_pairs, proposal_targets,
-                                       prune_anchors)
-from gpnet_ros.sim.trial import TrialLabel
+from gpnet_ros.model.proposals import (
+    GroundTruth,
+    ProposalConfig,
+    ProposalTargets,
+    anchor_grid,
+    contact_matches,
+    group_rank,
+    match_pairs,
+    proposal_pairs,
+    proposal_targets,
+    prune_anchors,
+)
 
 #: Crop of the official code: |x|, |y| < 0.11 m, 2 mm < z < 0.22 m (object frame).
 CROP_HALF_XY, CROP_Z_MIN, CROP_Z_MAX = 0.11, 0.002, 0.22
@@ -68,7 +77,8 @@ def load_split(root: Path, split: str) -> tuple[list[ObjectData], dict]:
         if len(a["grasp_labels"]) == 0:
             continue
         off = a["view_offsets"]
-        out.append(ObjectData(e["name"], e["category"], a["grasp_contacts1"].astype(float), a["grasp_contacts2"].astype(float),
+        out.append(ObjectData(e["name"], e["category"], a["grasp_contacts1"].astype(float),
+                              a["grasp_contacts2"].astype(float),
                               a["grasp_centres"].astype(float), a["grasp_pitch"].astype(float),
                               a["grasp_labels"] == TrialLabel.SUCCESS,
                               [a["view_points"][off[v]:off[v + 1]].astype(float) for v in range(len(off) - 1)]))
@@ -104,7 +114,8 @@ def _rot_z(angle: float) -> np.ndarray:
 
 
 def make_sample(obj: ObjectData, view: int, num_points: int, num_contacts: int, config: ProposalConfig,
-                rng: np.random.Generator, augment: bool = True, num_ap: int = 600, num_reg: int = 256) -> CloudSample | None:
+                rng: np.random.Generator, augment: bool = True, num_ap: int = 600,
+                num_reg: int = 256) -> CloudSample | None:
     """A training sample, or None when the view has too few points or no usable proposal."""
     pts = crop(obj.views[view])
     if len(pts) < 32:

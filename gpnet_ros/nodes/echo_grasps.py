@@ -5,12 +5,11 @@
 """
 from __future__ import annotations
 
-
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from gpnet_msgs.msg import GraspArray
 from gpnet_ros.nodes.node_runner import run_node
+from gpnet_ros.ros.parameters import Param, declare_parameters
 
 
 def format_grasp_array(msg: GraspArray, limit: int = 10) -> str:
@@ -20,7 +19,8 @@ def format_grasp_array(msg: GraspArray, limit: int = 10) -> str:
     for i, g in enumerate(msg.grasps[:limit]):
         p, q = g.pose.position, g.pose.orientation
         lines.append(f"  #{i:<3d} score {g.score:.3f} width {g.width * 1e3:5.1f} mm "
-                     f"xyz ({p.x:+.3f}, {p.y:+.3f}, {p.z:+.3f}) m  q_xyzw ({q.x:+.3f}, {q.y:+.3f}, {q.z:+.3f}, {q.w:+.3f})")
+                     f"xyz ({p.x:+.3f}, {p.y:+.3f}, {p.z:+.3f}) m  "
+                     f"q_xyzw ({q.x:+.3f}, {q.y:+.3f}, {q.z:+.3f}, {q.w:+.3f})")
     if len(msg.grasps) > limit:
         lines.append(f"  ... {len(msg.grasps) - limit} more")
     return "\n".join(lines)
@@ -29,9 +29,9 @@ def format_grasp_array(msg: GraspArray, limit: int = 10) -> str:
 class EchoGrasps(Node):
     def __init__(self) -> None:
         super().__init__("echo_grasps")
-        self.declare_parameter("topic", "grasps/scored", ParameterDescriptor(description="gpnet_msgs/GraspArray topic"))
-        self.declare_parameter("count", 0, ParameterDescriptor(description="exit after this many messages (0: never)"))
-        self.declare_parameter("limit", 10, ParameterDescriptor(description="grasps printed per message"))
+        declare_parameters(self, [Param("topic", "grasps/scored", "gpnet_msgs/GraspArray topic"),
+                                  Param("count", 0, "exit after this many messages (0: never)"),
+                                  Param("limit", 10, "grasps printed per message")])
         self._seen = 0
         self.create_subscription(GraspArray, self.get_parameter("topic").value, self._on_msg, 10)
 

@@ -28,8 +28,9 @@ import threading
 import time
 from pathlib import Path
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -37,7 +38,6 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-from diagnostic_msgs.msg import DiagnosticArray
 from gpnet_msgs.msg import GraspArray, TablePlane
 from gpnet_msgs.srv import PlanGrasps
 from gpnet_ros.core.grasp_set import GraspSet
@@ -46,6 +46,7 @@ from gpnet_ros.core.latest_worker import LatestWorker
 from gpnet_ros.nodes.node_runner import LATCHED, StartupError, run_node
 from gpnet_ros.planning.registry import PlanRequest, PlanStatus, available_planners, plan_grasps
 from gpnet_ros.ros.grasp_messages import to_grasp_array, to_markers, to_pose_array
+from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.pointcloud2 import CloudFormatError, cloud_to_xyz
 from gpnet_ros.ros.segmentation_messages import diagnostics, from_table_plane
 
@@ -64,30 +65,22 @@ class GraspServer(Node):
     def __init__(self) -> None:
         super().__init__("grasp_server")
         self._planner_names = sorted(available_planners())
-        self.declare_parameter("planner", "gpnet", ParameterDescriptor(
-            description=f"planner name, one of {self._planner_names}; may be changed at run time"))
-        self.declare_parameter("model_path", "", ParameterDescriptor(
-            description="GPNet checkpoint for the gpnet planners ('' = the installed shipped model); may be "
-                        "changed at run time (a file that does not load is refused, the running planner stays)"))
-        self.declare_parameter("device", "cpu", ParameterDescriptor(
-            description="torch device of the GPNet planners: cpu, cuda or auto (cuda when available)", read_only=True))
-        self.declare_parameter("max_grasps", 20, ParameterDescriptor(
-            description="publish at most this many grasps (best first)",
-            integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
-        self.declare_parameter("table_height", 0.0, ParameterDescriptor(
-            description="table surface z in a z-up cloud frame, metres (used without a /table_plane in that frame)",
-            floating_point_range=[FloatingPointRange(from_value=-10.0, to_value=10.0)]))
-        self.declare_parameter("use_table_plane", True, ParameterDescriptor(
-            description="build the object frame from /table_plane when it is in the cloud's frame"))
-        self.declare_parameter("table_wait", 0.5, ParameterDescriptor(
-            description="seconds a cloud waits for the /table_plane with its own stamp (when that topic has a "
-                        "publisher) before the latest plane in its frame is used",
-            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)]))
-        self.declare_parameter("seed", 0, ParameterDescriptor(
-            description="seed of sampling planners", integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
-        self.declare_parameter("stats_period", 1.0, ParameterDescriptor(
-            description="seconds between ~/stats messages (read at start-up)", read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=60.0)]))
+        declare_parameters(self, [
+            Param("planner", "gpnet", f"planner name, one of {self._planner_names}; may be changed at run time"),
+            Param("model_path", "", "GPNet checkpoint for the gpnet planners ('' = the installed shipped model); may "
+                  "be changed at run time (a file that does not load is refused, the running planner stays)"),
+            Param("device", "cpu", "torch device of the GPNet planners: cpu, cuda or auto (cuda when available)",
+                  read_only=True),
+            Param("max_grasps", 20, "publish at most this many grasps (best first)", (1, 1000)),
+            Param("table_height", 0.0, "table surface z in a z-up cloud frame, metres (used without a /table_plane "
+                  "in that frame)", (-10.0, 10.0)),
+            Param("use_table_plane", True, "build the object frame from /table_plane when it is in the cloud's frame"),
+            Param("table_wait", 0.5, "seconds a cloud waits for the /table_plane with its own stamp (when that topic "
+                  "has a publisher) before the latest plane in its frame is used", (0.0, 10.0)),
+            Param("seed", 0, "seed of sampling planners", (0, 2**31 - 1)),
+            Param("stats_period", 1.0, "seconds between ~/stats messages (read at start-up)", (0.05, 60.0),
+                  read_only=True),
+        ])
         device = self.get_parameter("device").value
         if device not in DEVICES:
             raise StartupError(f"grasp_server: device must be one of {DEVICES}, got '{device}'")
@@ -153,7 +146,8 @@ class GraspServer(Node):
             try:
                 planner = loaded.get(name) or factories[name]()
             except Exception as exc:  # missing / broken checkpoint, missing dependency
-                return SetParametersResult(successful=False, reason=f"grasp_server: planner '{name}' failed to load: {exc}")
+                return SetParametersResult(successful=False,
+                                           reason=f"grasp_server: planner '{name}' failed to load: {exc}")
         else:
             planner = self._planner  # a new model for a planner that does not use one
         with self._plan_lock:
@@ -204,13 +198,12 @@ class GraspServer(Node):
         with self._plan_lock:
             name = self._planner_name
             result = plan_grasps(self._planner, request)
-            stages = dict(getattr(self._planner, "last_timing", {}) or {})
         elapsed = time.perf_counter() - t0
         self._stats.record(elapsed)
         self._stats.count("plans_ok" if result.status is PlanStatus.OK else "plans_empty")
         timings = {"decode_ms": (t1 - t0) * 1e3, "table_wait_ms": (t2 - t1) * 1e3,
                    **{f"{k}_ms": v * 1e3 for k, v in result.timings_s.items()},
-                   **{f"planner_{k}_ms": v * 1e3 for k, v in stages.items() if isinstance(v, float)},
+                   **{f"planner_{k}_ms": v * 1e3 for k, v in result.planner_stats.items() if isinstance(v, float)},
                    "total_ms": elapsed * 1e3}
         return result.grasps, result.status, result.message, elapsed, name, timings, table_source
 

@@ -24,9 +24,8 @@ import threading
 import time
 from pathlib import Path
 
-from rcl_interfaces.msg import Parameter, ParameterDescriptor, ParameterType, ParameterValue
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -36,12 +35,14 @@ from std_srvs.srv import Trigger
 from gpnet_msgs.action import ExecuteGrasp
 from gpnet_msgs.msg import GraspArray
 from gpnet_msgs.srv import GetObjectState, ResetScene
+from gpnet_ros.eval.protocol_objects import DEFAULT_OBJECTS
 from gpnet_ros.eval.protocol_report import markdown_table, write_report, write_results_json
 from gpnet_ros.nodes.node_runner import run_node
 from gpnet_ros.objects.loaders import parse_object_spec
-from gpnet_ros.nodes.ur5_executor import wait_future
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
 from gpnet_ros.ros.endpoint_watch import EndpointWatch
+from gpnet_ros.ros.futures import call_service, send_goal, wait_future
+from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.pointcloud2 import cloud_to_xyz
 from gpnet_ros.ros.robot_messages import pose_to_matrix, time_to_seconds
 
@@ -49,25 +50,22 @@ from gpnet_ros.ros.robot_messages import pose_to_matrix, time_to_seconds
 #: models. Seeds from 1001 in list order; for the two box categories the first seed from there
 #: whose middle side is at most 75 mm (the 2F-85's 85 mm stroke less 10 mm): a box resting on a
 #: face can only be held across a horizontal side, and seeds 1004 / 1006 were 80 / 91 mm across.
-DEFAULT_OBJECTS = ["soda_can:1001", "mug:1002", "bottle:1003", "cuboid:1008", "bowl:1005", "tissue_box:1004",
-                   "pybullet_data/objects/mug.urdf", "pybullet_data/duck_vhacd.urdf"]
 
 
 class GraspTrial(Node):
     def __init__(self) -> None:
         super().__init__("grasp_trial")
-        self.declare_parameter("objects", DEFAULT_OBJECTS, ParameterDescriptor(
-            description="objects: 'category:seed', a mesh/URDF path, or 'pybullet_data/<path>'"))
-        self.declare_parameter("trials", 3, ParameterDescriptor(description="trials per object"))
-        self.declare_parameter("seed", 0, ParameterDescriptor(description="seed of the resting poses"))
-        self.declare_parameter("planner", "", ParameterDescriptor(
-            description="if set, grasp_server's planner is switched to this first (and named in the results)"))
-        self.declare_parameter("out_dir", "protocol_results", ParameterDescriptor(description="where results go"))
-        self.declare_parameter("success_height", 0.30, ParameterDescriptor(description="lift the object this high, m"))
-        self.declare_parameter("lift_height", 0.32, ParameterDescriptor(description="TCP lift sent to the executor, m"))
-        self.declare_parameter("grasps_timeout", 60.0, ParameterDescriptor(description="wall s to wait for grasps"))
-        self.declare_parameter("execute_timeout", 600.0, ParameterDescriptor(
-            description="wall s to wait for execute_grasp's result"))
+        declare_parameters(self, [
+            Param("objects", DEFAULT_OBJECTS, "objects: 'category:seed', a mesh/URDF path, or 'pybullet_data/<path>'"),
+            Param("trials", 3, "trials per object"),
+            Param("seed", 0, "seed of the resting poses"),
+            Param("planner", "", "if set, grasp_server's planner is switched to this first (and named in the results)"),
+            Param("out_dir", "protocol_results", "where results go"),
+            Param("success_height", 0.30, "lift the object this high, m"),
+            Param("lift_height", 0.32, "TCP lift sent to the executor, m"),
+            Param("grasps_timeout", 60.0, "wall s to wait for grasps"),
+            Param("execute_timeout", 600.0, "wall s to wait for execute_grasp's result"),
+        ])
         group = ReentrantCallbackGroup()
         self._reset = self.create_client(ResetScene, "sim_robot/reset_scene", callback_group=group)
         self._state = self.create_client(GetObjectState, "sim_robot/object_state", callback_group=group)
@@ -106,18 +104,10 @@ class GraspTrial(Node):
             while len(store) > 8:
                 store.pop(next(iter(store)))
 
-    def _call(self, client, request, timeout: float = 120.0, attempts: int = 3):
-        """Call a service, sending the request again when ``timeout / attempts`` s pass without
-        an answer: a request sent to a node that was just respawned, before its server matched
-        this client, is lost (every request this node sends is safe to repeat)."""
-        if not client.wait_for_service(timeout_sec=60.0):
-            raise RuntimeError(f"service {client.srv_name} not available")
-        for _ in range(attempts):
-            future = client.call_async(request)
-            if wait_future(future, timeout / attempts):
-                return future.result()
-            client.remove_pending_request(future)
-        raise RuntimeError(f"service {client.srv_name} timed out")
+    def _call(self, client, request):
+        """A service call, repeated when an answer does not come (every request this node sends
+        is safe to repeat): a request to a node just respawned can be lost."""
+        return call_service(client, request, 120.0, attempts=3, wait_for_server=60.0)
 
     def _protocol_thread(self) -> None:
         try:
@@ -215,7 +205,8 @@ class GraspTrial(Node):
             rec["reason"] = "no grasps arrived for the new scene"
             return rec
         with self._lock:
-            self._grasps = [g for g in self._grasps if time_to_seconds(g.header.stamp) > time_to_seconds(msg.header.stamp)]
+            newer = time_to_seconds(msg.header.stamp)
+            self._grasps = [g for g in self._grasps if time_to_seconds(g.header.stamp) > newer]
         cloud = self._scene_cloud(msg.header.stamp, ready)
         if cloud is not None:
             rec["cloud_camera"] = cloud_to_xyz(cloud)
@@ -230,11 +221,11 @@ class GraspTrial(Node):
         t1 = time.monotonic()
         sim0 = self.get_clock().now().nanoseconds * 1e-9
         executor = EndpointWatch(self, "execute_grasp/_action/status")
-        send = self._exec.send_goal_async(goal)
-        if not wait_future(send, 30.0) or not send.result().accepted:
+        handle = send_goal(self._exec, goal, 30.0)
+        if handle is None:
             rec["reason"] = "execute_grasp rejected the goal"
             return rec
-        result_future = send.result().get_result_async()
+        result_future = handle.get_result_async()
         end = t1 + float(self.get_parameter("execute_timeout").value)
         while not wait_future(result_future, 0.25):
             if lost := executor.lost():
@@ -262,7 +253,8 @@ class GraspTrial(Node):
         elif state.rise_max < height:
             rec["reason"] = f"object rose only {state.rise_max:.3f} m (< {height} m)"
         else:
-            rec["reason"] = f"object rose {state.rise_max:.3f} m but was not held when the judge looked after the return"
+            rec["reason"] = (f"object rose {state.rise_max:.3f} m but was not held when the judge looked "
+                             f"after the return")
         return rec
 
 

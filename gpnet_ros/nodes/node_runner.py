@@ -10,22 +10,11 @@ from typing import Callable
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 #: Latched topics (table plane, static transforms): the last message reaches late subscribers.
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def declare_float(node: Node, name: str, default: float, text: str, low: float, high: float,
-                  read_only: bool = False) -> float:
-    """Declare a float parameter with a description and a range; return its value.
-    ``read_only``: for values read once at start-up (a change at run time is refused, not ignored)."""
-    node.declare_parameter(name, float(default), ParameterDescriptor(
-        description=text, read_only=read_only,
-        floating_point_range=[FloatingPointRange(from_value=float(low), to_value=float(high))]))
-    return float(node.get_parameter(name).value)
 
 
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threads: int = 2) -> int:

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -29,10 +29,10 @@ from gpnet_msgs.msg import TablePlane
 from gpnet_ros.core.latency_stats import LatencyStats
 from gpnet_ros.core.latest_worker import LatestWorker
 from gpnet_ros.nodes.node_runner import LATCHED, StartupError, run_node
+from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.pointcloud2 import CloudFormatError, cloud_to_xyz, xyz_to_cloud
 from gpnet_ros.ros.segmentation_messages import diagnostics, to_table_plane
 from gpnet_ros.segmentation.tabletop import SegmentationConfig, segment_tabletop
-
 
 # parameter name -> (description, range (low, high) or None); defaults from SegmentationConfig
 _PARAMS = {
@@ -55,16 +55,6 @@ _PARAMS = {
 }
 
 
-def _descriptor(name: str, default) -> ParameterDescriptor:
-    text, bounds = _PARAMS[name]
-    d = ParameterDescriptor(description=text)
-    if bounds is not None and isinstance(default, float):
-        d.floating_point_range = [FloatingPointRange(from_value=float(bounds[0]), to_value=float(bounds[1]))]
-    elif bounds is not None and isinstance(default, int) and not isinstance(default, bool):
-        d.integer_range = [IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]), step=1)]
-    return d
-
-
 NO_BOX = 1000.0  # crop_min/crop_max defaults: a box so large it keeps everything
 
 
@@ -81,9 +71,8 @@ class SegmentationNode(Node):
     def __init__(self) -> None:
         super().__init__("segmentation_node")
         defaults = SegmentationConfig()
-        for name in _PARAMS:
-            value = _ros_default(name, getattr(defaults, name))
-            self.declare_parameter(name, value, _descriptor(name, value))
+        declare_parameters(self, [Param(name, _ros_default(name, getattr(defaults, name)), text, bounds)
+                                  for name, (text, bounds) in _PARAMS.items()])
         try:
             self._config = self._config_from({n: self.get_parameter(n).value for n in _PARAMS})
         except ValueError as exc:

@@ -30,7 +30,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
@@ -45,11 +44,18 @@ from gpnet_msgs.msg import TransformArray
 from gpnet_msgs.srv import GetObjectState, GripperCommand, ResetScene
 from gpnet_ros.core.request_checks import gripper_command_problem, pose_problem, seed_problem
 from gpnet_ros.kinematics.ur5 import JOINT_NAMES
+from gpnet_ros.nodes.node_runner import LATCHED, StartupError, run_node
 from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
-from gpnet_ros.nodes.node_runner import LATCHED, StartupError, declare_float, run_node
+from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
-from gpnet_ros.ros.robot_messages import (TrajectoryFormatError, from_joint_trajectory, matrix_to_pose, pose_to_matrix,
-                                          seconds_to_time, to_transform_array)
+from gpnet_ros.ros.robot_messages import (
+    TrajectoryFormatError,
+    from_joint_trajectory,
+    matrix_to_pose,
+    pose_to_matrix,
+    seconds_to_time,
+    to_transform_array,
+)
 from gpnet_ros.sim.robot_world import CellConfig, RobotCell
 from gpnet_ros.sim.scene_camera import CameraPose
 
@@ -60,22 +66,21 @@ CAMERA_FRAME = "camera_optical_frame"
 class SimRobot(Node):
     def __init__(self) -> None:
         super().__init__("sim_robot")
-        ro = {"read_only": True}   # all read once at start-up
-        rtf = declare_float(self, "real_time_factor", 10.0, "sim seconds per wall second (0 = unpaced)", 0.0, 1000.0, **ro)
-        self._camera_period = declare_float(self, "camera_period", 2.0,
-                                           "sim seconds between camera clouds (0 = only right after a reset)", 0.0, 600.0,
-                                           **ro)
-        self._noise = declare_float(self, "depth_noise", 0.001, "std of the depth noise, m", 0.0, 0.05, **ro)
-        self._state_period = 1.0 / declare_float(self, "joint_state_rate", 50.0, "joint state rate (sim Hz)", 1.0, 500.0,
-                                                 **ro)
-        cam = [declare_float(self, f"camera.{k}", v, f"camera {k}", lo, hi, **ro) for k, v, lo, hi in
-               (("distance", 0.6, 0.1, 3.0), ("elevation_deg", 55.0, 5.0, 90.0), ("azimuth_deg", -90.0, -360.0, 360.0))]
-        self.declare_parameter("gui", False, ParameterDescriptor(description="open the PyBullet window", read_only=True))
-        self.declare_parameter("object", "soda_can:0", ParameterDescriptor(
-            description="scene at start: 'category:seed' (procedural) or a mesh/URDF path (then: ~/reset_scene)",
-            read_only=True))
-        self.declare_parameter("cache_dir", "", ParameterDescriptor(description="where objects and URDFs are written",
-                                                                    read_only=True))
+        v = declare_parameters(self, [Param(*spec, read_only=True) for spec in (   # all read once at start-up
+            ("real_time_factor", 10.0, "sim seconds per wall second (0 = unpaced)", (0.0, 1000.0)),
+            ("camera_period", 2.0, "sim seconds between camera clouds (0 = only right after a reset)", (0.0, 600.0)),
+            ("depth_noise", 0.001, "std of the depth noise, m", (0.0, 0.05)),
+            ("joint_state_rate", 50.0, "joint state rate (sim Hz)", (1.0, 500.0)),
+            ("camera.distance", 0.6, "camera distance", (0.1, 3.0)),
+            ("camera.elevation_deg", 55.0, "camera elevation_deg", (5.0, 90.0)),
+            ("camera.azimuth_deg", -90.0, "camera azimuth_deg", (-360.0, 360.0)),
+            ("gui", False, "open the PyBullet window", None),
+            ("object", "soda_can:0", "scene at start: 'category:seed' (procedural) or a mesh/URDF path (then: "
+             "~/reset_scene)", None),
+            ("cache_dir", "", "where objects and URDFs are written", None))])
+        rtf, self._camera_period, self._noise = v["real_time_factor"], v["camera_period"], v["depth_noise"]
+        self._state_period = 1.0 / v["joint_state_rate"]
+        cam = [v[f"camera.{k}"] for k in ("distance", "elevation_deg", "azimuth_deg")]
         self._cache = Path(self.get_parameter("cache_dir").value or tempfile.mkdtemp(prefix="gpnet_sim_"))
         self._rtf = rtf
         self._rng = np.random.default_rng(0)
@@ -167,7 +172,8 @@ class SimRobot(Node):
     def _publish_cloud(self) -> None:
         self._last_cloud = self.cell.sim_time
         pts = self.cell.render_cloud(self._noise, self._rng)
-        self._pub_cloud.publish(xyz_to_cloud(pts, Header(frame_id=CAMERA_FRAME, stamp=seconds_to_time(self.cell.sim_time))))
+        stamp = seconds_to_time(self.cell.sim_time)
+        self._pub_cloud.publish(xyz_to_cloud(pts, Header(frame_id=CAMERA_FRAME, stamp=stamp)))
 
     def _run(self, fn, timeout: float = 120.0) -> tuple[bool, object]:
         """Run ``fn`` on the physics thread (directly before it starts): (True, value) or

@@ -29,7 +29,6 @@ import time
 from dataclasses import replace
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
@@ -41,20 +40,13 @@ from gpnet_msgs.msg import TransformArray
 from gpnet_msgs.srv import GripperCommand
 from gpnet_ros.core.request_checks import execute_goal_problem, grasp_candidate_problem
 from gpnet_ros.kinematics.ur5 import JOINT_NAMES, JointLimits
-from gpnet_ros.nodes.node_runner import LATCHED, declare_float, run_node
+from gpnet_ros.nodes.node_runner import LATCHED, run_node
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
 from gpnet_ros.ros.endpoint_watch import EndpointWatch
+from gpnet_ros.ros.futures import call_service, send_goal, wait_future
+from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.robot_messages import frame_transform, from_transform_array, pose_to_matrix, to_joint_trajectory
 from gpnet_ros.trajectories.grasp_execution import ExecutionConfig, GraspExecutor, Phase
-
-
-
-def wait_future(future, timeout: float) -> bool:
-    """Block this (non-executor-owned) thread until ``future`` is done; the executor's other
-    threads complete it."""
-    done = threading.Event()
-    future.add_done_callback(lambda _f: done.set())
-    return done.wait(timeout) or future.done()
 
 
 class RosRobot:
@@ -84,10 +76,10 @@ class RosRobot:
             raise RuntimeError("the robot's follow_trajectory action is not available")
         self._same_process()
         heard = [time.monotonic()]     # the robot's last feedback: it sends some every few samples
-        send = node.follow_client.send_goal_async(goal, feedback_callback=lambda _f: heard.__setitem__(0, time.monotonic()))
-        if not wait_future(send, 10.0) or not send.result().accepted:
+        handle = send_goal(node.follow_client, goal, 10.0,
+                           feedback_callback=lambda _f: heard.__setitem__(0, time.monotonic()))
+        if handle is None:
             raise RuntimeError("the robot rejected the trajectory (busy?)")
-        handle = send.result()
         result = handle.get_result_async()
         cancelled = False
         heard[0] = time.monotonic()
@@ -110,14 +102,10 @@ class RosRobot:
         return int(res.points_executed), float(res.max_tracking_error)
 
     def _gripper(self, width: float, force: float | None) -> GripperCommand.Response:
-        client = self.node.gripper_client
-        if not client.wait_for_service(timeout_sec=10.0):
-            raise RuntimeError("the robot's gripper service is not available")
-        future = client.call_async(GripperCommand.Request(width=float(width), force=float(force or 0.0)))
-        if not wait_future(future, 30.0):
-            raise RuntimeError("gripper command timed out")
+        request = GripperCommand.Request(width=float(width), force=float(force or 0.0))
+        res = call_service(self.node.gripper_client, request, 30.0)
         self._same_process()  # the answer may have come from a new robot process
-        return future.result()
+        return res
 
     def set_gripper(self, width: float, force: float | None = None) -> float:
         return float(self._gripper(width, force).width)
@@ -129,36 +117,37 @@ class RosRobot:
 class UR5Executor(Node):
     def __init__(self) -> None:
         super().__init__("ur5_executor")
-        self.declare_parameter("robot", "sim_robot", ParameterDescriptor(
-            description="name of the robot node (its follow_trajectory action and gripper service)", read_only=True))
-
-        self.transform_timeout = declare_float(self, "transform_timeout", 5.0,
-                                               "wall s a goal waits for its frame in /static_transforms", 0.0, 60.0, read_only=True)
-        self.robot_timeout = declare_float(self, "robot_timeout", 10.0,
-                                           "wall s without feedback from the robot before a trajectory fails", 0.5, 600.0, read_only=True)
-        vs = declare_float(self, "velocity_scale", 1.0, "fraction of the UR5 joint velocity limit (180 deg/s)", 0.01, 1.0, read_only=True)
-        acc = declare_float(self, "max_acceleration", 3.0, "joint acceleration limit, rad/s^2", 0.1, 40.0, read_only=True)
-        jerk = declare_float(self, "max_jerk", 15.0, "joint jerk limit, rad/s^3", 0.5, 1000.0, read_only=True)
+        # all read once at start-up
+        v = declare_parameters(self, [Param(*spec[:4], read_only=True) for spec in (
+            ("robot", "sim_robot", "name of the robot node (its follow_trajectory action and gripper service)"),
+            ("transform_timeout", 5.0, "wall s a goal waits for its frame in /static_transforms", (0.0, 60.0)),
+            ("robot_timeout", 10.0, "wall s without feedback from the robot before a trajectory fails", (0.5, 600.0)),
+            ("velocity_scale", 1.0, "fraction of the UR5 joint velocity limit (180 deg/s)", (0.01, 1.0)),
+            ("max_acceleration", 3.0, "joint acceleration limit, rad/s^2", (0.1, 40.0)),
+            ("max_jerk", 15.0, "joint jerk limit, rad/s^3", (0.5, 1000.0)),
+            ("pre_grasp_distance", 0.10, "default back-off along -approach, m", (0.0, 0.5)),
+            ("approach_speed", 0.25, "speed fraction for the final approach", (0.01, 1.0)),
+            ("lift_speed", 0.5, "speed fraction for the lift", (0.01, 1.0)),
+            ("table_z", 0.0, "table height in base_link, m", (-2.0, 2.0)),
+            ("table_clearance", 0.0, "how far the arm links and the open gripper's bounding points stay above the "
+             "table, m", (0.0, 0.2)),
+            ("max_tracking_error", 0.15, "rad of tracking error before a motion fails", (0.001, 1.0)),
+            ("grasp_force", 40.0, "finger force, N", (1.0, 200.0)))])
+        self.transform_timeout, self.robot_timeout = v["transform_timeout"], v["robot_timeout"]
         base = JointLimits()
-        limits = JointLimits(base.lower, base.upper, tuple(v * vs for v in base.velocity), (acc,) * 6, (jerk,) * 6)
-        self._config = ExecutionConfig(
-            pre_grasp_distance=declare_float(self, "pre_grasp_distance", 0.10, "default back-off along -approach, m", 0.0, 0.5, read_only=True),
-            approach_speed=declare_float(self, "approach_speed", 0.25, "speed fraction for the final approach", 0.01, 1.0, read_only=True),
-            lift_speed=declare_float(self, "lift_speed", 0.5, "speed fraction for the lift", 0.01, 1.0, read_only=True),
-            table_z=declare_float(self, "table_z", 0.0, "table height in base_link, m", -2.0, 2.0, read_only=True),
-            table_clearance=declare_float(self, "table_clearance", 0.0,
-                                          "how far the arm links and the open gripper's bounding points stay above the table, m",
-                                          0.0, 0.2, read_only=True),
-            max_tracking_error=declare_float(self, "max_tracking_error", 0.15, "rad of tracking error before a motion fails", 0.001, 1.0, read_only=True),
-            grasp_force=declare_float(self, "grasp_force", 40.0, "finger force, N", 1.0, 200.0, read_only=True),
-            limits=limits)
+        limits = JointLimits(base.lower, base.upper, tuple(x * v["velocity_scale"] for x in base.velocity),
+                             (v["max_acceleration"],) * 6, (v["max_jerk"],) * 6)
+        self._config = ExecutionConfig(limits=limits, **{k: v[k] for k in (
+            "pre_grasp_distance", "approach_speed", "lift_speed", "table_z", "table_clearance", "max_tracking_error",
+            "grasp_force")})
         self._joints: np.ndarray | None = None
         self._joints_seq = 0
         self._transforms: dict = {}
         self._busy = threading.Lock()
         group = ReentrantCallbackGroup()
-        robot = self.robot_name = str(self.get_parameter("robot").value)
-        self.follow_client = ThreadSafeActionClient(self, FollowTrajectory, f"{robot}/follow_trajectory", callback_group=group)
+        robot = self.robot_name = str(v["robot"])
+        self.follow_client = ThreadSafeActionClient(self, FollowTrajectory, f"{robot}/follow_trajectory",
+                                                    callback_group=group)
         self.gripper_client = self.create_client(GripperCommand, f"{robot}/gripper", callback_group=group)
         self.create_subscription(JointState, "joint_states", self._on_joints, 10, callback_group=group)
         self.create_subscription(TransformArray, "/static_transforms", self._on_tf, LATCHED, callback_group=group)

@@ -71,7 +71,7 @@ def primitive_union(rng: Rng) -> Shape:
     """Two to four boxes, cylinders, spheres and capsules, randomly turned, each overlapping
     the ones before it; the primitives are the convex parts."""
     parts: list[trimesh.Trimesh] = []
-    for i in range(int(rng.integers(2, 5))):
+    for _ in range(int(rng.integers(2, 5))):
         prim = _primitive(rng, 0.08)
         prim.apply_transform(trimesh.transformations.random_rotation_matrix(rng.random(3)))
         if parts:  # centre it on a point of an earlier part's surface: the union stays connected

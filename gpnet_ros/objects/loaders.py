@@ -269,8 +269,8 @@ def load_urdf_object(
     already a set of convex bodies (a V-HACD output) is reused as the parts.
 
     ``name`` defaults to the file's stem; ``decomposition`` as for
-    :func:`load_mesh_object`; ``category`` is the model's (default ``"user"``). The URDF's inertial origin is ignored: the model frame's
-    origin is the mesh's geometric centre of mass.
+    :func:`load_mesh_object`; ``category`` is the model's (default ``"user"``). The URDF's
+    inertial origin is ignored: the model frame's origin is the mesh's geometric centre of mass.
 
     Raises:
         FileNotFoundError: the URDF or one of its meshes is missing.

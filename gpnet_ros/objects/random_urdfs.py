@@ -12,8 +12,14 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from gpnet_ros.core.reserved_objects import (CATEGORY, RESERVED_FROM, ReservedObjectError, check_dataset_source,
-                                             random_urdf_index, split_of_index)
+from gpnet_ros.core.reserved_objects import (
+    CATEGORY,
+    RESERVED_FROM,
+    ReservedObjectError,
+    check_dataset_source,
+    random_urdf_index,
+    split_of_index,
+)
 
 from .model import ObjectModel
 

@@ -11,6 +11,7 @@ import torch
 
 from gpnet_ros.core.grasp_geometry import contacts_to_pose
 from gpnet_ros.core.grasp_set import GraspSet
+from gpnet_ros.gripper.checks import GripperChecks
 from gpnet_ros.model.gpnet import GPNet
 from gpnet_ros.model.proposals import anchor_grid, proposal_pairs, prune_anchors
 from gpnet_ros.model.training_data import crop, resample
@@ -26,7 +27,7 @@ def default_model_path(naive: bool = False) -> Path:
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        from gpnet_ros.launch.processes import ensure_ament_prefix
+        from gpnet_ros.core.ament_prefix import ensure_ament_prefix
 
         ensure_ament_prefix()
         installed = Path(get_package_share_directory("gpnet_ros")) / "models" / name
@@ -56,7 +57,7 @@ class GPNetPlanner:
     which squeeze out of the pads, about as high as the centred ones).
     checks: the physics violations ruled out before ranking (the paper's real test executes
     "the top confident grasp without physics violation"), with the antipodal baseline's box
-    model of the gripper opened to the full stroke (AntipodalPlanner.collision_free):
+    model of the gripper opened to the full stroke (gpnet_ros.gripper.checks.GripperChecks):
       "cloud" (default): the gripper stays clear of the table, of the observed points and of
         the height-map solid under them, with points between the pads, at the first grasp
         depth that passes (the grasp backed away along its approach, up to 16 mm). Most failures of the
@@ -80,8 +81,7 @@ class GPNetPlanner:
     device: str = "cpu"
     name: str = "gpnet"
     info: dict = field(default_factory=dict)
-    last_timing: dict = field(default_factory=dict)  # seconds per stage of the last plan()
-    _checker: object = field(default=None, repr=False)
+    gripper_checks: GripperChecks = field(default_factory=GripperChecks)
 
     def __post_init__(self) -> None:
         if self.rank not in ("product", "score"):
@@ -90,7 +90,8 @@ class GPNetPlanner:
             raise ValueError(f"checks must be one of {', '.join(CHECKS)}, got {self.checks!r}")
 
     @classmethod
-    def from_checkpoint(cls, path: Path | None = None, device: str = "cpu", naive: bool = False, **kwargs) -> "GPNetPlanner":
+    def from_checkpoint(cls, path: Path | None = None, device: str = "cpu", naive: bool = False,
+                        **kwargs) -> "GPNetPlanner":
         from gpnet_ros.model.checkpoint import load_model
 
         path = Path(path) if path else default_model_path(naive)
@@ -102,24 +103,26 @@ class GPNetPlanner:
     @torch.no_grad()
     def plan(self, points: np.ndarray, rng: np.random.Generator) -> GraspSet:
         cfg = self.model.config
-        self.last_timing = {"proposals_evaluated": 0}  # filled in as the stages run (early returns leave it short)
+        """Grasps in the object frame, best first; ``stats`` holds the seconds of each stage that
+        ran (an early return has fewer) and the proposals evaluated."""
+        stats = {"proposals_evaluated": 0}
         pts = crop(np.asarray(points, dtype=float))
         if len(pts) < 16:
-            return GraspSet.empty()
+            return GraspSet.empty().with_stats(stats)
         pts = resample(pts, cfg.num_points, rng)
         contact_idx = rng.choice(len(pts), min(self.num_contacts, len(pts)), replace=False)
         anchors = anchor_grid(cfg.proposals)
         anchors = anchors[prune_anchors(anchors, pts, cfg.proposals.bbox_margin)]
         pc, pa = proposal_pairs(pts[contact_idx], anchors, cfg.proposals.pair_max_distance)
         if len(pc) == 0:
-            return GraspSet.empty()
+            return GraspSet.empty().with_stats(stats)
         dev = torch.device(self.device)
         t0 = time.perf_counter()
         xyz = torch.as_tensor(pts, dtype=torch.float32, device=dev)
         feats = self.model.encode(xyz[None])[0]
         t1 = time.perf_counter()
         ctx = self.model.local_context(xyz, feats, torch.as_tensor(contact_idx, device=dev))
-        self.last_timing.update(backbone=t1 - t0, proposals_evaluated=len(pc))
+        stats.update(backbone=t1 - t0, proposals_evaluated=len(pc))
         pc_t = torch.as_tensor(pc, device=dev)
         anchor_t = torch.as_tensor(anchors[pa], dtype=torch.float32, device=dev)
         # antipodal head on every proposal, regression only on those it keeps
@@ -132,7 +135,7 @@ class GPNetPlanner:
         width = 2.0 * (centre - contact).norm(dim=1)
         ok = (width > 0.002) & (width <= MAX_WIDTH)
         if not ok.any():
-            return GraspSet.empty()
+            return GraspSet.empty().with_stats(stats)
         pc_t, centre, contact, pitch, ap = pc_t[ok], centre[ok], contact[ok], pitch[ok], ap[ok]
         t2 = time.perf_counter()
         score = torch.sigmoid(self.model.classify(ctx, pc_t, centre, pitch))
@@ -146,9 +149,9 @@ class GPNetPlanner:
         if self.checks == "cloud":
             grasps = self._checked_best_first(points, grasps)
         elif self.checks == "table":
-            grasps = self._gripper_checker().table_free(grasps)
-        self.last_timing.update(proposals=t2 - t1, classification=t3 - t2, checks=time.perf_counter() - t3)
-        return grasps
+            grasps = self.gripper_checks.table_free(grasps)
+        stats.update(proposals=t2 - t1, classification=t3 - t2, checks=time.perf_counter() - t3)
+        return grasps.with_stats(stats)
 
     def _checked_best_first(self, points: np.ndarray, grasps: GraspSet) -> GraspSet:
         """The grasps that pass the cloud checks, best first, checked in blocks of
@@ -156,7 +159,7 @@ class GPNetPlanner:
         unchecked grasp can rank above them any more (the gripper
         checks cost grows with the grasps checked: thousands pass the thresholds on some
         shapes, and only the best few hundred can survive NMS anyway)."""
-        check = self._gripper_checker().cloud_checker(points)
+        check = self.gripper_checks.cloud_checker(points)
         ranked = grasps.sorted()
         parts = []
         for start in range(0, len(ranked), self.check_block):
@@ -169,13 +172,6 @@ class GPNetPlanner:
                     following >= len(ranked) or ranked.scores[following] <= kept[self.enough_checked - 1]):
                 break
         return GraspSet.concatenate(parts, grasps.frame).sorted() if parts else ranked
-
-    def _gripper_checker(self):
-        from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
-
-        if self._checker is None:
-            self._checker = AntipodalPlanner()
-        return self._checker
 
 
 def _threshold_or_top(values: torch.Tensor, threshold: float, min_keep: int) -> torch.Tensor:

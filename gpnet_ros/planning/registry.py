@@ -1,6 +1,6 @@
 """Planner interface, the shared request/response path, and the registry of planners by name.
 
-A planner sees an object cloud in the OBJECT FRAME (DESIGN.md: origin on the table under the
+A planner sees an object cloud in the OBJECT FRAME (docs/ARCHITECTURE.md: origin on the table under the
 object's centre, z up, metres) and returns scored grasps in that frame. ``plan_grasps`` does
 what every caller (grasp_server, evaluation harness, CLI) needs around it: input checks,
 bounded size, the move into the object frame and back, NMS, best-first order, ``max_grasps``.
@@ -67,6 +67,7 @@ class PlanResult:
     message: str = ""
     T_frame_object: np.ndarray = field(default_factory=lambda: np.eye(4))
     timings_s: dict = field(default_factory=dict)  # prepare / planner / nms, seconds (when planning ran)
+    planner_stats: dict = field(default_factory=dict)  # the planner's own stages and counts (GraspSet.stats)
 
 
 def object_frame(points: np.ndarray, table_height: float = 0.0, table_plane: np.ndarray | None = None) -> np.ndarray:
@@ -123,9 +124,10 @@ def plan_grasps(planner: Planner, request: PlanRequest) -> PlanResult:
     kept = nms(raw, request.nms_distance, request.nms_angle, max_keep=request.max_grasps)
     t2 = time.perf_counter()
     timings = {"prepare": t0 - t_start, "planner": t1 - t0, "nms": t2 - t1}
+    stats = dict(raw.stats)
     if len(kept) == 0:
-        return PlanResult(empty, PlanStatus.NO_GRASPS, "no grasp survived the planner's filters", T, timings)
-    return PlanResult(kept.transformed(T, request.frame), PlanStatus.OK, "", T, timings)
+        return PlanResult(empty, PlanStatus.NO_GRASPS, "no grasp survived the planner's filters", T, timings, stats)
+    return PlanResult(kept.transformed(T, request.frame), PlanStatus.OK, "", T, timings, stats)
 
 
 def available_planners(model_path: str | None = None, device: str = "cpu",

@@ -31,7 +31,7 @@ def to_pose_array(grasps: GraspSet, header: Header) -> PoseArray:
     msg = PoseArray(header=header)
     if len(grasps):
         q = grasps.poses.quats_xyzw()
-        msg.poses = [_pose(c, qi) for c, qi in zip(grasps.centres, q)]
+        msg.poses = [_pose(c, qi) for c, qi in zip(grasps.centres, q, strict=True)]
     return msg
 
 

@@ -351,7 +351,7 @@ def xyz_to_cloud(points: np.ndarray, header,
     formats: list[np.dtype] = [le_xyz] * 3
     offsets = [0, s, 2 * s]
     msg_fields = [PointField(name=nm, offset=off, datatype=xyz_code, count=1)
-                  for nm, off in zip(_XYZ, offsets)]
+                  for nm, off in zip(_XYZ, offsets, strict=True)]
     off = 3 * s
     for name, arr, code in extras:
         names.append(name)

@@ -29,7 +29,7 @@ def time_to_seconds(t) -> float:
 
 def to_joint_trajectory(traj: SampledTrajectory, joint_names, header: Header | None = None) -> JointTrajectory:
     msg = JointTrajectory(header=header or Header(), joint_names=list(joint_names))
-    for t, q, v, a in zip(traj.times, traj.positions, traj.velocities, traj.accelerations):
+    for t, q, v, a in zip(traj.times, traj.positions, traj.velocities, traj.accelerations, strict=True):
         sec = int(np.floor(t))
         msg.points.append(JointTrajectoryPoint(
             positions=[float(x) for x in q], velocities=[float(x) for x in v], accelerations=[float(x) for x in a],

@@ -1,20 +1,5 @@
-"""PyBullet simulation: free-floating parallel-jaw gripper, trial world, physics trials.
+"""PyBullet simulation: the trial world and physics trials, rendered views, the UR5 cell.
 
-See :mod:`gpnet_ros.sim.gripper`, :mod:`gpnet_ros.sim.world` and
-:mod:`gpnet_ros.sim.trial`.
+See :mod:`gpnet_ros.sim.world`, :mod:`gpnet_ros.sim.trial`, :mod:`gpnet_ros.sim.views` and
+:mod:`gpnet_ros.sim.robot_world`; the gripper itself is :mod:`gpnet_ros.gripper.spec`.
 """
-
-from gpnet_ros.sim.gripper import GripperSpec
-from gpnet_ros.sim.trial import TrialConfig, TrialLabel, TrialResults, run_trials
-from gpnet_ros.sim.world import SettleConfig, StablePose, TrialWorld
-
-__all__ = [
-    "GripperSpec",
-    "SettleConfig",
-    "StablePose",
-    "TrialConfig",
-    "TrialLabel",
-    "TrialResults",
-    "TrialWorld",
-    "run_trials",
-]

@@ -15,11 +15,11 @@ from typing import Callable, Optional
 import numpy as np
 import pybullet as p
 
-from gpnet_ros.data.views import CameraIntrinsics, backproject, render_depth
+from gpnet_ros.gripper.spec import GripperSpec
 from gpnet_ros.kinematics.ur5 import JointLimits, forward_kinematics, ik_nearest, tcp_transform
-from gpnet_ros.sim.gripper import GripperSpec
 from gpnet_ros.sim.robot_model import JOINT_EFFORT, write_ur5_urdf
 from gpnet_ros.sim.scene_camera import CameraPose
+from gpnet_ros.sim.views import CameraIntrinsics, backproject, render_depth
 from gpnet_ros.sim.world import TrialWorld
 from gpnet_ros.trajectories.ruckig_motion import SampledTrajectory, plan_stop
 
@@ -119,7 +119,7 @@ class RobotCell:
 
     def reset_robot(self, q: np.ndarray, width: float | None = None) -> None:
         cid = self.client
-        for j, v in zip(self.arm_joints, q):
+        for j, v in zip(self.arm_joints, q, strict=True):
             p.resetJointState(self.robot, j, float(v), 0.0, physicsClientId=cid)
         half = (self.config.gripper.max_width if width is None else width) / 2
         for link in self.finger_links:
@@ -258,7 +258,8 @@ class RobotCell:
     def holding(self) -> bool:
         """Both fingers touch the object."""
         cid, obj = self.client, self.world.object_id
-        return all(bool(p.getContactPoints(self.robot, obj, link, -1, physicsClientId=cid)) for link in self.finger_links)
+        return all(bool(p.getContactPoints(self.robot, obj, link, -1, physicsClientId=cid))
+                   for link in self.finger_links)
 
     def arm_touches(self, body: int) -> bool:
         """Any arm/gripper link (fingers excluded) in contact with ``body``."""

@@ -15,7 +15,7 @@ from typing import Optional
 
 import numpy as np
 
-from gpnet_ros.data.views import CameraIntrinsics, ViewRenderer, backproject, look_at
+from gpnet_ros.sim.views import CameraIntrinsics, ViewRenderer, backproject, look_at
 
 
 @dataclass(frozen=True)

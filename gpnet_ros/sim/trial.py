@@ -51,32 +51,17 @@ import logging
 import math
 import time
 from dataclasses import dataclass, replace
-from enum import IntEnum
 from typing import Optional, Tuple
 
 import numpy as np
 import pybullet as p
 
 from gpnet_ros.core.grasp_geometry import GraspPoses
-from gpnet_ros.sim.gripper import GripperSpec
-from gpnet_ros.sim.world import StablePose, TrialWorld, _matrix_to_pose
+from gpnet_ros.core.trial_label import TrialLabel
+from gpnet_ros.gripper.spec import GripperSpec
+from gpnet_ros.sim.world import StablePose, TrialWorld, pos_quat
 
 log = logging.getLogger(__name__)
-
-
-class TrialLabel(IntEnum):
-    """Outcome of one physics trial (stored as uint8)."""
-
-    #: Lifted and shaken; the object is still held by both pads above the table.
-    SUCCESS = 0
-    #: Closed on the object as planned, but it slipped / fell during lift or shake.
-    FAILURE = 1
-    #: The open gripper at the grasp pose penetrates the table or the object by
-    #: more than the tolerance (checked geometrically before any physics).
-    COLLISION = 2
-    #: Closing did not end as planned: a pad missed the object, the closed width
-    #: is off from the grasp width, or the contacts are far from ``c1``/``c2``.
-    UNTOUCHED = 3
 
 
 @dataclass(frozen=True)
@@ -241,7 +226,7 @@ def _place_open(s: _Setup, T_wg: np.ndarray, width: float) -> bool:
     """Put the open gripper at ``T_wg`` (world) and hold it there; True when it then
     penetrates the table or the object deeper than ``penetration_tolerance``."""
     cid, gid, cfg = s.cid, s.gripper, s.config
-    pos, quat = _matrix_to_pose(T_wg)
+    pos, quat = pos_quat(T_wg)
     open_w = cfg.open_width if cfg.open_width is not None else width + cfg.open_margin
     q_open = min(open_w, s.spec.max_width) / 2
     p.resetBasePositionAndOrientation(gid, pos, quat, physicsClientId=cid)
@@ -259,7 +244,7 @@ def _one_trial(s: _Setup, T_wg: np.ndarray, width: float,
     (2,3) mean pad contacts in OBJECT frame, steps)."""
     cid, gid, oid, links, cfg, spec = s.cid, s.gripper, s.obj, s.links, s.config, s.spec
     found = np.full((2, 3), np.nan)
-    pos, quat = _matrix_to_pose(T_wg)
+    pos, quat = pos_quat(T_wg)
     # 3. Geometric collision check, no physics.
     if _place_open(s, T_wg, width):
         return TrialLabel.COLLISION, np.nan, found, 0

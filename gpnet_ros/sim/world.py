@@ -44,7 +44,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from gpnet_ros.core.atomic_io import atomic_write_text
-from gpnet_ros.sim.gripper import LEFT_FINGER_LINK, RIGHT_FINGER_LINK, GripperSpec
+from gpnet_ros.gripper.spec import LEFT_FINGER_LINK, RIGHT_FINGER_LINK, GripperSpec
 
 if TYPE_CHECKING:  # pragma: no cover
     from gpnet_ros.objects.model import ObjectModel
@@ -62,7 +62,8 @@ def _pose_to_matrix(pos, quat_xyzw) -> np.ndarray:
     return T
 
 
-def _matrix_to_pose(T: np.ndarray):
+def pos_quat(T: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """A 4x4 pose as PyBullet's (position, quaternion (x, y, z, w))."""
     quat = Rotation.from_matrix(T[:3, :3]).as_quat()  # (x, y, z, w)
     return tuple(float(v) for v in T[:3, 3]), tuple(float(v) for v in quat)
 
@@ -305,7 +306,7 @@ class TrialWorld:
 
     def set_object_pose(self, T_world_model: np.ndarray) -> None:
         """Teleport the loaded object (MODEL frame pose in WORLD), at rest."""
-        pos, quat = _matrix_to_pose(np.asarray(T_world_model, dtype=float))
+        pos, quat = pos_quat(np.asarray(T_world_model, dtype=float))
         p.resetBasePositionAndOrientation(self.object_id, pos, quat, physicsClientId=self.client)
         p.resetBaseVelocity(self.object_id, (0, 0, 0), (0, 0, 0), physicsClientId=self.client)
 

@@ -4,7 +4,7 @@ to the start joints. Every motion is a Ruckig trajectory (gpnet_ros.trajectories
 
 The robot is anything with the :class:`Robot` interface (the PyBullet cell in-process, or the
 sim_robot node behind the ur5_executor node). Poses are TCP poses in the arm's ``base`` frame
-(DESIGN.md grasp frame: +z approach, +x closing axis).
+(docs/ARCHITECTURE.md grasp frame: +z approach, +x closing axis).
 """
 from __future__ import annotations
 
@@ -16,9 +16,9 @@ from typing import Callable, Protocol
 import numpy as np
 
 from gpnet_ros.core.request_checks import width_problem
-from gpnet_ros.kinematics.ur5 import JointLimits, forward_kinematics, ik_nearest, tcp_transform
-from gpnet_ros.sim.gripper import GripperSpec
-from gpnet_ros.sim.robot_model import LINK_RADII
+from gpnet_ros.gripper.checks import open_gripper_bounds
+from gpnet_ros.gripper.spec import GripperSpec
+from gpnet_ros.kinematics.ur5 import LINK_RADII, JointLimits, forward_kinematics, ik_nearest, tcp_transform
 from gpnet_ros.trajectories.ruckig_motion import MotionError, SampledTrajectory, plan_motion
 
 
@@ -94,23 +94,13 @@ class ExecutionResult:
     cancelled: bool = False
 
 
-def _gripper_points(spec: GripperSpec) -> np.ndarray:
-    """Points (K,3) in the TCP frame bounding the open gripper (finger tips, palm corners)."""
-    h = spec.max_width / 2 + spec.pad_thickness
-    pts = [(sx * h, sy * spec.pad_width / 2, spec.pad_length / 2) for sx in (-1, 1) for sy in (-1, 1)]
-    px, py, _ = spec.palm_size
-    for z in (-spec.palm_offset, -spec.tcp_depth):
-        pts += [(sx * px / 2, sy * py / 2, z) for sx in (-1, 1) for sy in (-1, 1)]
-    return np.array(pts)
-
-
 class GraspExecutor:
     def __init__(self, robot: Robot, config: ExecutionConfig = ExecutionConfig(),
                  feedback: Callable[[Phase, int, float], None] | None = None) -> None:
         self.robot = robot
         self.config = config
         self._feedback = feedback or (lambda phase, index, progress: None)
-        self._gripper_pts = _gripper_points(config.gripper)
+        self._gripper_pts = open_gripper_bounds(config.gripper)
         self._T_tool0_tcp = tcp_transform(config.gripper.tcp_depth)
         self._cancel = False
         self._commanded: np.ndarray | None = None
@@ -251,7 +241,8 @@ class GraspExecutor:
         if measure_lift is not None:
             res.lift_height_reached = measure_lift()
         else:  # the TCP's rise above the grasp, from the joints reached
-            z = [(forward_kinematics(q) @ self._T_tool0_tcp)[2, 3] for q in (self.robot.joint_positions(), plan.q_grasp)]
+            z = [(forward_kinematics(q) @ self._T_tool0_tcp)[2, 3]
+                 for q in (self.robot.joint_positions(), plan.q_grasp)]
             res.lift_height_reached = float(z[0] - z[1])
         if not ok:
             res.reason, res.cancelled = why, why == "cancelled"

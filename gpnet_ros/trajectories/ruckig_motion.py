@@ -12,6 +12,8 @@ import numpy as np
 
 from gpnet_ros.kinematics.ur5 import JointLimits
 
+DEFAULT_LIMITS = JointLimits()
+
 
 class MotionError(RuntimeError):
     """Ruckig could not plan the motion (invalid input, limits, ...); the message says why."""
@@ -55,11 +57,11 @@ def _sample(traj, period: float) -> SampledTrajectory:
     duration = float(traj.duration)
     times = np.arange(0.0, duration, period)
     times = np.append(times, duration) if len(times) == 0 or times[-1] < duration - 1e-9 else times
-    pos, vel, acc = zip(*(traj.at_time(float(t)) for t in times))
+    pos, vel, acc = zip(*(traj.at_time(float(t)) for t in times), strict=True)
     return SampledTrajectory(times, np.array(pos), np.array(vel), np.array(acc))
 
 
-def plan_motion(q_start: np.ndarray, q_goal: np.ndarray, limits: JointLimits = JointLimits(), period: float = 0.01,
+def plan_motion(q_start: np.ndarray, q_goal: np.ndarray, limits: JointLimits = DEFAULT_LIMITS, period: float = 0.01,
                 v_start: np.ndarray | None = None, a_start: np.ndarray | None = None) -> SampledTrajectory:
     """Time-optimal jerk-limited motion from (q_start, v_start, a_start) to rest at ``q_goal``."""
     from ruckig import Result, Ruckig, Trajectory
@@ -84,7 +86,7 @@ def plan_motion(q_start: np.ndarray, q_goal: np.ndarray, limits: JointLimits = J
     return _sample(traj, period)
 
 
-def plan_stop(q: np.ndarray, v: np.ndarray, a: np.ndarray, limits: JointLimits = JointLimits(),
+def plan_stop(q: np.ndarray, v: np.ndarray, a: np.ndarray, limits: JointLimits = DEFAULT_LIMITS,
               period: float = 0.01) -> SampledTrajectory:
     """The time-optimal jerk-limited stop from the state (q, v, a): velocity and acceleration to
     zero within the limits (Ruckig's velocity interface)."""

@@ -1,7 +1,7 @@
 """Partial-view point clouds of an object, rendered with PyBullet's TinyRenderer.
 
 The network sees single-view clouds of the object in the OBJECT frame (origin on the
-table under the object's centre of mass, axes parallel to the world, DESIGN.md section 2).
+table under the object's centre of mass, axes parallel to the world, docs/ARCHITECTURE.md).
 This module samples camera poses on a hemisphere around the object, renders a depth image
 per pose and back-projects the valid pixels into the object frame.
 
@@ -43,7 +43,8 @@ from typing import Optional, Sequence, Tuple, Union
 import numpy as np
 import pybullet as p
 import trimesh
-from scipy.spatial.transform import Rotation
+
+from gpnet_ros.sim.world import pos_quat
 
 ArrayLike = Union[np.ndarray, Sequence[float]]
 
@@ -191,7 +192,7 @@ def sample_hemisphere_cameras(
     jitter = gen.normal(size=(num_views, 3))
     jitter *= (look_at_jitter * gen.uniform(0.0, 1.0, num_views) ** (1.0 / 3.0)
                / np.maximum(np.linalg.norm(jitter, axis=1), 1e-12))[:, None]
-    return np.stack([look_at(e, target + j) for e, j in zip(eyes, jitter)]).reshape(-1, 4, 4)
+    return np.stack([look_at(e, target + j) for e, j in zip(eyes, jitter, strict=True)]).reshape(-1, 4, 4)
 
 
 def opengl_view_matrix(T_world_camera: np.ndarray) -> list:
@@ -256,11 +257,6 @@ def render_depth(client: int, T_world_camera: np.ndarray, intrinsics: CameraIntr
     return depth.astype(np.float32)
 
 
-def _pose_to_pos_quat(T: np.ndarray) -> Tuple[list, list]:
-    T = np.asarray(T, dtype=float)
-    return T[:3, 3].tolist(), Rotation.from_matrix(T[:3, :3]).as_quat().tolist()  # (x, y, z, w)
-
-
 class ViewRenderer:
     """A PyBullet DIRECT world holding one visual-only object mesh (and optionally a table).
 
@@ -287,7 +283,7 @@ class ViewRenderer:
         if vis < 0:
             self.close()
             raise RuntimeError(f"PyBullet could not load mesh {mesh_path}")
-        pos, quat = _pose_to_pos_quat(T_world_model)
+        pos, quat = pos_quat(np.asarray(T_world_model, dtype=float))
         self.object_id = p.createMultiBody(
             baseMass=0.0,
             baseCollisionShapeIndex=-1,

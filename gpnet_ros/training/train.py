@@ -33,12 +33,12 @@ import numpy as np
 import torch
 
 from gpnet_ros.core.atomic_io import atomic_write_text
-from gpnet_ros.figures import pyplot, save_figure
+from gpnet_ros.core.figures import pyplot, save_figure
 from gpnet_ros.model.checkpoint import read_checkpoint, save_checkpoint
 from gpnet_ros.model.gpnet import GPNet, GPNetConfig
 from gpnet_ros.model.losses import antipodal_loss, classification_loss, regression_loss
-from gpnet_ros.model.training_data import CloudSample, classification_labels, load_split, make_sample
 from gpnet_ros.model.tiny_weights import zero_tiny_weights
+from gpnet_ros.model.training_data import CloudSample, classification_labels, load_split, make_sample
 
 log = logging.getLogger(__name__)
 
@@ -49,7 +49,7 @@ class TrainingError(RuntimeError):
 
 @dataclass(frozen=True)
 class TrainConfig:
-    steps: int = 4500
+    steps: int = 3000
     batch_size: int = 4            # clouds per step, over all DDP processes together
     lr: float = 1e-3
     weight_decay: float = 1e-4
@@ -66,6 +66,8 @@ class TrainConfig:
     val_sim: bool = False          # also run the physics trials on the validation views
     select_on: str = "success@10"  # metric that picks best.pt ("sim_success@10" needs val_sim)
     patience: int = 0              # stop after this many validations without a new best (0: never)
+    warmup_steps: int = 100        # linear learning-rate warm-up, then a cosine decay to 0 at ``steps``
+    grad_clip_norm: float = 10.0   # gradients clipped to this global norm
     seed: int = 0
     threads: int = 2
 
@@ -134,7 +136,8 @@ def training_step(model: GPNet, batch: list[CloudSample], config: TrainConfig, d
                                          torch.as_tensor(t.pitch_mask[r], device=device)))
             centre = core.centres(anchors[n_ap:], offset[n_ap:])
             phi = torch.atan2(pitch[n_ap:, 1], pitch[n_ap:, 0])
-            labels = classification_labels(s, r, centre.detach().cpu().double().numpy(), phi.detach().cpu().double().numpy())
+            labels = classification_labels(s, r, centre.detach().cpu().double().numpy(),
+                                           phi.detach().cpu().double().numpy())
             logits = core.classify(ctx, pc[n_ap:], centre, pitch[n_ap:])
             l_cls.append(classification_loss(logits, torch.as_tensor(labels, device=device)))
             stats["cls_pos"].append(float(labels.mean()))
@@ -149,7 +152,7 @@ def training_step(model: GPNet, batch: list[CloudSample], config: TrainConfig, d
 
 
 def _lr(step: int, config: TrainConfig) -> float:
-    warm = min(1.0, (step + 1) / 100)
+    warm = min(1.0, (step + 1) / max(config.warmup_steps, 1))
     return config.lr * warm * 0.5 * (1 + math.cos(math.pi * min(step, config.steps) / max(config.steps, 1)))
 
 
@@ -187,13 +190,19 @@ def plot_curves(history: list[dict], png: Path) -> None:
             k = max(1, len(vals) // 100)
             sm = np.convolve(vals, np.ones(k) / k, mode="valid")
             a.plot(steps[len(steps) - len(sm):], sm, label=key)
-    a.set_xlabel("step"); a.set_title("training losses (smoothed)"); a.legend(); a.grid(alpha=0.3)
+    a.set_xlabel("step")
+    a.set_title("training losses (smoothed)")
+    a.legend()
+    a.grid(alpha=0.3)
     val = [h for h in history if "success@10" in h]
     for key in VAL_METRICS:
         rows = [h for h in val if key in h]
         if rows:
             b.plot([h["step"] for h in rows], [h[key] for h in rows], marker="o", label=key)
-    b.set_xlabel("step"); b.set_title("validation (val split)"); b.set_ylim(0, 1); b.grid(alpha=0.3)
+    b.set_xlabel("step")
+    b.set_title("validation (val split)")
+    b.set_ylim(0, 1)
+    b.grid(alpha=0.3)
     if b.get_legend_handles_labels()[0]:
         b.legend()
     save_figure(fig, png, dpi=100)
@@ -241,7 +250,7 @@ def _global_means(losses: dict, world: int, dev: torch.device) -> dict:
         t = torch.tensor(vals, dtype=torch.float64, device=dev)
         torch.distributed.all_reduce(t)
         vals = (t / world).tolist()
-    return dict(zip(keys, vals))
+    return dict(zip(keys, vals, strict=True))
 
 
 def train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, config: TrainConfig,
@@ -299,14 +308,14 @@ def validation_objects(roots: Sequence[Path], count: int, views: int) -> list:
                             f"(model selection never uses the test split; regenerate with --val-fraction > 0)")
     per = [count // len(pools) + (i < count % len(pools)) for i in range(len(pools))]
     out = []
-    for pool, k in zip(pools, per):
+    for pool, k in zip(pools, per, strict=True):
         idx = np.unique(np.linspace(0, len(pool) - 1, min(k, len(pool))).round().astype(int))
         out += [pool[i] for i in idx]
     return out
 
 
-def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, config: TrainConfig, device: str, resume: bool,
-           progress: bool, init: Path | None, rank: int, world: int) -> dict:
+def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, config: TrainConfig, device: str,
+           resume: bool, progress: bool, init: Path | None, rank: int, world: int) -> dict:
     from tqdm import tqdm
 
     torch.set_num_threads(config.threads)
@@ -368,13 +377,13 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
                     "manifest_id": "+".join(m["manifest_id"] for m in manifests), "train_objects": len(objects),
                     "val_objects": [o.name for o in val_objects],
                     "shards": [{"path": str(r.resolve()), "manifest_id": m["manifest_id"],
-                                "counts": m.get("counts", {})} for r, m in zip(roots, manifests)]}
+                                "counts": m.get("counts", {})} for r, m in zip(roots, manifests, strict=True)]}
     meta = {"dataset": dataset_info, "train_config": asdict(config), "init_from": init_info,
             "sample_stream": SAMPLE_STREAM, "world_size": world}
     per_rank = config.batch_size // world
     mine = range(rank * per_rank, (rank + 1) * per_rank)
-    bar = tqdm(range(start, config.steps), initial=start, total=config.steps, desc="train", disable=not progress or rank,
-               dynamic_ncols=True)
+    bar = tqdm(range(start, config.steps), initial=start, total=config.steps, desc="train",
+               disable=not progress or rank, dynamic_ncols=True)
     t0 = time.time() - elapsed  # elapsed_s counts on across resumes
     hist_file = None
     if rank == 0:  # rewritten atomically from the kept rows, then appended to line by line
@@ -391,7 +400,7 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
                 total = total + 0.0 * sum(p.sum() for p in model.parameters())
             optim.zero_grad(set_to_none=True)
             total.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+            torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip_norm)
             optim.step()
             if dev.type == "cpu":  # subnormal products slow CPU steps (gpnet_ros.model.tiny_weights)
                 zero_tiny_weights(model)

@@ -18,6 +18,8 @@ from gpnet_ros.segmentation.tabletop import segment_tabletop
 from gpnet_ros.sim.robot_world import RobotCell
 from gpnet_ros.trajectories.grasp_execution import ExecutionConfig, GraspExecutor
 
+DEFAULT_EXEC_CONFIG = ExecutionConfig(lift_height=0.32)
+
 
 @dataclass
 class TrialRecord:
@@ -46,7 +48,7 @@ def camera_to_base(cell: RobotCell) -> np.ndarray:
 
 
 def run_trial(cell: RobotCell, model, planner, trial: int, seed: int, success_height: float = 0.30,
-              exec_config: ExecutionConfig = ExecutionConfig(lift_height=0.32), max_grasps: int = 20,
+              exec_config: ExecutionConfig = DEFAULT_EXEC_CONFIG, max_grasps: int = 20,
               depth_noise_std: float = 0.001) -> tuple[TrialRecord, np.ndarray]:
     """One trial; returns the record and the camera cloud (for pictures)."""
     T_wm0 = cell.reset_scene(model, seed)
@@ -68,7 +70,7 @@ def run_trial(cell: RobotCell, model, planner, trial: int, seed: int, success_he
         rec.reason = f"planner: {result.message}"
         return rec, cloud
     T_bc = camera_to_base(cell)
-    cands = [(T_bc @ M, float(w)) for M, w in zip(grasps.poses.matrices(), grasps.poses.widths)]
+    cands = [(T_bc @ M, float(w)) for M, w in zip(grasps.poses.matrices(), grasps.poses.widths, strict=True)]
     lift = {"max": 0.0}
 
     def measure() -> float:

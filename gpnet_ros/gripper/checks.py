@@ -1,0 +1,366 @@
+"""The parallel-jaw gripper's collision checks, shared by every planner.
+
+A grasp (grasp frame: origin between the pads, ``+x`` closing axis, ``+z`` approach; object
+frame: table at ``z = 0``; metres) passes when, with the fingers opened to :meth:`GripperChecks.opening`,
+no corner of a pad, finger bar or the palm box is below ``table_clearance``, no sample point of
+those boxes is inside the height-map solid (the observed object completed down to the table), at
+most ``collision_tolerance`` cloud points lie inside a finger or the palm, and at least
+``min_support`` points lie between the pads. A grasp that fails is tried again backed away
+along its approach (:meth:`GripperChecks.depths`); the first depth that passes is kept.
+The box model is :class:`~gpnet_ros.gripper.spec.GripperSpec`'s. Details: docs/PLANNERS.md.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from gpnet_ros.core.grasp_geometry import GraspPoses, backed_off, depth_steps
+from gpnet_ros.core.grasp_set import GraspSet
+from gpnet_ros.gripper.spec import GripperSpec
+
+#: Grasps per block in the cloud-in-box counts (bounds memory to ~block x points x 3 floats).
+_BLOCK = 512
+
+
+@dataclass(frozen=True)
+class HeightMap:
+    """Highest observed point per column of a regular xy grid (object frame, metres).
+
+    ``heights[i, j]`` covers ``x in [x0 + i cell, x0 + (i + 1) cell)`` and likewise for y;
+    ``-inf`` where nothing was observed. Columns outside the grid are empty.
+    """
+
+    origin: np.ndarray  # (2,) x0, y0
+    cell: float
+    heights: np.ndarray  # (nx, ny)
+
+    @staticmethod
+    def build(points: np.ndarray, cell: float, close_radius: int = 1) -> "HeightMap":
+        """Height map of ``points`` (N, 3) whose gaps narrower than about ``2 close_radius``
+        cells are closed: the filled-cell mask goes through a morphological closing with a disc
+        of ``close_radius`` cells (fills holes and notches, does not grow the outline) and each
+        newly filled cell takes the highest height within that disc."""
+        k = max(int(close_radius), 0)
+        margin = k + 2
+        origin = points[:, :2].min(axis=0) - margin * cell
+        idx = np.floor((points[:, :2] - origin) / cell).astype(int)
+        shape = tuple(idx.max(axis=0) + 1 + margin)
+        heights = np.full(shape, -np.inf)
+        np.maximum.at(heights, (idx[:, 0], idx[:, 1]), points[:, 2])
+        if k > 0:
+            r = np.arange(-k, k + 1)
+            disc = (r[:, None] ** 2 + r[None, :] ** 2) <= k * k + k  # a rounder disc than k^2
+            filled = np.isfinite(heights)
+            closed = ndimage.binary_closing(filled, structure=disc)
+            highest = ndimage.maximum_filter(heights, footprint=disc, mode="constant", cval=-np.inf)
+            new = closed & ~filled
+            heights[new] = highest[new]
+        return HeightMap(origin, float(cell), heights)
+
+    def height_at(self, xy: np.ndarray) -> np.ndarray:
+        """Column heights at ``xy`` (..., 2); ``-inf`` outside the grid or in empty cells (the
+        grid's outer ring is always empty, so indices are clipped onto it)."""
+        nx, ny = self.heights.shape
+        ix = np.clip(np.floor((xy[..., 0] - self.origin[0]) / self.cell), 0, nx - 1).astype(np.intp)
+        iy = np.clip(np.floor((xy[..., 1] - self.origin[1]) / self.cell), 0, ny - 1).astype(np.intp)
+        return self.heights.ravel()[ix * ny + iy]
+
+    def solid(self, pts: np.ndarray, tolerance: float = 0.0) -> np.ndarray:
+        """bool (...): the points lie under their column's height by more than ``tolerance``
+        (and above the table)."""
+        return (pts[..., 2] < self.height_at(pts[..., :2]) - tolerance) & (pts[..., 2] > -tolerance)
+
+    def mass_centre(self) -> np.ndarray:
+        """Centroid (3,) of the filled columns (each from the table up to its height)."""
+        h = np.where(np.isfinite(self.heights), np.clip(self.heights, 0.0, None), 0.0)
+        total = h.sum()
+        ix, iy = np.meshgrid(np.arange(h.shape[0]), np.arange(h.shape[1]), indexing="ij")
+        xs = self.origin[0] + (ix + 0.5) * self.cell
+        ys = self.origin[1] + (iy + 0.5) * self.cell
+        if total <= 0:
+            return np.array([xs.mean(), ys.mean(), 0.0])
+        return np.array([(h * xs).sum() / total, (h * ys).sum() / total, 0.5 * (h * h).sum() / total])
+
+
+def voxel_downsample(points: np.ndarray, size: float) -> np.ndarray:
+    """The mean point (M, 3) of each occupied ``size`` voxel of ``points`` (N, 3), on the grid
+    Open3D's ``voxel_down_sample`` uses (cells from the points' minimum minus half a voxel), so
+    the same points come out, in another order."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        return np.zeros((0, 3))
+    lo = pts.min(axis=0) - 0.5 * size
+    idx = np.floor((pts - lo) / size).astype(np.int64)
+    _, inverse, counts = np.unique(idx, axis=0, return_inverse=True, return_counts=True)
+    sums = np.zeros((len(counts), 3))
+    np.add.at(sums, inverse.reshape(-1), pts)
+    return sums / counts[:, None]
+
+
+def _grid(lo, hi, counts) -> np.ndarray:
+    """(prod(counts), 3) points on a regular grid spanning the box [lo, hi] (counts per axis;
+    a count of 1 takes the middle)."""
+    axes = [np.linspace(low, high, c) if c > 1 else np.array([(low + high) / 2])
+            for low, high, c in zip(lo, hi, counts, strict=True)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+@dataclass(frozen=True)
+class GripperChecks:
+    """The checks' parameters (metres, counts) and the checks themselves.
+
+    Attributes:
+        open_width: opening at which the fingers are checked (the evaluation harness opens to
+            the full stroke); None: ``width + pad_clearance`` per grasp.
+        pad_clearance: see ``open_width``.
+        table_clearance: lowest allowed gripper corner (object-frame z).
+        max_depth, depth_step: grasp depth: a grasp whose gripper collides is tried again backed
+            away along its approach by ``depth_step``, ``2 depth_step``, ... up to ``max_depth``.
+        depth_penalty: a grasp at depth ``d`` has its score multiplied by
+            ``1 - depth_penalty * d / max_depth`` (contacts near the pads' tips hold less).
+        collision_margin: growth of the gripper boxes for the cloud-point test.
+        collision_tolerance: cloud points allowed inside the gripper (noise).
+        use_heightmap: test the gripper against the height-map solid.
+        heightmap_cell, heightmap_tolerance: grid cell and depth tolerance of that test.
+        min_support: fewest cloud points between the pads.
+        voxel_size: the cloud is downsampled on this grid before the checks.
+        min_points: fewer (downsampled) points: no grasp passes.
+        gripper: gripper dimensions.
+    """
+
+    open_width: Optional[float] = 0.085
+    pad_clearance: float = 0.01
+    table_clearance: float = 0.002
+    max_depth: float = 0.016
+    depth_step: float = 0.004
+    depth_penalty: float = 0.3
+    collision_margin: float = 0.001
+    collision_tolerance: int = 2
+    use_heightmap: bool = True
+    heightmap_cell: float = 0.004
+    heightmap_tolerance: float = 0.003
+    min_support: int = 5
+    voxel_size: float = 0.003
+    min_points: int = 10
+    gripper: GripperSpec = field(default_factory=GripperSpec)
+
+    # -- the public checks ----------------------------------------------------------------
+    def clear_of_table(self, grasps: GraspSet) -> np.ndarray:
+        """bool (G,): every corner of the gripper boxes, opened as checked, of each grasp
+        (object frame, table at ``z = 0``) lies at least ``table_clearance`` above the table."""
+        if len(grasps) == 0:
+            return np.zeros(0, dtype=bool)
+        return self.clear_of_table_at(grasps.centres, grasps.rotations, self.opening(grasps.widths))
+
+    def table_free(self, grasps: GraspSet) -> GraspSet:
+        """The grasps whose gripper clears the table at some depth, each moved to the first such
+        depth, order kept. Needs no cloud."""
+        R, width = grasps.rotations, grasps.widths
+        opening = self.opening(width)
+
+        def clear(c: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return self.clear_of_table_at(c, R[idx], opening[idx]), np.zeros(len(idx), dtype=int)
+
+        ok, centres, _, _ = self.at_first_depth(grasps.centres, R, clear)
+        return GraspSet(GraspPoses(centres[ok], R[ok], width[ok]), grasps.scores[ok], grasps.frame)
+
+    def collision_free(self, points: np.ndarray, grasps: GraspSet) -> GraspSet:
+        """The grasps (object frame) that pass every check against the cloud (object frame) at
+        some depth, each moved to the first depth that passes with its score lowered by
+        ``depth_penalty`` there, order kept (deep grasps' scores may then be out of order)."""
+        return self.cloud_checker(points)(grasps)
+
+    def cloud_checker(self, points: np.ndarray) -> Callable[[GraspSet], GraspSet]:
+        """:meth:`collision_free` against one cloud as a function ``GraspSet -> GraspSet``: the
+        cloud is downsampled and its height map built once, for grasps checked in blocks."""
+        pts = np.asarray(points, dtype=float)
+        pts = pts[np.all(np.isfinite(pts), axis=1)] if pts.ndim == 2 else np.zeros((0, 3))
+        P = voxel_downsample(pts, self.voxel_size) if len(pts) >= self.min_points else np.zeros((0, 3))
+        P = P[np.lexsort((P[:, 2], P[:, 1], P[:, 0]))]  # no normals needed here
+        hmap = self.height_map(P)[1] if len(P) >= self.min_points else None
+
+        def check(grasps: GraspSet) -> GraspSet:
+            if len(grasps) == 0 or hmap is None:
+                return grasps.subset(np.zeros(0, dtype=int))
+            R, width = grasps.rotations, grasps.widths
+            ok, centres, _, depth = self.checked(P, hmap, grasps.centres, R, width, self.opening(width))
+            scores = grasps.scores * self.depth_factor(depth)
+            return GraspSet(GraspPoses(centres[ok], R[ok], width[ok]), scores[ok], grasps.frame)
+
+        return check
+
+    # -- building blocks (the antipodal planner runs them on its own candidates) ----------------
+    def height_map(self, P: np.ndarray) -> tuple[cKDTree, HeightMap]:
+        """KD-tree of the downsampled cloud ``P`` (M, 3) and its height map, whose gaps are
+        closed over 1.5 x the median point spacing."""
+        tree = cKDTree(P)
+        spacing = float(np.median(tree.query(P, k=2)[0][:, 1]))
+        return tree, HeightMap.build(P, self.heightmap_cell,
+                                     close_radius=int(np.ceil(1.5 * spacing / self.heightmap_cell)))
+
+    def opening(self, width: np.ndarray) -> np.ndarray:
+        """(G,) jaw opening at which the gripper is checked: ``open_width`` when set, else
+        ``width + pad_clearance`` within the stroke; never narrower than the grasp."""
+        opening = (np.full(len(width), self.open_width) if self.open_width is not None
+                   else np.minimum(width + self.pad_clearance, self.gripper.max_width))
+        return np.maximum(opening, width)
+
+    def depth_factor(self, depth: np.ndarray) -> np.ndarray:
+        """(G,) score factors ``1 - depth_penalty * depth / max_depth`` (1 at depth 0)."""
+        if self.max_depth <= 0:
+            return np.ones(len(depth))
+        return 1.0 - self.depth_penalty * np.asarray(depth, dtype=float) / self.max_depth
+
+    def depths(self) -> np.ndarray:
+        """The grasp depths tried, m: 0, ``depth_step``, ... ``max_depth``."""
+        return depth_steps(self.max_depth, self.depth_step)
+
+    def at_first_depth(self, centres: np.ndarray, R: np.ndarray, test) -> tuple[np.ndarray, ...]:
+        """Try every grasp at the depths of :meth:`depths` in turn until ``test`` passes it.
+
+        ``test(c (K, 3), idx (K,))`` checks grasps ``idx`` with their centres moved to ``c`` and
+        returns (passed (K,) bool, value (K,) int). Returns (ok (G,) bool, centres (G, 3) at the
+        first depth that passed (unchanged where none did), value (G,) there, depth (G,) m)."""
+        ok = np.zeros(len(centres), dtype=bool)
+        out, value = np.array(centres, dtype=float, copy=True), np.zeros(len(centres), dtype=int)
+        chosen = np.zeros(len(centres))
+        for depth in self.depths():
+            todo = np.nonzero(~ok)[0]
+            if len(todo) == 0:
+                break
+            c = backed_off(centres[todo], R[todo], depth)
+            passed, val = test(c, todo)
+            idx = todo[passed]
+            ok[idx], out[idx], value[idx], chosen[idx] = True, c[passed], val[passed], depth
+        return ok, out, value, chosen
+
+    def checked(self, P: np.ndarray, hmap: HeightMap, centres: np.ndarray, R: np.ndarray, width: np.ndarray,
+                opening: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every check at the depths of :meth:`depths`: (ok (G,) bool, centres (G, 3) moved to
+        the first depth that passed (unchanged where none did), support (G,) int points in the
+        closing region there, depth (G,) m)."""
+
+        def passes(c: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            Rt, wt, ot = R[idx], width[idx], opening[idx]
+            good = self.clear_of_table_at(c, Rt, ot)
+            if self.use_heightmap and good.any():
+                good[good] = self.clear_of_heightmap(c[good], Rt[good], ot[good], hmap)
+            support = np.zeros(len(idx), dtype=int)
+            if good.any():
+                hits, support[good] = self.cloud_counts(P, c[good], Rt[good], wt[good], ot[good])
+                good[good] = (hits <= self.collision_tolerance) & (support[good] >= self.min_support)
+            return good, support
+
+        return self.at_first_depth(centres, R, passes)
+
+    def boxes(self) -> list[tuple[np.ndarray, np.ndarray, float]]:
+        """Gripper boxes in the grasp frame as ``(lo (3,), hi (3,), side)``: the box's x range
+        is ``[lo_x, hi_x] + side * opening / 2`` (side -1 / +1 for the two jaws, 0 for the
+        palm). Two pads, two finger bars (from the pads' back edge to the palm face), the palm."""
+        g = self.gripper
+        pw, pl, t = g.pad_width / 2, g.pad_length / 2, g.pad_thickness
+        sb, ft = g.finger_setback, g.finger_thickness
+        out = []
+        for side in (-1.0, 1.0):
+            for x0, x1, z0, z1 in ((0.0, t, -pl, pl), (sb, sb + ft, -g.palm_offset, -pl)):
+                xs = sorted((side * x0, side * x1))
+                out.append((np.array([xs[0], -pw, z0]), np.array([xs[1], pw, z1]), side))
+        px, py, _ = g.palm_size
+        out.append((np.array([-px / 2, -py / 2, -g.tcp_depth]),
+                    np.array([px / 2, py / 2, -g.palm_offset]), 0.0))
+        return out
+
+    @staticmethod
+    def to_world(centres: np.ndarray, R: np.ndarray, opening: np.ndarray, local: np.ndarray,
+                  side: np.ndarray) -> np.ndarray:
+        """Grasp-frame points ``local`` (K, 3), moved ``side (K,) * opening / 2`` along x, in the
+        parent frame for every grasp: (G, K, 3). One matrix product for the rotations."""
+        # torch's matrix product, not numpy's: numpy's BLAS threads go on spinning after the
+        # call and slowed the next torch call of a GPNet planner 4x (backbone 25 -> 100 ms)
+        import torch
+
+        def t(a):
+            return torch.tensor(np.asarray(a, dtype=np.float32))
+
+        Rt = t(R)
+        rot = (t(local) @ Rt.permute(2, 0, 1).reshape(3, -1)).reshape(len(local), len(R), 3).permute(1, 0, 2)
+        shift = (0.5 * t(opening))[:, None, None] * t(side)[None, :, None] * Rt[:, None, :, 0]
+        return (rot + shift + t(centres)[:, None, :]).numpy()
+
+    def box_samples(self, kind: str) -> tuple[np.ndarray, np.ndarray]:
+        """Grasp-frame points (K, 3) and jaw sides (K,) on the gripper boxes: ``"corners"``
+        (8 per box) or ``"volume"`` (grids; pads and bars inset by a quarter of their
+        thickness, so that a pad next to the object does not read as inside it)."""
+        pts, sides = [], []
+        for lo, hi, side in self.boxes():
+            if kind == "corners":
+                grid = lo + _grid((0, 0, 0), (1, 1, 1), (2, 2, 2)) * (hi - lo)
+            elif side == 0.0:
+                grid = _grid(lo, hi, (4, 3, 4))
+            else:
+                inset = np.array([0.25 * (hi[0] - lo[0]), 0.0, 0.0])
+                grid = _grid(lo + inset, hi - inset, (2, 3, 4))
+            pts.append(grid)
+            sides.append(np.full(len(grid), side))
+        return np.concatenate(pts), np.concatenate(sides)
+
+    def clear_of_table_at(self, centres: np.ndarray, R: np.ndarray, opening: np.ndarray) -> np.ndarray:
+        """bool (G,): every gripper box corner is at least ``table_clearance`` above the table."""
+        local, side = self.box_samples("corners")
+        z = self.to_world(centres, R, opening, local, side)[..., 2]
+        return z.min(axis=1) >= self.table_clearance
+
+    def clear_of_heightmap(self, centres, R, opening, hmap: HeightMap) -> np.ndarray:
+        """bool (G,): no sample point of the gripper boxes lies inside the height-map solid."""
+        local, side = self.box_samples("volume")
+        world = self.to_world(centres, R, opening, local, side)
+        return ~hmap.solid(world, self.heightmap_tolerance).any(axis=1)
+
+    def cloud_counts(self, P, centres, R, width, opening) -> tuple[np.ndarray, np.ndarray]:
+        """Per grasp: cloud points inside the gripper, and points in the closing region (both
+        (G,) int). For this count each finger is one box from its pad's inner face to the back
+        of its bar (``pad_length/2`` down to the palm face), a little larger than the pad +
+        bar pair; all boxes are grown by ``collision_margin``."""
+        g = self.gripper
+        m = self.collision_margin
+        pw, pl = g.pad_width / 2, g.pad_length / 2
+        depth = max(g.pad_thickness, g.finger_setback + g.finger_thickness)
+        px, py, _ = g.palm_size
+        import torch  # its matrix product, not numpy's: see to_world
+
+        hits = np.zeros(len(centres), dtype=int)
+        support = np.zeros(len(centres), dtype=int)
+        Pt = torch.from_numpy(np.ascontiguousarray(P, dtype=np.float32))
+        for s0 in range(0, len(centres), _BLOCK):
+            sl = slice(s0, s0 + _BLOCK)
+            Rb = torch.from_numpy(np.ascontiguousarray(R[sl], dtype=np.float32))
+            cb = torch.from_numpy(np.ascontiguousarray(centres[sl], dtype=np.float32))
+            # loc[m, g] = (P[m] - c[g]) @ R[g], as one matrix product (M, 3) @ (3, G*3).
+            loc = (Pt @ Rb.permute(1, 0, 2).reshape(3, -1)).reshape(len(Pt), -1, 3)
+            loc -= torch.einsum("gi,gij->gj", cb, Rb)[None]
+            ax, ay, z = loc[..., 0].abs(), loc[..., 1].abs(), loc[..., 2]
+            half = torch.from_numpy((0.5 * opening[sl]).astype(np.float32))[None]
+            finger = ((ay <= pw + m) & (ax >= half - m) & (ax <= half + depth + m)
+                      & (z >= -g.palm_offset - m) & (z <= pl + m))
+            palm = ((z <= -g.palm_offset + m) & (z >= -g.tcp_depth - m)
+                    & (ax <= px / 2 + m) & (ay <= py / 2 + m))
+            hits[sl] = (finger | palm).sum(dim=0).numpy()
+            reach = torch.from_numpy((0.5 * width[sl] + 0.003).astype(np.float32))[None]
+            closing = (ax <= reach) & (ay <= pw) & (z.abs() <= pl)
+            support[sl] = closing.sum(dim=0).numpy()
+        return hits, support
+
+
+def open_gripper_bounds(spec: GripperSpec) -> np.ndarray:
+    """Points (K, 3) in the TCP frame that bound the gripper opened to its full stroke: the pads'
+    outer tip corners and the palm's corners (the executor keeps them above the table)."""
+    h = spec.max_width / 2 + spec.pad_thickness
+    pts = [(sx * h, sy * spec.pad_width / 2, spec.pad_length / 2) for sx in (-1, 1) for sy in (-1, 1)]
+    px, py, _ = spec.palm_size
+    for z in (-spec.palm_offset, -spec.tcp_depth):
+        pts += [(sx * px / 2, sy * py / 2, z) for sx in (-1, 1) for sy in (-1, 1)]
+    return np.array(pts)

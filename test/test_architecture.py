@@ -1,0 +1,48 @@
+"""The package's structure: the inference path loads no simulator, and the layer contracts
+(pyproject.toml, checked by import-linter) catch an import that goes up a layer."""
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SIMULATORS = ("pybullet", "trimesh")
+
+
+@pytest.mark.parametrize("module", ["gpnet_ros.nodes.grasp_server", "gpnet_ros.nodes.ur5_executor",
+                                    "gpnet_ros.planning.gpnet_planner"])
+def test_the_inference_path_imports_no_simulator(module):
+    """In a fresh interpreter (this one has imported everything): importing the module, and
+    building the planners grasp_server serves, leaves pybullet and trimesh out of sys.modules."""
+    code = textwrap.dedent(f"""
+        import importlib, sys
+        importlib.import_module({module!r})
+        if {module!r}.endswith("grasp_server"):
+            from gpnet_ros.planning.registry import available_planners
+            for name, factory in available_planners().items():
+                factory()
+        print(",".join(m for m in {SIMULATORS!r} if m in sys.modules))
+    """)
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "", f"{module} loaded {out.stdout.strip()}"
+
+
+def _lint_imports(root: Path) -> subprocess.CompletedProcess:
+    exe = Path(sys.executable).with_name("lint-imports")
+    return subprocess.run([str(exe), "--config", str(root / "pyproject.toml"), "--no-cache"], cwd=root,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_the_layer_contracts_hold_and_catch_an_upward_import(tmp_path):
+    assert _lint_imports(ROOT).returncode == 0
+    copy = tmp_path / "repo"
+    shutil.copytree(ROOT / "gpnet_ros", copy / "gpnet_ros", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(ROOT / "pyproject.toml", copy)
+    core = copy / "gpnet_ros" / "core" / "grasp_set.py"   # the bottom layer importing a node
+    core.write_text(core.read_text() + "\nfrom gpnet_ros.nodes import grasp_server  # noqa\n")
+    out = _lint_imports(copy)
+    assert out.returncode != 0 and "gpnet_ros.core.grasp_set -> gpnet_ros.nodes.grasp_server" in out.stdout, out.stdout
