@@ -4,9 +4,14 @@
 # both go on from runs/<name>/last.pt (or from checkpoints/v2/<name>/last.pt, the committed copy,
 # on a fresh machine). Logs: runs/gpnet_v2.log, runs/gpnet_naive_v2.log.
 # Usage: bash scripts/make_model_v2.sh   (needs data/gpnet_v2: bash scripts/make_dataset_v2.sh)
+#        bash scripts/make_model_v2.sh save   (both runs, pruned, into checkpoints/v2/ for a commit)
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 GPNET=.venv/bin/gpnet
+if [ "${1:-}" = save ]; then  # last.pt without the optimiser state, best.pt, history.jsonl
+  for name in gpnet_v2 gpnet_naive_v2; do .venv/bin/python -m gpnet_ros.training.prune "runs/$name" "checkpoints/v2/$name"; done
+  exit 0
+fi
 D=data/gpnet_v2
 DATA=(--data "$D/random_urdfs" "$D/families" "$D/categories")
 mkdir -p runs

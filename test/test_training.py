@@ -63,6 +63,27 @@ def test_train_writes_checkpoints_and_resumes(dataset, tmp_path):
         train(dataset, out, replace(SMALL, naive=True), CONFIG, resume=True, progress=False)
 
 
+def test_a_pruned_run_is_small_and_resumes(dataset, tmp_path, caplog):
+    """gpnet_ros.training.prune: last.pt without the optimiser (what a commit carries), best.pt
+    and the history; training resumes from it at its step, the weights as they were."""
+    from gpnet_ros.training.prune import main as prune
+
+    out, kept = tmp_path / "run", tmp_path / "kept"
+    train(dataset, out, SMALL, CONFIG, progress=False)
+    assert prune([str(out), str(kept)]) == 0
+    assert {p.name for p in kept.iterdir()} == {"last.pt", "best.pt", "history.jsonl"}
+    full, pruned = read_checkpoint(out / "last.pt"), read_checkpoint(kept / "last.pt")
+    assert "optimizer" in full and "optimizer" not in pruned and pruned["step"] == full["step"] == 4
+    assert (kept / "last.pt").stat().st_size < 0.6 * (out / "last.pt").stat().st_size
+    assert all(torch.equal(full["state_dict"][k], v) for k, v in pruned["state_dict"].items())
+    with caplog.at_level("WARNING"):
+        train(dataset, kept, SMALL, replace(CONFIG, steps=6), resume=True, progress=False)
+    assert "no optimiser state" in caplog.text and read_checkpoint(kept / "last.pt")["step"] == 6
+    rows = [json.loads(line) for line in (kept / "history.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows if "total" in r] == list(range(6))
+    assert prune([str(out)]) == 2   # usage
+
+
 def test_training_stops_when_validation_stops_improving(dataset, tmp_path):
     """patience=1: the first validation sets the best, the next one that is not better stops the
     run (its last.pt says so), and resuming it does not train on."""

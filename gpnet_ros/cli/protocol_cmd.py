@@ -1,6 +1,6 @@
 """``gpnet protocol``: the lift protocol in one process, without ROS (the in-process twin of
 ``gpnet demo``: same cell, segmentation, planners, executor, objects and seeds; no DDS and no
-real-time pacing, so about 0.7 s a trial instead of about 3.6 s over ROS). For many trials per object."""
+real-time pacing, so several times faster per trial, docs/DESIGN_NOTES.md). For many trials per object."""
 from __future__ import annotations
 
 import argparse

@@ -182,7 +182,7 @@ def ferrari_canny_batch(
     """Ferrari-Canny scores of ``N`` two-contact grasps.
 
     Wrenches are built vectorised (:func:`grasp_wrenches`), one qhull call per
-    grasp (about 0.5 ms each for ``L = 8``).
+    grasp (its cost: docs/DESIGN_NOTES.md).
 
     Args:
         c1, c2: ``(N, 3)`` contact points, object frame, metres.

@@ -31,8 +31,7 @@ Procedure
 Rays are intersected with all triangles by a vectorised plane / barycentric
 test (:func:`first_ray_hits`; numpy only: ``mesh.ray`` needs the optional
 ``rtree`` / ``embree`` packages, which are not dependencies of this project).
-Cost grows with rays x faces: about 0.07 s per 1000 kept pairs on a
-1280-face sphere, 0.2 s on 5120 faces (2 CPU cores).
+Cost grows with rays x faces (timings: docs/DESIGN_NOTES.md).
 
 Then :func:`expand_pitch` samples the free pitch angle ``phi`` for each pair,
 :func:`drop_near_ground` removes candidates whose contacts are too close to

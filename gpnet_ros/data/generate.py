@@ -12,7 +12,7 @@ Per object, following the paper's appendix "The Dataset Acquisition Framework":
      ``depth_step``, ... ``max_depth`` that clears the table and the object (sim.trial
      .choose_depths; the contacts stay on the 37 mm pads); candidates that collide at every
      depth are dropped before any physics, and the first ``grasps_per_object`` of the others
-     are kept (most sampled approaches only collide: 80 % of the trials before this step);
+     are kept (most sampled approaches only collide, docs/DESIGN_NOTES.md);
   5. Ferrari-Canny score per contact pair (core.ferrari_canny), shared by its pitch angles;
   6. one physics trial per grasp at its depth (sim.trial), label stored (TrialLabel);
   7. depth views from random hemisphere cameras, back-projected to object-frame clouds

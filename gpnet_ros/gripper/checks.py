@@ -279,8 +279,8 @@ class GripperChecks:
                   side: np.ndarray) -> np.ndarray:
         """Grasp-frame points ``local`` (K, 3), moved ``side (K,) * opening / 2`` along x, in the
         parent frame for every grasp: (G, K, 3). One matrix product for the rotations."""
-        # torch's matrix product, not numpy's: numpy's BLAS threads go on spinning after the
-        # call and slowed the next torch call of a GPNet planner 4x (backbone 25 -> 100 ms)
+        # torch's matrix product, not numpy's: numpy's BLAS threads keep spinning after the
+        # call and slow the next torch call (docs/DESIGN_NOTES.md)
         import torch
 
         def t(a):

@@ -51,7 +51,7 @@ def read_checkpoint(path: Path, map_location="cpu") -> dict:
 def load_model(path: Path, map_location="cpu") -> tuple[GPNet, dict]:
     """The model rebuilt from the checkpoint's own config, weights loaded, in eval mode, with
     weights below 1e-20 set to 0 (see gpnet_ros.model.tiny_weights: they change no output and
-    slow CPU inference up to 20x); and the checkpoint payload (metrics, dataset, ...)."""
+    slow CPU inference); and the checkpoint payload (metrics, dataset, ...)."""
     payload = read_checkpoint(path, map_location)
     try:
         model = GPNet(GPNetConfig.from_dict(payload["config"]))

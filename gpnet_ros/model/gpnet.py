@@ -8,7 +8,7 @@ Pipeline for one object-frame cloud (metres; origin on the table under the objec
      100 points) [f(p'), (p' - p_i)/spacing], max-pooled over the ANCHOR-DEPENDENT
      neighbourhood of eq. (7): |p' - p_i| (|cos(p_i->p', x~_j->p_i)| + 1) <= eps.
      Two ways to pool (``direction_bins``):
-       0  exact: a masked max-pool per proposal (the first shipped models);
+       0  exact: a masked max-pool per proposal;
        D  binned: eq. (7) evaluated once per contact for D fixed directions covering the
           hemisphere (|cos| makes u and -u the same), each proposal takes the bin nearest its
           direction x~_j -> p_i. Per-contact work instead of per-proposal work: the
@@ -40,8 +40,8 @@ SCALE = (0.11, 0.11, 0.22)
 def cpu_backbone() -> PointNet2Config:
     """The default backbone: the official 4-level MSG layout (radii, neighbourhood sizes) with
     a quarter of the centroids (256/64/16/4 for 1024 input points) and narrower deep layers
-    (1.5M parameters in all, 0.6 s per 4-cloud training step on one CPU thread, against 0.9 s
-    for the official widths): a CPU training budget of an hour. PointNet2Config.official()
+    (1.5M parameters in all; faster to train than the official widths, docs/DESIGN_NOTES.md):
+    a CPU training budget of an hour. PointNet2Config.official()
     restores the paper's layout."""
     return PointNet2Config(
         npoints=(256, 64, 16, 4),
@@ -163,7 +163,7 @@ class GPNet(nn.Module):
         With autograd, the arg-max is found on the (C,D,k,L) masked tensor without a graph and
         the maxima are gathered from ``hidden``: the same values and gradients (the max's
         gradient goes to its arg-max), for a (C,D,L) scatter instead of the backward of ops on
-        (C,D,k,L) tensors, which was most of a training step's backward pass (0.7 -> 0.3 s)."""
+        (C,D,k,L) tensors, which was most of a training step's backward pass (docs/DESIGN_NOTES.md)."""
         keep = (rel @ self.directions.T).abs() + dist[..., None] <= self.config.neighbourhood_eps  # (C,k,D)
         keep[:, 0, :] = True                                                                      # p_i itself
         keep = keep.transpose(1, 2)[..., None]                                                    # (C,D,k,1)

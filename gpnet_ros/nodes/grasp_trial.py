@@ -49,7 +49,7 @@ from gpnet_ros.ros.robot_messages import pose_to_matrix, time_to_seconds
 #: Procedural test objects (not in the dataset: its seeds are below 1000) and two pybullet_data
 #: models. Seeds from 1001 in list order; for the two box categories the first seed from there
 #: whose middle side is at most 75 mm (the 2F-85's 85 mm stroke less 10 mm): a box resting on a
-#: face can only be held across a horizontal side, and seeds 1004 / 1006 were 80 / 91 mm across.
+#: face can only be held across a horizontal side (skipped seeds: docs/DESIGN_NOTES.md).
 
 
 class GraspTrial(Node):

@@ -59,9 +59,7 @@ TEARDOWN_LIMIT_S = 6.0
 
 def _exit_within(seconds: float, code: int) -> None:
     """Exit with ``code`` after ``seconds`` unless the process has ended by then: a node told to
-    stop must stop (a CI run once saw ur5_executor hang after SIGINT, with nothing logged, until
-    the launcher's SIGKILL 10 s later; the cause, in teardown or at the interpreter's thread
-    joins, is not found yet)."""
+    stop must stop, even when its teardown hangs (docs/DESIGN_NOTES.md)."""
     def watchdog() -> None:
         time.sleep(seconds)
         print(f"[gpnet_ros] teardown took more than {seconds:g} s; exiting", file=sys.stderr, flush=True)

@@ -46,15 +46,12 @@ class GPNetPlanner:
     antipodal probability exceeds it (paper: 0.5); score_threshold: keep regressed grasps whose
     classification score reaches it (official code: 0.5); min_keep: when fewer pass a
     threshold, the best min_keep by that score are kept instead, so that enough candidates
-    reach the gripper checks (test split, 4 views, sim success@10%: 0.831 with 50, 0.838 with
-    150 or 300: bowls keep a rim grasp more often).
+    reach the gripper checks (bowls keep a rim grasp more often; docs/DESIGN_NOTES.md).
 
     rank: what orders the grasps. "product" (default): classification score x antipodal
     probability of the proposal the grasp was regressed from; "score": the classification
-    score alone (the official code). On the test split (2 views, shipped model) the product
-    lifted sim success@10% from 0.64 to 0.73 at the same rule-based success (bottles 0.70 ->
-    1.00: the classification head alone ranked grasps high on a lying bottle's upper half,
-    which squeeze out of the pads, about as high as the centred ones).
+    score alone (the official code). The product ranks lower the grasps that would squeeze
+    out of the pads, e.g. on a lying bottle's upper half (docs/DESIGN_NOTES.md).
     checks: the physics violations ruled out before ranking (the paper's real test executes
     "the top confident grasp without physics violation"), with the antipodal baseline's box
     model of the gripper opened to the full stroke (gpnet_ros.gripper.checks.GripperChecks):
@@ -62,8 +59,7 @@ class GPNetPlanner:
         the height-map solid under them, with points between the pads, at the first grasp
         depth that passes (the grasp backed away along its approach, up to 16 mm). Most failures of the
         network's top grasps in simulation were a finger landing on the object (a width or
-        centre off by a few mm); on the test split (4 views, shipped model, one run of
-        scripts/eval_all.sh) sim success@10% is 0.838 with them and 0.753 with "table";
+        centre off by a few mm; their gain over "table": models/README.md);
       "table": only the table (object frame z = 0), which needs no cloud; without it bowls
         were grasped by their foot, through the table;
       "none": the network's grasps as they are.
@@ -102,9 +98,9 @@ class GPNetPlanner:
 
     @torch.no_grad()
     def plan(self, points: np.ndarray, rng: np.random.Generator) -> GraspSet:
-        cfg = self.model.config
         """Grasps in the object frame, best first; ``stats`` holds the seconds of each stage that
         ran (an early return has fewer) and the proposals evaluated."""
+        cfg = self.model.config
         stats = {"proposals_evaluated": 0}
         pts = crop(np.asarray(points, dtype=float))
         if len(pts) < 16:

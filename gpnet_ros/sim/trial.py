@@ -70,12 +70,9 @@ class TrialConfig:
 
     The defaults (240 Hz, 20 solver iterations, contact checks every 4th step
     of the lift) were chosen against :meth:`high_fidelity` (240 Hz, 50
-    iterations) on antipodal grasps: 98.4 % label agreement on the non-collision
-    trials over the eight procedural categories, 100 % on a 15-case
-    mass/friction/force sweep down to friction 0.05. 120 Hz / 10 iterations
-    agreed on only 83-93 % (it drops low-friction grasps), 180 Hz / 10 on 94 %.
-    The step count, not the iteration count, dominates the cost: about 200
-    steps per lifted trial, ~35 us a step on a convex object.
+    iterations): they give nearly the same labels, where coarser steps drop
+    low-friction grasps. The step count, not the iteration count, dominates
+    the cost (docs/DESIGN_NOTES.md).
 
     Attributes:
         timestep: physics step, s.

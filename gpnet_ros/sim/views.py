@@ -27,10 +27,8 @@ window matches the pinhole's image rectangle (see :func:`opengl_projection_matri
 PyBullet takes both as column-major 16-element lists. The depth buffer value ``d`` in
 ``[0, 1]`` linearises to ``z = far * near / (far - (far - near) * d)``.
 
-Cost per 320x240 view (TinyRenderer, 2 busy CPU cores; rasterisation dominates, the numpy
-back-projection is well under 1 ms): 3 to 6 ms for a 10 cm box at 0.35 to 0.6 m (about 4000
-points), about 28 ms for a 4k-face mesh filling the image, 15 to 60 ms with the table rendered
-(it fills the image). TinyRenderer always renders the colour image too.
+Rasterisation dominates the cost of a view, not the numpy back-projection; TinyRenderer always
+renders the colour image too (timings: docs/DESIGN_NOTES.md).
 """
 
 from __future__ import annotations
@@ -204,9 +202,8 @@ def opengl_view_matrix(T_world_camera: np.ndarray) -> list:
 def opengl_projection_matrix(intrinsics: CameraIntrinsics) -> list:
     """PyBullet projection matrix (column-major, 16 floats) equivalent to the pinhole.
 
-    TinyRenderer samples each pixel at a corner of its window cell, not at its centre:
-    measured with sub-pixel shifts of a box (test_views.py,
-    ``test_renders_align_with_pixel_centres``), a symmetric
+    TinyRenderer samples each pixel at a corner of its window cell, not at its centre
+    (docs/DESIGN_NOTES.md): a symmetric
     ``glFrustum`` over ``u in [-0.5, W - 0.5]`` puts the sample of column ``j`` at
     ``u = j - 0.5`` and that of row ``i`` at ``v = i + 0.5``. The frustum is therefore
     shifted so that the samples fall on the pixel centres ``(u, v) = (j, i)`` that

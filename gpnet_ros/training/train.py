@@ -349,7 +349,11 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
         if payload["config"] != model_config.to_dict():
             raise ValueError(f"{last} was trained with another model config; use a new --out")
         model.load_state_dict(payload["state_dict"])
-        optim.load_state_dict(payload["optimizer"])
+        if "optimizer" in payload:
+            optim.load_state_dict(payload["optimizer"])
+        else:  # gpnet_ros.training.prune: the weights and the schedule go on, Adam's moments restart
+            log.warning("%s holds no optimiser state (a pruned checkpoint): Adam starts afresh at step %d",
+                        last, payload["step"])
         start, best = payload["step"], payload.get("best", best)
         elapsed = payload.get("elapsed_s", 0.0)
         init_info = payload.get("init_from")

@@ -62,8 +62,8 @@ class ExecutionConfig:
     return_speed: float = 0.5        # carrying the object back: slower than free motions
     table_z: float = 0.0
     table_clearance: float = 0.0     # the open-gripper points are the pads' outer corners at full
-                                     # stroke, a box around the fingers; 5 mm left 6 of 96 trials
-                                     # with no plan for grasps low on lying objects, 0 left 1
+                                     # stroke, a box around the fingers; a margin leaves grasps low
+                                     # on lying objects without a plan (docs/DESIGN_NOTES.md)
     max_tracking_error: float = 0.15  # rad; contact in the final approach deflects the arm (see README)
     max_line_deviation: float = 0.01
     grasp_force: float = 40.0
