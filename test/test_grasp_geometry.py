@@ -402,31 +402,33 @@ def test_grasp_poses_container():
 
 # ----------------------------------------------------------------- validation
 @pytest.mark.parametrize(
-    "call",
+    ("call", "message"),
     [
-        lambda: gg.contacts_to_pose(np.zeros((3, 3)), np.ones((4, 3)), np.zeros(3)),
-        lambda: gg.contacts_to_pose(np.zeros((3, 2)), np.ones((3, 2)), np.zeros(3)),
-        lambda: gg.contacts_to_pose(np.zeros((3, 3)), np.ones((3, 3)), np.zeros(4)),
-        lambda: gg.contacts_to_pose(np.zeros(3), [np.nan, 1, 1], 0.0),
-        lambda: gg.contacts_to_pose(np.zeros(3), np.ones(3), np.inf),
-        lambda: gg.pose_to_contacts(np.zeros((2, 3)), np.zeros((3, 3, 3)), np.zeros(2)),
-        lambda: gg.pose_to_contacts(np.zeros(3), np.eye(3), np.zeros(2)),
-        lambda: gg.pose_to_matrix(np.zeros((2, 3)), np.eye(3)),
-        lambda: gg.matrix_to_pose(np.eye(3)),
-        lambda: gg.rotation_to_euler(np.eye(4)),
-        lambda: gg.euler_to_rotation(np.zeros((2, 2))),
-        lambda: gg.rotation_to_quat_xyzw(np.zeros((2, 3))),
-        lambda: gg.centre_distance(np.zeros((2, 2)), np.zeros((2, 3))),
-        lambda: gg.rotation_angle(np.zeros((2, 3)), np.eye(3)),
-        lambda: gg.flip_grasp(np.zeros(3)),
-        lambda: gg.phi_zero_approach(np.zeros(3)),
-        lambda: gg.phi_zero_approach(np.ones(2)),
-        lambda: gg.normalize(np.zeros((2, 3))),
-        lambda: gg.grasp_match(np.zeros((2, 3)), np.zeros((3, 3, 3)), np.zeros(3), np.eye(3), 0.1, 0.1),
+        (lambda: gg.contacts_to_pose(np.zeros((3, 3)), np.ones((4, 3)), np.zeros(3)), "must have the same shape"),
+        (lambda: gg.contacts_to_pose(np.zeros((3, 2)), np.ones((3, 2)), np.zeros(3)), "c1 must have shape"),
+        (lambda: gg.contacts_to_pose(np.zeros((3, 3)), np.ones((3, 3)), np.zeros(4)), "phi must be a scalar"),
+        (lambda: gg.contacts_to_pose(np.zeros(3), [np.nan, 1, 1], 0.0), "c2 has non-finite"),
+        (lambda: gg.contacts_to_pose(np.zeros(3), np.ones(3), np.inf), "phi has non-finite"),
+        (lambda: gg.pose_to_contacts(np.zeros((2, 3)), np.zeros((3, 3, 3)), np.zeros(2)), "disagree in batch shape"),
+        (lambda: gg.pose_to_contacts(np.zeros(3), np.eye(3), np.zeros(2)), "disagree in batch shape"),
+        (lambda: gg.pose_to_matrix(np.zeros((2, 3)), np.eye(3)), "disagree in batch shape"),
+        (lambda: gg.matrix_to_pose(np.eye(3)), "T must have shape"),
+        (lambda: gg.rotation_to_euler(np.eye(4)), "R must have shape"),
+        (lambda: gg.euler_to_rotation(np.zeros((2, 2))), "e must have shape"),
+        (lambda: gg.rotation_to_quat_xyzw(np.zeros((2, 3))), "R must have shape"),
+        (lambda: gg.centre_distance(np.zeros((2, 2)), np.zeros((2, 3))), "ca must have shape"),
+        (lambda: gg.rotation_angle(np.zeros((2, 3)), np.eye(3)), "Ra must have shape"),
+        (lambda: gg.flip_grasp(np.zeros(3)), "rotations must have shape"),
+        (lambda: gg.phi_zero_approach(np.zeros(3)), "zero-length"),
+        (lambda: gg.phi_zero_approach(np.ones(2)), "axis must have shape"),
+        (lambda: gg.normalize(np.zeros((2, 3))), "zero-length"),
+        (lambda: gg.grasp_match(np.zeros((2, 3)), np.zeros((3, 3, 3)), np.zeros(3), np.eye(3), 0.1, 0.1),
+         "disagree in batch shape"),
     ],
 )
-def test_bad_input_raises_value_error(call):
-    with pytest.raises(ValueError):
+def test_bad_input_raises_value_error(call, message):
+    """Our own checks refuse them, with a message (not numpy failing later on the shapes)."""
+    with pytest.raises(ValueError, match=message):
         call()
 
 
