@@ -3,7 +3,8 @@
 #   gpnet train --data data/gpnet_v2/random_urdfs data/gpnet_v2/families data/gpnet_v2/categories \
 #     --config config/gpnet_v2.yaml --init models/gpnet.pt --out runs/gpnet_v2 --resume
 # Model selection: simulated success@10% on 48 validation objects (16 per shard), 2 views each;
-# the test splits are never read. Stops after 4 validations without a better one.
+# the test splits are never read. Stops after 8 validations without a better one (the metric,
+# on 96 views, moves by +-0.04 between validations of the same model quality).
 # (defaults: GPNetConfig, ProposalConfig, TrainConfig; a file names only what it changes)
 model: {}
 train:
@@ -12,5 +13,5 @@ train:
   val_objects: 48
   val_sim: true
   select_on: sim_success@10
-  patience: 4
+  patience: 8
   seed: 2
