@@ -3,8 +3,8 @@
 #   gpnet train --data data/gpnet_v2/random_urdfs data/gpnet_v2/families data/gpnet_v2/categories \
 #     --config config/gpnet_v2.yaml --init models/gpnet.pt --out runs/gpnet_v2 --resume
 # Model selection: simulated success@10% on 48 validation objects (16 per shard), 2 views each;
-# the test splits are never read. Stops after 8 validations without a better one (the metric,
-# on 96 views, moves by +-0.04 between validations of the same model quality).
+# the test splits are never read. Stops after 8 validations without a better one (on 96 views
+# the metric's binomial standard error is about 0.04: 4 validations are too few to judge).
 # (defaults: GPNetConfig, ProposalConfig, TrainConfig; a file names only what it changes)
 model: {}
 train:
