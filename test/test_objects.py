@@ -151,9 +151,20 @@ def test_bottle_neck_is_not_filled(generated) -> None:
     model = generated[("bottle", 0)]
     parts = [load(p) for p in model.collision_paths]
     assert len(parts) > 3
-    # the narrowest horizontal slice of the parts' union is the neck, not the body
-    neck = min(np.ptp(p.vertices[:, 0]) for p in parts)
-    assert neck < 0.6 * model.extents[0]
+    # horizontal slices through the neck: the parts' union is as narrow as the mesh there (within
+    # 3 mm), where one hull over the parts would be twice as wide
+    mesh = load(model.mesh_path)
+    lo, hi = mesh.bounds[:, 2]
+
+    def width(meshes, z: float) -> float:
+        xs = [sec.vertices[:, 0] for p in meshes
+              if (sec := p.section(plane_origin=[0.0, 0.0, z], plane_normal=[0.0, 0.0, 1.0])) is not None]
+        return float(np.ptp(np.concatenate(xs))) if xs else 0.0
+
+    hull = trimesh.util.concatenate(parts).convex_hull
+    for z in lo + np.array([0.75, 0.8, 0.85]) * (hi - lo):
+        assert width(parts, z) <= width([mesh], z) + 0.003
+        assert width(parts, z) < 0.7 * width([hull], z)
 
 
 def test_convex_categories_use_one_hull(generated) -> None:
@@ -235,11 +246,19 @@ def test_decomposition_is_cached(generated, tmp_path: Path, monkeypatch) -> None
         convex_parts(copy, tmp_path)
 
 
-def test_vhacd_fallback(generated, bullet, tmp_path: Path, capfd) -> None:
+def test_vhacd_fallback(generated, bullet, tmp_path: Path, capfd, monkeypatch) -> None:
+    """V-HACD decomposes the (concave) bottle into several parts, silently, and "auto" falls back
+    to it when CoACD is not importable."""
     mesh_path = generated[("bottle", 1)].mesh_path
-    parts = convex_parts(mesh_path, tmp_path, DecompositionParams(method="vhacd"))
-    assert_parts_ok(parts, bullet)
+    parts = assert_parts_ok(convex_parts(mesh_path, tmp_path, DecompositionParams(method="vhacd")), bullet)
+    assert len(parts) >= 2, "V-HACD gave no parts: only the convex hull fallback ran"
     assert "V-HACD" not in capfd.readouterr().out  # its console output is silenced
+    calls = []
+    run_vhacd = decomposition._run_vhacd
+    monkeypatch.setattr(decomposition, "_coacd_available", lambda: False)
+    monkeypatch.setattr(decomposition, "_run_vhacd", lambda mesh, params: calls.append(1) or run_vhacd(mesh, params))
+    pieces = decomposition.decompose(trimesh.load(mesh_path, process=True), DecompositionParams(method="auto"))
+    assert calls == [1] and len(pieces) >= 2
 
 
 def test_concave_mesh_is_decomposed_by_coacd(bullet, tmp_path: Path) -> None:

@@ -51,7 +51,14 @@ def test_unreachable_grasps_fail_with_reasons(cell, can):
     assert np.allclose(cell.joint_positions(), cell.q_home, atol=0.02)     # never moved
 
 
-def test_cancel_mid_motion_stops_smoothly(cell, can):
+def test_cancel_mid_motion_stops_smoothly(cell, can, monkeypatch):
+    """A cancel mid-motion brakes with one Ruckig stop from the moving state (within the joint
+    limits, ending at rest) and leaves the arm at rest part-way."""
+    from gpnet_ros.sim import robot_world
+
+    brakes = []
+    plan_stop = robot_world.plan_stop
+    monkeypatch.setattr(robot_world, "plan_stop", lambda *a, **k: brakes.append(plan_stop(*a, **k)) or brakes[-1])
     cell.reset_scene(can, 0)
     T = cell.tcp_pose()
     T_base = np.linalg.inv(cell.config.T_world_base) @ T
@@ -74,6 +81,12 @@ def test_cancel_mid_motion_stops_smoothly(cell, can):
     finally:
         del cell.follow
     assert res.cancelled and res.reason == "cancelled" and not res.success
+    assert len(brakes) == 1
+    brake, limits = brakes[0], cell.config.limits
+    assert np.abs(brake.velocities[0]).max() > 0.1                      # braking from motion
+    assert np.allclose(brake.velocities[-1], 0.0, atol=1e-9)
+    assert np.all(np.abs(brake.velocities) <= np.asarray(limits.velocity) + 1e-6)
+    assert np.all(np.abs(brake.accelerations) <= np.asarray(limits.acceleration) + 1e-6)
     cell.settle_arm(20)
     assert np.abs(cell.joint_velocities()).max() < 0.05                    # at rest
     assert np.abs(cell.joint_positions() - cell.q_home).max() > 0.05       # stopped part-way
