@@ -133,3 +133,20 @@ def test_losing_the_object_is_named_by_phase(cell, can, move, words):
     finally:
         del cell.follow
     assert calls["n"] >= move and not rec.success and words in rec.reason, rec
+
+
+def test_eval_command_takes_objects_as_the_protocol_does(tmp_path, capsys):
+    """gpnet eval --object: 'category:seed' like gpnet protocol; a spec that names nothing is a
+    one-line error (exit 2), not a traceback."""
+    import json
+
+    from gpnet_ros.cli.main import main
+
+    out = tmp_path / "eval"
+    args = ["eval", "--planner", "random", "--views", "1", "--no-sim", "--out", str(out)]
+    assert main(args + ["--object", "soda_can:1001"]) == 0
+    assert set(json.loads((out / "results.json").read_text())["planners"]["random"]["by_category"]) == {"soda_can"}
+    capsys.readouterr()
+    assert main(args + ["--object", "teapot:3"]) == 2 and "unknown category 'teapot'" in capsys.readouterr().err
+    assert main(args + ["--object", str(tmp_path / "missing.urdf")]) == 2
+    assert "no such object file" in capsys.readouterr().err

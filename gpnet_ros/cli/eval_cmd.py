@@ -17,8 +17,9 @@ def add_parser(sub) -> None:
     p.add_argument("--split", default="test", help="train, val or test")
     p.add_argument("--max-objects", type=int, default=None,
                    help="at most this many of the split's objects, spread evenly over them")
-    p.add_argument("--object", type=Path, action="append", default=[],
-                   help="a mesh (.obj/.stl/.ply), URDF or object .json to evaluate on (repeatable)")
+    p.add_argument("--object", action="append", default=[],
+                   help="an object to evaluate on (repeatable): a mesh (.obj/.stl/.ply), URDF or object .json, "
+                        "'pybullet_data/<path>', or 'category:seed' (procedural), as gpnet protocol takes them")
     p.add_argument("--views", type=int, default=4, help="views per object")
     p.add_argument("--max-grasps", type=int, default=50, help="predictions kept per view after NMS")
     p.add_argument("--no-sim", action="store_true", help="skip simulation trials")
@@ -67,8 +68,12 @@ def _run(args: argparse.Namespace) -> int:
         sections.append(("dataset", f"{names} split {args.split} ({len(objects)} objects)", objects))
     if args.object:
         cache = Path(tempfile.mkdtemp(prefix="gpnet_eval_objects_"))
-        sections.append(("objects", ", ".join(p.name for p in args.object),
-                         file_objects(args.object, cache, args.views, args.seed)))
+        try:
+            objects = file_objects(args.object, cache, args.views, args.seed)
+        except (FileNotFoundError, ValueError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        sections.append(("objects", ", ".join(Path(s).name for s in args.object), objects))
     for key, desc, objects in sections:
         results = evaluate(planners, objects, config)
         out = args.out / key if len(sections) > 1 else args.out

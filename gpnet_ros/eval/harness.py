@@ -92,15 +92,19 @@ def dataset_objects(root: Path, split: str = "test", views: int = 4) -> list[Eva
     return out
 
 
-def file_objects(paths: list[Path], cache_dir: Path, views: int = 4, seed: int = 0) -> list[EvalObject]:
-    """Mesh/URDF/object-JSON files: load, settle (seeded), render ``views`` views. No ground truth."""
-    from gpnet_ros.objects.loaders import load_object
+def file_objects(specs: list[str | Path], cache_dir: Path, views: int = 4, seed: int = 0) -> list[EvalObject]:
+    """Objects given as mesh/URDF/object-JSON files, ``pybullet_data/<path>`` or ``category:seed``
+    (:func:`~gpnet_ros.objects.loaders.parse_object_spec`, as ``gpnet protocol`` takes them):
+    load, settle (seeded), render ``views`` views. No ground truth. Raises FileNotFoundError /
+    ValueError for a spec that names nothing."""
+    from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
     from gpnet_ros.sim.views import render_views
     from gpnet_ros.sim.world import TrialWorld
 
     out = []
-    for i, path in enumerate(paths):
-        model = load_object(Path(path), Path(cache_dir))
+    for i, spec in enumerate(specs):
+        path = str(spec)
+        model = load_object_spec(*parse_object_spec(path), Path(cache_dir))
         with TrialWorld() as world:
             stable = world.settle(model, seed + i)
         rendered = render_views(model.mesh_path, stable.T_world_model, stable.T_world_object, views, seed + i)

@@ -126,7 +126,9 @@ def plot(results: dict, png: Path, title: str = "") -> Path:
         ax.set_ylim(0, 1)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("rate")
-    axes[0].legend()
+    drawn = [ax for ax in axes if ax.get_legend_handles_labels()[0]]   # objects without ground truth
+    if drawn:                                                            # have no rule-based curves
+        drawn[0].legend()
     if title:
         fig.suptitle(title)
     return save_figure(fig, png)
