@@ -14,7 +14,7 @@ from gpnet_ros.model.proposals import GroundTruth, ProposalConfig, anchor_grid, 
 from gpnet_ros.model.training_data import ObjectData, make_sample
 from gpnet_ros.training.train import TrainConfig, training_step
 
-SMALL = GPNetConfig(num_points=256, neighbours=16, local_dim=32, head_hidden=32,
+SMALL = GPNetConfig(num_points=256, neighbours=16, neighbour_stride=1, direction_bins=0, local_dim=32, head_hidden=32,
                     backbone=PointNet2Config(npoints=(64, 16), radii=((0.1, 0.2), (0.3, 0.6)),
                                              nsamples=((8, 16), (8, 16)),
                                              sa_mlps=(((16, 32), (16, 32)), ((32, 64), (32, 64))),
@@ -205,6 +205,16 @@ def test_binned_heads_equal_the_unsplit_first_layer():
                        model._anchor_features(ctx.contact_xyz[pc], anchors)], 1)
         want = model.ap_head(x).squeeze(1)
     torch.testing.assert_close(ap, want, rtol=1e-5, atol=1e-5)
+
+
+def test_a_checkpoint_config_without_the_newer_fields_keeps_its_behaviour():
+    """Checkpoints written before neighbour_stride / direction_bins existed were trained with every
+    nearest point and exact eq. (7); they must not load with today's defaults (12 bins, stride 5)."""
+    old = GPNetConfig().to_dict()
+    del old["neighbour_stride"], old["direction_bins"]
+    config = GPNetConfig.from_dict(old)
+    assert (config.neighbour_stride, config.direction_bins) == (1, 0)
+    assert GPNetConfig.from_dict(GPNetConfig().to_dict()) == GPNetConfig()
 
 
 def test_binned_model_trains_and_round_trips(tmp_path):

@@ -21,7 +21,7 @@ from gpnet_ros.model.tiny_weights import TINY
 from gpnet_ros.objects.procedural import generate_objects
 from gpnet_ros.training.train import TrainConfig, TrainingError, train
 
-SMALL = GPNetConfig(num_points=256, neighbours=16, local_dim=32, head_hidden=32,
+SMALL = GPNetConfig(num_points=256, neighbours=16, neighbour_stride=1, direction_bins=0, local_dim=32, head_hidden=32,
                     backbone=PointNet2Config(npoints=(64, 16), radii=((0.1, 0.2), (0.3, 0.6)),
                                              nsamples=((8, 16), (8, 16)),
                                              sa_mlps=(((16, 32), (16, 32)), ((32, 64), (32, 64))),

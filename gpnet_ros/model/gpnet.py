@@ -68,10 +68,17 @@ class GPNetConfig:
 
     @staticmethod
     def from_dict(d: dict) -> "GPNetConfig":
-        d = dict(d)
+        """The config a checkpoint stored. Keys added after a checkpoint was written take the
+        value that checkpoint was trained with, not today's default."""
+        d = {**LEGACY, **d}
         d["proposals"] = ProposalConfig(**d.get("proposals", {}))
         d["backbone"] = PointNet2Config(**{k: _tuplify(v) for k, v in dict(d.get("backbone", {})).items()})
         return GPNetConfig(**d)
+
+
+#: Fields newer than the first checkpoints, with the behaviour those had (every nearest point,
+#: eq. (7) per proposal); today's defaults differ.
+LEGACY = {"neighbour_stride": 1, "direction_bins": 0}
 
 
 def _tuplify(v):

@@ -103,7 +103,12 @@ class RosRobot:
 
     def _gripper(self, width: float, force: float | None) -> GripperCommand.Response:
         request = GripperCommand.Request(width=float(width), force=float(force or 0.0))
-        res = call_service(self.node.gripper_client, request, 30.0)
+        try:
+            res = call_service(self.node.gripper_client, request, 30.0)
+        except RuntimeError as exc:  # the reasons a goal reports, in the executor's words
+            missing = "not available" in str(exc)
+            raise RuntimeError("the robot's gripper service is not available" if missing
+                               else "gripper command timed out") from exc
         self._same_process()  # the answer may have come from a new robot process
         return res
 
