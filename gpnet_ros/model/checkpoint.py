@@ -25,8 +25,12 @@ def save_checkpoint(path: Path, model: GPNet, extra: dict | None = None) -> Path
     kill at any moment leaves the previous file or the new one, never half of one. ``extra``:
     dataset, metrics, optimizer/step state, ... (anything torch.save can store)."""
     model = getattr(model, "module", model)  # unwrap DistributedDataParallel
-    payload = {"format": FORMAT, "version": VERSION, "config": model.config.to_dict(),
-               "state_dict": model.state_dict(), **(extra or {})}
+    return write_payload(path, {"format": FORMAT, "version": VERSION, "config": model.config.to_dict(),
+                                "state_dict": model.state_dict(), **(extra or {})})
+
+
+def write_payload(path: Path, payload: dict) -> Path:
+    """Atomically write a checkpoint payload as read by :func:`read_checkpoint`."""
     buf = io.BytesIO()
     torch.save(payload, buf)
     return atomic_write_bytes(Path(path), buf.getvalue())

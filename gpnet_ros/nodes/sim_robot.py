@@ -81,12 +81,12 @@ class SimRobot(Node):
         rtf, self._camera_period, self._noise = v["real_time_factor"], v["camera_period"], v["depth_noise"]
         self._state_period = 1.0 / v["joint_state_rate"]
         cam = [v[f"camera.{k}"] for k in ("distance", "elevation_deg", "azimuth_deg")]
-        self._cache = Path(self.get_parameter("cache_dir").value or tempfile.mkdtemp(prefix="gpnet_sim_"))
+        self._cache = Path(v["cache_dir"] or tempfile.mkdtemp(prefix="gpnet_sim_"))
         self._rtf = rtf
         self._rng = np.random.default_rng(0)
         config = CellConfig(camera=CameraPose(distance=cam[0], elevation_deg=cam[1], azimuth_deg=cam[2]))
         try:
-            self.cell = RobotCell(config, cache_dir=self._cache, gui=bool(self.get_parameter("gui").value))
+            self.cell = RobotCell(config, cache_dir=self._cache, gui=bool(v["gui"]))
         except Exception as exc:
             raise StartupError(f"sim_robot: could not start the simulation: {exc}") from exc
         self._pub_clock = self.create_publisher(Clock, "/clock", 10)
@@ -110,7 +110,7 @@ class SimRobot(Node):
         self.create_service(ResetScene, "~/reset_scene", self._on_reset, callback_group=group)
         self.create_service(GetObjectState, "~/object_state", self._on_object_state, callback_group=group)
         self.create_service(Trigger, "~/capture", self._on_capture, callback_group=group)
-        start = str(self.get_parameter("object").value)
+        start = str(v["object"])
         ok, message = self._run(lambda: self._reset(*parse_object_spec(start), None, 0))
         if not ok:
             raise StartupError(f"sim_robot: could not load the start object '{start}': {message}")

@@ -43,7 +43,7 @@ from gpnet_ros.kinematics.ur5 import JOINT_NAMES, JointLimits
 from gpnet_ros.nodes.node_runner import LATCHED, run_node
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
 from gpnet_ros.ros.endpoint_watch import EndpointWatch
-from gpnet_ros.ros.futures import call_service, send_goal, wait_future
+from gpnet_ros.ros.futures import ServiceTimeout, ServiceUnavailable, call_service, send_goal, wait_future
 from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.robot_messages import frame_transform, from_transform_array, pose_to_matrix, to_joint_trajectory
 from gpnet_ros.trajectories.grasp_execution import ExecutionConfig, GraspExecutor, Phase
@@ -103,12 +103,12 @@ class RosRobot:
 
     def _gripper(self, width: float, force: float | None) -> GripperCommand.Response:
         request = GripperCommand.Request(width=float(width), force=float(force or 0.0))
-        try:
+        try:  # the reasons a goal reports, in the executor's words
             res = call_service(self.node.gripper_client, request, 30.0)
-        except RuntimeError as exc:  # the reasons a goal reports, in the executor's words
-            missing = "not available" in str(exc)
-            raise RuntimeError("the robot's gripper service is not available" if missing
-                               else "gripper command timed out") from exc
+        except ServiceUnavailable as exc:
+            raise RuntimeError("the robot's gripper service is not available") from exc
+        except ServiceTimeout as exc:
+            raise RuntimeError("gripper command timed out") from exc
         self._same_process()  # the answer may have come from a new robot process
         return res
 
@@ -123,7 +123,7 @@ class UR5Executor(Node):
     def __init__(self) -> None:
         super().__init__("ur5_executor")
         # all read once at start-up
-        v = declare_parameters(self, [Param(*spec[:4], read_only=True) for spec in (
+        v = declare_parameters(self, [Param(*spec, read_only=True) for spec in (
             ("robot", "sim_robot", "name of the robot node (its follow_trajectory action and gripper service)"),
             ("transform_timeout", 5.0, "wall s a goal waits for its frame in /static_transforms", (0.0, 60.0)),
             ("robot_timeout", 10.0, "wall s without feedback from the robot before a trajectory fails", (0.5, 600.0)),

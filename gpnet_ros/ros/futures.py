@@ -5,6 +5,14 @@ from __future__ import annotations
 import threading
 
 
+class ServiceUnavailable(RuntimeError):
+    """No server answered ``wait_for_service``."""
+
+
+class ServiceTimeout(RuntimeError):
+    """The server matched but no response came in time."""
+
+
 def wait_future(future, timeout: float) -> bool:
     """Block this thread until ``future`` is done or ``timeout`` s pass; True when done. The
     executor's other threads complete the future."""
@@ -17,15 +25,15 @@ def call_service(client, request, timeout: float, attempts: int = 1, wait_for_se
     """The response of ``client`` to ``request``. The request is sent again after
     ``timeout / attempts`` s without an answer (a request sent to a node just respawned, before
     its server matched this client, is lost); only for requests that are safe to repeat.
-    Raises RuntimeError when the service is not available or no answer comes."""
+    Raises ServiceUnavailable or ServiceTimeout (both RuntimeError)."""
     if not client.wait_for_service(timeout_sec=wait_for_server):
-        raise RuntimeError(f"service {client.srv_name} not available")
+        raise ServiceUnavailable(f"service {client.srv_name} not available")
     for _ in range(attempts):
         future = client.call_async(request)
         if wait_future(future, timeout / attempts):
             return future.result()
         client.remove_pending_request(future)
-    raise RuntimeError(f"service {client.srv_name} timed out")
+    raise ServiceTimeout(f"service {client.srv_name} timed out")
 
 
 def send_goal(client, goal, timeout: float, feedback_callback=None):

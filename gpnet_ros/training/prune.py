@@ -6,15 +6,11 @@ fresh Adam moments), ``best.pt`` and ``history.jsonl`` as they are.
 """
 from __future__ import annotations
 
-import io
 import shutil
 import sys
 from pathlib import Path
 
-import torch
-
-from gpnet_ros.core.atomic_io import atomic_write_bytes
-from gpnet_ros.model.checkpoint import read_checkpoint
+from gpnet_ros.model.checkpoint import read_checkpoint, write_payload
 
 KEPT = ("best.pt", "history.jsonl")
 
@@ -26,9 +22,7 @@ def prune_run(run: Path, out: Path) -> list[Path]:
     payload.pop("optimizer", None)
     payload["pruned"] = True
     out.mkdir(parents=True, exist_ok=True)
-    buf = io.BytesIO()
-    torch.save(payload, buf)
-    written = [atomic_write_bytes(out / "last.pt", buf.getvalue())]
+    written = [write_payload(out / "last.pt", payload)]
     for name in KEPT:
         if (run / name).is_file():
             shutil.copyfile(run / name, out / name)
