@@ -13,13 +13,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Grasp.msg"
   "msg/GraspArray.msg"
   "msg/TablePlane.msg"
-  "msg/TransformArray.msg"
   "srv/PlanGrasps.srv"
   "srv/ResetScene.srv"
   "srv/GetObjectState.srv"
-  "srv/GripperCommand.srv"
   "action/ExecuteGrasp.action"
-  "action/FollowTrajectory.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs trajectory_msgs
 )
 

@@ -6,7 +6,8 @@
 #      apt command is printed and the script stops.
 #   2. .venv with Python 3.11 (python3.11 or $PYTHON).
 #   3. pip install -r requirements.txt (pinned).
-#   4. gpnet_msgs (msg_defs/, ament_cmake) built with cmake and installed into .venv.
+#   4. tf2_msgs and control_msgs (venv_interfaces/: the Jazzy subset PyPI lacks) and gpnet_msgs
+#      (msg_defs/), ament_cmake packages built with cmake and installed into .venv.
 #   5. gpnet_ros (this repository, ament_python) installed into .venv with executables in
 #      .venv/lib/gpnet_ros/, where `ros2 run` looks them up through the ament index.
 # Afterwards: AMENT_PREFIX_PATH=$PWD/.venv makes ament_index_python resolve both packages.
@@ -69,20 +70,28 @@ fi
 export AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV"
 mkdir -p "$BUILD"
 
-# 4. gpnet_msgs ------------------------------------------------------------------------------
-h=$(tree_hash msg_defs)
-if ! stamp_ok gpnet_msgs "$h" || ! "$PY" -c 'import gpnet_msgs.msg' 2>/dev/null; then
-  log "building gpnet_msgs"
-  rm -rf "$BUILD/gpnet_msgs"
-  cmake -S msg_defs -B "$BUILD/gpnet_msgs" -DCMAKE_INSTALL_PREFIX="$VENV" \
+# 4. interface packages ---------------------------------------------------------------------
+# tf2_msgs and control_msgs (the Jazzy subset gpnet_ros uses; venv_interfaces/README.md): PyPI
+# has neither. Built for the venv only (venv_interfaces/ holds a COLCON_IGNORE, so colcon on a
+# system ROS uses the system's packages). Then gpnet_msgs (msg_defs/).
+build_interfaces() {  # name source-dir python-module
+  local name=$1 src=$2 module=$3 h
+  h=$(tree_hash "$src")
+  if stamp_ok "$name" "$h" && "$PY" -c "import $module" 2>/dev/null; then return 0; fi
+  log "building $name"
+  rm -rf "$BUILD/$name"
+  cmake -S "$src" -B "$BUILD/$name" -DCMAKE_INSTALL_PREFIX="$VENV" \
     -DPython3_EXECUTABLE="$PY" -DBUILD_TESTING=OFF \
-    -DCMAKE_PROJECT_INCLUDE="$ROOT/msg_defs/cmake/fix_wheel_includes.cmake" > "$BUILD/gpnet_msgs.log" 2>&1 \
-    || { tail -30 "$BUILD/gpnet_msgs.log" >&2; exit 1; }
-  cmake --build "$BUILD/gpnet_msgs" -j "$(nproc)" >> "$BUILD/gpnet_msgs.log" 2>&1 \
-    && cmake --install "$BUILD/gpnet_msgs" >> "$BUILD/gpnet_msgs.log" 2>&1 \
-    || { tail -30 "$BUILD/gpnet_msgs.log" >&2; exit 1; }
-  stamp_set gpnet_msgs "$h"
-fi
+    -DCMAKE_PROJECT_INCLUDE="$ROOT/msg_defs/cmake/fix_wheel_includes.cmake" > "$BUILD/$name.log" 2>&1 \
+    || { tail -30 "$BUILD/$name.log" >&2; exit 1; }
+  cmake --build "$BUILD/$name" -j "$(nproc)" >> "$BUILD/$name.log" 2>&1 \
+    && cmake --install "$BUILD/$name" >> "$BUILD/$name.log" 2>&1 \
+    || { tail -30 "$BUILD/$name.log" >&2; exit 1; }
+  stamp_set "$name" "$h"
+}
+build_interfaces tf2_msgs venv_interfaces/tf2_msgs tf2_msgs.msg
+build_interfaces control_msgs venv_interfaces/control_msgs control_msgs.action
+build_interfaces gpnet_msgs msg_defs gpnet_msgs.msg
 
 # 5. gpnet_ros -------------------------------------------------------------------------------
 h=$(tree_hash gpnet_ros config models setup.py setup.cfg package.xml resource)

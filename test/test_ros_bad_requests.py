@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from action_msgs.msg import GoalStatus
 from conftest import spin_until
+from control_msgs.action import GripperCommand
 from geometry_msgs.msg import Pose
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -24,7 +26,7 @@ from std_msgs.msg import Header
 
 from gpnet_msgs.action import ExecuteGrasp
 from gpnet_msgs.msg import Grasp, GraspArray, TablePlane
-from gpnet_msgs.srv import GetObjectState, GripperCommand, PlanGrasps, ResetScene
+from gpnet_msgs.srv import GetObjectState, PlanGrasps, ResetScene
 from gpnet_ros.core.request_checks import (
     execute_goal_problem,
     grasp_candidate_problem,
@@ -159,6 +161,18 @@ def _execute(node, client, grasps, lift_height=0.1, pre_grasp_distance=0.0, time
     return result.result().result
 
 
+def _grip(node, client, position, effort, timeout=60.0):
+    """(goal status, GripperCommand result) of one gripper goal."""
+    goal = GripperCommand.Goal()
+    goal.command.position, goal.command.max_effort = float(position), float(effort)
+    assert client.wait_for_server(timeout_sec=30.0)
+    send = client.send_goal_async(goal)
+    assert spin_until(node, send.done, 30.0) and send.result().accepted
+    result = send.result().get_result_async()
+    assert spin_until(node, result.done, timeout), "gripper goal timed out"
+    return result.result().status, result.result().result
+
+
 # -- robot side: sim_robot + ur5_executor ----------------------------------------------------
 @pytest.mark.ros
 def test_robot_side_refuses_bad_requests_and_keeps_serving(ros_node, ros_domain, tmp_path):
@@ -169,7 +183,8 @@ def test_robot_side_refuses_bad_requests_and_keeps_serving(ros_node, ros_domain,
         group = ReentrantCallbackGroup()
         reset = ros_node.create_client(ResetScene, "sim_robot/reset_scene", callback_group=group)
         state = ros_node.create_client(GetObjectState, "sim_robot/object_state", callback_group=group)
-        gripper = ros_node.create_client(GripperCommand, "sim_robot/gripper", callback_group=group)
+        gripper = ThreadSafeActionClient(ros_node, GripperCommand, "/robotiq_gripper_controller/gripper_cmd",
+                                         callback_group=group)
         execute = ThreadSafeActionClient(ros_node, ExecuteGrasp, "execute_grasp", callback_group=group)
 
         # parameters: out of range, wrong type, read at start-up only (all of sim_robot's) -> refused,
@@ -184,16 +199,16 @@ def test_robot_side_refuses_bad_requests_and_keeps_serving(ros_node, ros_domain,
         assert _get_params(ros_node, "ur5_executor", "velocity_scale", "max_jerk") == \
             {"velocity_scale": 1.0, "max_jerk": 15.0}
 
-        # gripper: refused commands leave the fingers where they are and say why
-        opened = _call(ros_node, gripper, GripperCommand.Request(width=-1.0))
-        assert opened.success and opened.width > 0.08
-        for width, force, word in ((NAN, 0.0, "finite"), (0.2, 0.0, "stroke"), (0.0, -1.0, "force"),
-                                   (0.0, NAN, "force"), (0.0, 1e6, "force")):
-            r = _call(ros_node, gripper, GripperCommand.Request(width=width, force=force))
-            assert not r.success and word in r.message, (width, force, r.message)
-            assert r.width == pytest.approx(opened.width, abs=1e-3)
-        r = _call(ros_node, gripper, GripperCommand.Request(width=0.05, force=20.0))
-        assert r.success and r.message == "" and r.width == pytest.approx(0.05, abs=2e-3)
+        # gripper (control_msgs/GripperCommand): refused goals abort and leave the fingers where they are
+        status, opened = _grip(ros_node, gripper, 0.085, 0.0)
+        assert status == GoalStatus.STATUS_SUCCEEDED and opened.position > 0.08 and opened.reached_goal
+        for width, force in ((NAN, 0.0), (0.2, 0.0), (-0.01, 0.0), (0.0, -1.0), (0.0, NAN), (0.0, 1e6)):
+            status, r = _grip(ros_node, gripper, width, force)
+            assert status == GoalStatus.STATUS_ABORTED and not r.reached_goal, (width, force)
+            assert r.position == pytest.approx(opened.position, abs=1e-3)
+        status, r = _grip(ros_node, gripper, 0.05, 20.0)
+        assert status == GoalStatus.STATUS_SUCCEEDED and r.reached_goal and not r.stalled
+        assert r.position == pytest.approx(0.05, abs=2e-3)
 
         # reset_scene: each refused with the reason; the scene stays as it was
         before = _call(ros_node, state, GetObjectState.Request())

@@ -175,7 +175,7 @@ def test_segmentation_restart_and_a_model_that_does_not_load(ros_node, ros_domai
     def planned(sec: int) -> dict:
         """grasp_server's answer to the scene cloud stamped ``sec`` that used that cloud's own
         table plane (the cloud is sent again until one does: discovery takes a while)."""
-        header = Header(frame_id="camera_optical_frame")
+        header = Header(frame_id="camera_depth_optical_frame")
         header.stamp.sec = sec
         cloud = xyz_to_cloud(scene.points, header)
 

@@ -172,3 +172,46 @@ def test_a_cloud_is_planned_on_its_own_table_plane_when_a_newer_one_came_first(r
         assert spin_until(ros_node, lambda s=sec: answered(s) == "plane of this cloud", 60), answers
     assert answered(5) == "plane of this cloud"     # plane 6 is the newest, plane 5 is still known
     assert server.alive()
+
+
+def test_grasps_in_the_robots_frame_with_tool0_and_pre_grasp_poses(ros_node, server, ros_domain, tmp_path):
+    """target_frame: the same grasps, transformed with tf (a /tf_static from this test), plus the
+    tool0 and pre-grasp poses; a frame tf does not know is an empty answer with the reason."""
+    from scipy.spatial.transform import Rotation
+    from tf2_msgs.msg import TFMessage
+
+    from gpnet_ros.ros.robot_messages import pose_to_matrix
+    from gpnet_ros.ros.tf_buffer import TF_STATIC_BROADCASTER_QOS, to_transform_stamped
+
+    T_base_cam = np.eye(4)
+    T_base_cam[:3, :3] = Rotation.from_euler("xyz", [2.0, 0.3, -1.0]).as_matrix()
+    T_base_cam[:3, 3] = (0.4, -0.2, 0.6)
+    tf_pub = ros_node.create_publisher(TFMessage, "/tf_static", TF_STATIC_BROADCASTER_QOS)
+    tf_pub.publish(TFMessage(transforms=[to_transform_stamped("base_link", "cam", T_base_cam, Header().stamp)]))
+    robot_frame = NodeProcess("grasp_server", ["-r", "__node:=grasp_server_base", "-p", "planner:=random",
+                                               "-p", "max_grasps:=15", "-p", "target_frame:=base_link",
+                                               "-p", "approach_distance:=0.05"],
+                              env=ros_environment(ros_domain), log_path=tmp_path / "grasp_server_base.log").start()
+    try:
+        request = PlanGrasps.Request(cloud=xyz_to_cloud(box_cloud(), Header(frame_id="cam")))
+        in_cam = _call(ros_node, ros_node.create_client(PlanGrasps, "grasp_server/plan_grasps"), request)
+        in_base = _call(ros_node, ros_node.create_client(PlanGrasps, "grasp_server_base/plan_grasps"), request)
+        assert in_cam.status == in_base.status == PlanGrasps.Response.STATUS_OK, (in_base.message,
+                                                                                  robot_frame.log_text())
+        assert in_cam.grasps.header.frame_id == "cam" and in_base.grasps.header.frame_id == "base_link"
+        assert len(in_base.grasps.grasps) == len(in_cam.grasps.grasps) > 0
+        for a, b in zip(in_cam.grasps.grasps, in_base.grasps.grasps, strict=True):
+            np.testing.assert_allclose(T_base_cam @ pose_to_matrix(a.pose), pose_to_matrix(b.pose), atol=1e-6)
+            T = pose_to_matrix(b.pose)
+            tool0, pre = pose_to_matrix(b.tool0_pose), pose_to_matrix(b.pre_grasp_pose)
+            np.testing.assert_allclose(tool0[:3, 3], T[:3, 3] - 0.14 * T[:3, 2], atol=1e-6)
+            np.testing.assert_allclose(pre[:3, 3], T[:3, 3] - 0.19 * T[:3, 2], atol=1e-6)
+            np.testing.assert_allclose(tool0[:3, :3], T[:3, :3], atol=1e-6)
+
+        lost = PlanGrasps.Request(cloud=xyz_to_cloud(box_cloud(), Header(frame_id="mars")))
+        answer = _call(ros_node, ros_node.create_client(PlanGrasps, "grasp_server_base/plan_grasps"), lost)
+        assert answer.status == PlanGrasps.Response.STATUS_NO_TRANSFORM and not answer.grasps.grasps
+        assert "mars" in answer.message and "base_link" in answer.message
+        assert robot_frame.alive()
+    finally:
+        robot_frame.stop()

@@ -22,7 +22,7 @@ from gpnet_ros.ros.pointcloud2 import cloud_to_xyz, xyz_to_cloud
 from gpnet_ros.sim.scene_camera import procedural_scene
 
 pytestmark = pytest.mark.ros
-FRAME = "camera_optical_frame"
+FRAME = "camera_depth_optical_frame"
 
 
 @pytest.fixture(scope="module")

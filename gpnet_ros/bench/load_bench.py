@@ -243,7 +243,7 @@ def run_load_bench(config: LoadConfig = LoadConfig(), progress=None) -> LoadResu
     notes: list[str] = []
 
     def message(i: int, sec: int):
-        header = Header(frame_id="camera_optical_frame")
+        header = Header(frame_id="camera_depth_optical_frame")
         header.stamp.sec = sec
         return xyz_to_cloud(scenes[i % len(scenes)], header, organised_shape=(config.height, config.width))
 

@@ -77,7 +77,7 @@ def run_server_bench(clouds: int = 60, points: int = 20000, planner: str = "gpne
             return wait_for(lambda: (rclpy.spin_once(node, timeout_sec=0.01), pred())[1], t, period=0.0)
 
         # discovery: publish until the first answer comes back (the model loads meanwhile)
-        first = Header(frame_id="camera_optical_frame")
+        first = Header(frame_id="camera_depth_optical_frame")
         first.stamp.sec = 1
         msg = xyz_to_cloud(scenes[0], first)
         if not spin_until(lambda: (pub.publish(msg), (1, 0) in got)[1], 120.0):
@@ -85,7 +85,7 @@ def run_server_bench(clouds: int = 60, points: int = 20000, planner: str = "gpne
         from tqdm import tqdm
 
         for i in tqdm(range(warmup + clouds), desc="bench server", dynamic_ncols=True):
-            h = Header(frame_id="camera_optical_frame")
+            h = Header(frame_id="camera_depth_optical_frame")
             h.stamp.sec, h.stamp.nanosec = 100 + i, 0
             cloud = xyz_to_cloud(scenes[i % len(scenes)], h)
             t0 = time.perf_counter()

@@ -2,7 +2,7 @@
 stopped by this project-owned launcher (``ros2 launch`` is not on PyPI):
 
   sim_robot -> /camera/points -> segmentation_node -> /object_points -> grasp_server -> /grasps/scored
-  grasp_trial -> execute_grasp -> ur5_executor -> sim_robot (follow_trajectory, gripper)
+  grasp_trial -> execute_grasp -> ur5_executor -> sim_robot (FollowJointTrajectory, GripperCommand actions)
 
 For each planner, grasp_trial runs the lift protocol (objects x trials) and exits; the other
 nodes stay up, and one that dies is respawned (at most ``max_restarts`` times each, as ROS

@@ -54,7 +54,7 @@ def run_perception_demo(planner: str = "gpnet", domain_id: int | None = None, ti
 
 def _publish_and_print(node, pub, received: list, nodes: list, scene, category: str, seed: int, timeout: float) -> int:
     """Publish the scene until grasps come back; print them. Returns the exit code."""
-    header = Header(frame_id="camera_optical_frame")
+    header = Header(frame_id="camera_depth_optical_frame")
     header.stamp = node.get_clock().now().to_msg()
     cloud = xyz_to_cloud(scene.points, header)
     t_end = time.monotonic() + timeout

@@ -1,9 +1,12 @@
 """grasp_server: plans 6-DOF grasps for the segmented object cloud on /object_points.
 
-Publishes, best first, in the input cloud's frame and stamp:
-  /grasps          geometry_msgs/PoseArray
-  /grasps/scored   gpnet_msgs/GraspArray   (scores, widths, contacts, pitch)
-  /grasps/markers  visualization_msgs/MarkerArray
+Publishes, best first, with the input cloud's stamp, in ``target_frame`` (e.g. base_link:
+grasps transformed with tf, /tf and /tf_static) or, when that is '', in the cloud's frame:
+  /grasps            geometry_msgs/PoseArray (grasp frames: the centre between the pads)
+  /grasps/tool0      geometry_msgs/PoseArray (the arm's tool0 pose for each grasp: MoveIt / IK targets)
+  /grasps/pre_grasp  geometry_msgs/PoseArray (tool0 backed off by approach_distance along -approach)
+  /grasps/scored     gpnet_msgs/GraspArray   (scores, widths, contacts, pitch, tool0 and pre-grasp poses)
+  /grasps/markers    visualization_msgs/MarkerArray
   ~/stats          diagnostic_msgs/DiagnosticArray (counts, latency percentiles; 1 Hz)
   /diagnostics     diagnostic_msgs/DiagnosticArray per cloud (status, reason, stage timings in ms;
                    header = the cloud's)
@@ -20,7 +23,9 @@ messages at the boundary. Bad input never stops the node: it answers with an emp
 a reason. A ~/plan_grasps request whose table plane is marked valid must give it in the cloud's
 frame with 4 finite coefficients and a non-zero normal, else it is answered STATUS_BAD_FORMAT
 (not silently replaced by another table). Parameters out of their ranges are refused (rclpy
-checks the descriptors' ranges and types); stats_period is read at start-up, so read-only.
+checks the descriptors' ranges and types); stats_period is read at start-up, so read-only. A
+missing transform to target_frame (after tf_timeout s) is a warning and an empty answer with
+the reason (STATUS_NO_TRANSFORM), never a crash.
 """
 from __future__ import annotations
 
@@ -45,10 +50,18 @@ from gpnet_ros.core.latency_stats import LatencyStats
 from gpnet_ros.core.latest_worker import LatestWorker
 from gpnet_ros.nodes.node_runner import LATCHED, StartupError, run_node
 from gpnet_ros.planning.registry import PlanRequest, PlanStatus, available_planners, plan_grasps
-from gpnet_ros.ros.grasp_messages import to_grasp_array, to_markers, to_pose_array
+from gpnet_ros.ros.grasp_messages import (
+    APPROACH_DISTANCE,
+    TCP_OFFSET,
+    to_grasp_array,
+    to_markers,
+    to_pose_array,
+    to_tool0_pose_array,
+)
 from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.pointcloud2 import CloudFormatError, cloud_to_xyz
 from gpnet_ros.ros.segmentation_messages import diagnostics, from_table_plane
+from gpnet_ros.ros.tf_buffer import TfBuffer, TransformLookupError
 
 _STATUS_CODES = {
     PlanStatus.OK: PlanGrasps.Response.STATUS_OK,
@@ -57,6 +70,7 @@ _STATUS_CODES = {
     PlanStatus.OUT_OF_WORKSPACE: PlanGrasps.Response.STATUS_OUT_OF_WORKSPACE,
     PlanStatus.NO_GRASPS: PlanGrasps.Response.STATUS_NO_GRASPS,
     PlanStatus.INTERNAL_ERROR: PlanGrasps.Response.STATUS_INTERNAL_ERROR,
+    PlanStatus.NO_TRANSFORM: PlanGrasps.Response.STATUS_NO_TRANSFORM,
 }
 DEVICES = ("cpu", "cuda", "auto")
 
@@ -78,6 +92,12 @@ class GraspServer(Node):
             Param("table_wait", 0.5, "seconds a cloud waits for the /table_plane with its own stamp (when that topic "
                   "has a publisher) before the latest plane in its frame is used", (0.0, 10.0)),
             Param("seed", 0, "seed of sampling planners", (0, 2**31 - 1)),
+            Param("target_frame", "", "publish grasps in this frame (e.g. base_link), transformed with tf; '' = the "
+                  "cloud's frame"),
+            Param("tf_timeout", 0.5, "seconds to wait for the transform to target_frame", (0.0, 30.0)),
+            Param("tcp_offset", TCP_OFFSET, "distance from tool0 to the grasp frame along the approach, m (2F-85 on a "
+                  "UR flange: 0.14)", (0.0, 1.0)),
+            Param("approach_distance", APPROACH_DISTANCE, "pre-grasp back-off along -approach, m", (0.0, 1.0)),
             Param("stats_period", 1.0, "seconds between ~/stats messages (read at start-up)", (0.05, 60.0),
                   read_only=True),
         ])
@@ -94,12 +114,15 @@ class GraspServer(Node):
         self._stats = LatencyStats()
 
         self._pub_poses = self.create_publisher(PoseArray, "grasps", 10)
+        self._pub_tool0 = self.create_publisher(PoseArray, "grasps/tool0", 10)
+        self._pub_pre = self.create_publisher(PoseArray, "grasps/pre_grasp", 10)
         self._pub_scored = self.create_publisher(GraspArray, "grasps/scored", 10)
         self._pub_markers = self.create_publisher(MarkerArray, "grasps/markers", 10)
         self._pub_stats = self.create_publisher(DiagnosticArray, "~/stats", 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._worker = LatestWorker(self._on_cloud_worker, name="grasp_server-planner")  # counts clouds itself
         group = ReentrantCallbackGroup()
+        self._tf = TfBuffer(self, callback_group=group)
         self.create_subscription(PointCloud2, "object_points", self._on_cloud, qos_profile_sensor_data,
                                  callback_group=group)
         self.create_subscription(TablePlane, "table_plane", self._on_table, LATCHED, callback_group=group)
@@ -180,8 +203,29 @@ class GraspServer(Node):
                 return parsed[0], "plane of this cloud" if msg.header.stamp == header.stamp else "latest plane"
         return None, "table_height"
 
+    def _to_target(self, grasps: GraspSet, cloud_frame: str):
+        """(grasps in target_frame (or the cloud's when it is ''), "") or (empty, why)."""
+        target = str(self.get_parameter("target_frame").value).lstrip("/")
+        if not target or target == cloud_frame:
+            return grasps, ""
+        try:
+            T = self._tf.lookup(target, cloud_frame, float(self.get_parameter("tf_timeout").value))
+        except TransformLookupError as exc:
+            return GraspSet.empty(target), f"no transform from '{cloud_frame}' to target_frame '{target}': {exc}"
+        return grasps.transformed(T, target), ""
+
+    def out_header(self, cloud_header: Header) -> Header:
+        """The header grasps are published with: the cloud's stamp, target_frame or the cloud's frame."""
+        target = str(self.get_parameter("target_frame").value).lstrip("/")
+        return Header(stamp=cloud_header.stamp, frame_id=target or cloud_header.frame_id)
+
+    def _messages(self, grasps: GraspSet, header: Header, name: str, elapsed: float) -> GraspArray:
+        return to_grasp_array(grasps, header, name, elapsed, float(self.get_parameter("tcp_offset").value),
+                              float(self.get_parameter("approach_distance").value))
+
     def _plan(self, cloud: PointCloud2, max_grasps: int, table: TablePlane | None = None, wait: bool = False):
-        """(grasps, status, message, seconds, planner name, timings in ms, table source)."""
+        """(grasps in the output frame, status, message, seconds, planner name, timings in ms,
+        table source)."""
         t0 = time.perf_counter()
         try:
             points = cloud_to_xyz(cloud)
@@ -198,14 +242,19 @@ class GraspServer(Node):
         with self._plan_lock:
             name = self._planner_name
             result = plan_grasps(self._planner, request)
+        grasps, status, message = result.grasps, result.status, result.message
+        if status is PlanStatus.OK:
+            grasps, why = self._to_target(grasps, cloud.header.frame_id)
+            if why:
+                status, message = PlanStatus.NO_TRANSFORM, why
         elapsed = time.perf_counter() - t0
         self._stats.record(elapsed)
-        self._stats.count("plans_ok" if result.status is PlanStatus.OK else "plans_empty")
+        self._stats.count("plans_ok" if status is PlanStatus.OK else "plans_empty")
         timings = {"decode_ms": (t1 - t0) * 1e3, "table_wait_ms": (t2 - t1) * 1e3,
                    **{f"{k}_ms": v * 1e3 for k, v in result.timings_s.items()},
                    **{f"planner_{k}_ms": v * 1e3 for k, v in result.planner_stats.items() if isinstance(v, float)},
                    "total_ms": elapsed * 1e3}
-        return result.grasps, result.status, result.message, elapsed, name, timings, table_source
+        return grasps, status, message, elapsed, name, timings, table_source
 
     def _on_cloud(self, cloud: PointCloud2) -> None:
         self._worker.submit(cloud)
@@ -224,9 +273,14 @@ class GraspServer(Node):
         if status is not PlanStatus.OK:
             self.get_logger().warning(f"no grasps for cloud at {stamp}: {message}")
         self.get_logger().info(f"{len(grasps)} grasps in {elapsed * 1e3:.0f} ms ({name})")
-        self._pub_poses.publish(to_pose_array(grasps, cloud.header))
-        self._pub_scored.publish(to_grasp_array(grasps, cloud.header, name, elapsed))
-        self._pub_markers.publish(to_markers(grasps, cloud.header))
+        header = self.out_header(cloud.header)
+        tcp = float(self.get_parameter("tcp_offset").value)
+        self._pub_poses.publish(to_pose_array(grasps, header))
+        self._pub_tool0.publish(to_tool0_pose_array(grasps, header, tcp))
+        self._pub_pre.publish(to_tool0_pose_array(grasps, header, tcp,
+                                                  float(self.get_parameter("approach_distance").value)))
+        self._pub_scored.publish(self._messages(grasps, header, name, elapsed))
+        self._pub_markers.publish(to_markers(grasps, header))
         values = {"planner": name, "status": status.value, "grasps": len(grasps), "table": table_source,
                   **{k: round(v, 2) for k, v in timings.items()}}
         level = "ok" if status is PlanStatus.OK else "warn"
@@ -259,7 +313,7 @@ class GraspServer(Node):
                 f"internal error: {exc!r}", 0.0, ""
         response.status = _STATUS_CODES[status]
         response.message = message
-        response.grasps = to_grasp_array(grasps, request.cloud.header, name, elapsed)
+        response.grasps = self._messages(grasps, self.out_header(request.cloud.header), name, elapsed)
         return response
 
     def _publish_stats(self) -> None:

@@ -4,12 +4,20 @@ One thread owns the physics and runs it continuously, paced at ``real_time_facto
 time (0 = as fast as it goes); everything else reaches it through a command queue. Publishes:
   /clock              rosgraph_msgs/Clock (sim time; the other nodes may run on it)
   /joint_states       sensor_msgs/JointState (six arm joints + the two finger joints)
-  /camera/points      sensor_msgs/PointCloud2 in camera_optical_frame (right after a reset and
-                      every camera_period s of sim time; the robot is in the picture)
-  /static_transforms  gpnet_msgs/TransformArray, latched: world -> base_link, world -> camera_optical_frame
-Serves:
-  ~/follow_trajectory gpnet_msgs/action/FollowTrajectory (one at a time; cancel = smooth Ruckig stop)
-  ~/gripper           gpnet_msgs/srv/GripperCommand (width, force -> width, holding)
+  /camera/points      sensor_msgs/PointCloud2 in camera_depth_optical_frame (right after a reset
+                      and every camera_period s of sim time; the robot is in the picture)
+  /tf_static          tf2_msgs/TFMessage (latched): world -> base_link, ur_description's fixed
+                      joints (base_link -> base, wrist_3_link -> flange -> tool0), tool0 -> the
+                      2F-85 fingertip TCP, world -> camera_link -> camera_depth_optical_frame
+  /tf                 tf2_msgs/TFMessage: the six arm joints' frames (forward kinematics of the
+                      joint states, ur_description names), at the joint state rate
+Serves (as ur_robot_driver and a Robotiq 2F-85 driver on Jazzy do):
+  /scaled_joint_trajectory_controller/follow_joint_trajectory   control_msgs/action/FollowJointTrajectory
+                      (UR joint names; one goal at a time, a goal while busy is rejected; path and goal
+                      tolerances and error codes as control_msgs defines them; cancel = smooth Ruckig stop)
+  /robotiq_gripper_controller/gripper_cmd   control_msgs/action/GripperCommand (position = opening in m,
+                      max_effort N per finger, 0 = default; result: position, effort, stalled = blocked
+                      by an object, reached_goal)
   ~/reset_scene       gpnet_msgs/srv/ResetScene (procedural category + seed, or a mesh/URDF path)
   ~/object_state      gpnet_msgs/srv/GetObjectState (for judging only, never for planning)
   ~/capture           std_srvs/srv/Trigger: publish a camera cloud now
@@ -17,8 +25,10 @@ Serves:
 Bad requests are answered with success = false and the reason, and change nothing (the scene,
 the gripper): reset_scene with neither category nor path, an unknown category, a missing,
 unsupported or corrupt file, a negative seed or pose_seed, a non-finite pose or one whose
-quaternion is zero or not of unit norm (tolerance 0.01); gripper commands with a non-finite
-width, a width beyond the 0.085 m stroke, or a force outside [0, 200] N. All parameters are
+quaternion is zero or not of unit norm (tolerance 0.01); gripper goals with a negative or
+non-finite position, one beyond the 0.085 m stroke, or a max_effort outside [0, 200] N (aborted,
+the fingers do not move); trajectories with other joint names (INVALID_JOINTS), no points, NaN,
+times that do not increase, or a start away from the arm (INVALID_GOAL). All parameters are
 read at start-up, so they are read-only (a change at run time is refused with the reason).
 """
 from __future__ import annotations
@@ -30,6 +40,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from control_msgs.action import FollowJointTrajectory, GripperCommand
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
@@ -38,29 +49,35 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectoryPoint
 
-from gpnet_msgs.action import FollowTrajectory
-from gpnet_msgs.msg import TransformArray
-from gpnet_msgs.srv import GetObjectState, GripperCommand, ResetScene
+from gpnet_msgs.srv import GetObjectState, ResetScene
 from gpnet_ros.core.request_checks import gripper_command_problem, pose_problem, seed_problem
-from gpnet_ros.kinematics.ur5 import JOINT_NAMES
-from gpnet_ros.nodes.node_runner import LATCHED, StartupError, run_node
+from gpnet_ros.kinematics.ur5 import JOINT_NAMES, tcp_transform
+from gpnet_ros.kinematics.ur_frames import BASE_LINK, FIXED_JOINTS, T_BASE_LINK_BASE, TOOL0, joint_transforms
+from gpnet_ros.nodes.node_runner import StartupError, run_node
 from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
 from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
 from gpnet_ros.ros.robot_messages import (
     TrajectoryFormatError,
     from_joint_trajectory,
+    joint_tolerances,
     matrix_to_pose,
     pose_to_matrix,
     seconds_to_time,
-    to_transform_array,
 )
+from gpnet_ros.ros.tf_buffer import TfBroadcaster
 from gpnet_ros.sim.robot_world import CellConfig, RobotCell
 from gpnet_ros.sim.scene_camera import CameraPose
+from gpnet_ros.trajectories.resample import resample
 
 FINGER_NAMES = ("left_finger_joint", "right_finger_joint")
-CAMERA_FRAME = "camera_optical_frame"
+CAMERA_LINK, CAMERA_FRAME = "camera_link", "camera_depth_optical_frame"
+#: T_camera_link_optical (REP 103: the link x forward, z up; the optical frame z forward, x right, y down)
+T_LINK_OPTICAL = np.array([[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+ARM_ACTION = "/scaled_joint_trajectory_controller/follow_joint_trajectory"
+GRIPPER_ACTION = "/robotiq_gripper_controller/gripper_cmd"
 
 
 class SimRobot(Node):
@@ -77,7 +94,14 @@ class SimRobot(Node):
             ("gui", False, "open the PyBullet window", None),
             ("object", "soda_can:0", "scene at start: 'category:seed' (procedural) or a mesh/URDF path (then: "
              "~/reset_scene)", None),
-            ("cache_dir", "", "where objects and URDFs are written", None))])
+            ("cache_dir", "", "where objects and URDFs are written", None),
+            ("arm_action", ARM_ACTION, "FollowJointTrajectory action (ur_robot_driver's default)", None),
+            ("gripper_action", GRIPPER_ACTION, "GripperCommand action of the 2F-85", None),
+            ("tcp_frame", "gripper_tcp", "frame at the 2F-85's grasp centre, child of tool0", None),
+            ("goal_tolerance", 0.02, "default goal tolerance per joint, rad (a goal's JointTolerance 0 means this)",
+             (0.0, 1.0)),
+            ("goal_time_tolerance", 1.0, "default sim s after the trajectory's end to reach the goal tolerance",
+             (0.0, 60.0)))])
         rtf, self._camera_period, self._noise = v["real_time_factor"], v["camera_period"], v["depth_noise"]
         self._state_period = 1.0 / v["joint_state_rate"]
         cam = [v[f"camera.{k}"] for k in ("distance", "elevation_deg", "azimuth_deg")]
@@ -92,10 +116,13 @@ class SimRobot(Node):
         self._pub_clock = self.create_publisher(Clock, "/clock", 10)
         self._pub_joints = self.create_publisher(JointState, "joint_states", 10)
         self._pub_cloud = self.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
-        self._pub_tf = self.create_publisher(TransformArray, "/static_transforms", LATCHED)
-        self._pub_tf.publish(to_transform_array({("world", "base_link"): config.T_world_base,
-                                                 ("world", CAMERA_FRAME): config.camera.matrix()},
-                                                seconds_to_time(0.0)))
+        self._goal_tolerance, self._goal_time = v["goal_tolerance"], v["goal_time_tolerance"]
+        self._tf = TfBroadcaster(self)
+        T_world_link = config.camera.matrix() @ np.linalg.inv(T_LINK_OPTICAL)
+        self._tf.send_static([("world", BASE_LINK, config.T_world_base @ np.linalg.inv(T_BASE_LINK_BASE)),
+                              *FIXED_JOINTS, (TOOL0, str(v["tcp_frame"]), tcp_transform(config.gripper.tcp_depth)),
+                              ("world", CAMERA_LINK, T_world_link), (CAMERA_LINK, CAMERA_FRAME, T_LINK_OPTICAL)],
+                             seconds_to_time(0.0))
         self._commands: queue.Queue = queue.Queue()
         self._busy = threading.Lock()          # one trajectory at a time
         self._last_state = self._last_cloud = -1e9
@@ -103,10 +130,11 @@ class SimRobot(Node):
         self._models: dict = {}
         self.cell.on_step = self._after_step
         group = ReentrantCallbackGroup()
-        self._action = ActionServer(self, FollowTrajectory, "~/follow_trajectory", self._execute_trajectory,
+        self._action = ActionServer(self, FollowJointTrajectory, str(v["arm_action"]), self._execute_trajectory,
                                     goal_callback=self._on_goal, cancel_callback=lambda _g: CancelResponse.ACCEPT,
                                     callback_group=group)
-        self.create_service(GripperCommand, "~/gripper", self._on_gripper, callback_group=group)
+        self._gripper_action = ActionServer(self, GripperCommand, str(v["gripper_action"]), self._on_gripper,
+                                            callback_group=group)
         self.create_service(ResetScene, "~/reset_scene", self._on_reset, callback_group=group)
         self.create_service(GetObjectState, "~/object_state", self._on_object_state, callback_group=group)
         self.create_service(Trigger, "~/capture", self._on_capture, callback_group=group)
@@ -168,6 +196,7 @@ class SimRobot(Node):
         states = p.getJointStates(cell.robot, idx, physicsClientId=cell.client)
         self._pub_joints.publish(JointState(header=Header(stamp=stamp), name=list(JOINT_NAMES) + list(FINGER_NAMES),
                                             position=[s[0] for s in states], velocity=[s[1] for s in states]))
+        self._tf.send(joint_transforms([s[0] for s in states[:len(JOINT_NAMES)]]), stamp)
 
     def _publish_cloud(self) -> None:
         self._last_cloud = self.cell.sim_time
@@ -250,23 +279,34 @@ class SimRobot(Node):
             res.pose = matrix_to_pose(T)
         return res
 
-    def _on_gripper(self, req: GripperCommand.Request, res: GripperCommand.Response) -> GripperCommand.Response:
-        why = gripper_command_problem(req.width, req.force, self.cell.config.gripper.max_width)
-        if why:   # refused: the fingers do not move; the answer still reports their state
-            self.get_logger().warning(f"gripper command refused: {why}")
+    def _on_gripper(self, goal_handle) -> GripperCommand.Result:
+        """Move the fingers to ``command.position`` (opening, m) with ``max_effort`` (N per
+        finger, 0 = default); the result reports where they stopped. Refused goals abort and the
+        fingers do not move."""
+        cmd = goal_handle.request.command
+        width, force = float(cmd.position), float(cmd.max_effort)
+        why = ("" if not width < 0 else f"position {width:g} m is below 0 (closed)") or \
+            gripper_command_problem(width, force, self.cell.config.gripper.max_width)
+        default_force = self.cell.config.gripper.finger_force
 
         def move():
-            if req.width >= 0 and not why:
-                self.cell.set_gripper(float(req.width), float(req.force) if req.force > 0 else None)
+            if not why:
+                self.cell.set_gripper(width, force if force > 0 else None)
             return self.cell.gripper_width(), self.cell.holding()
 
         ok, value = self._run(move)
+        result = GripperCommand.Result()
         if ok:
-            res.width, res.holding = float(value[0]), bool(value[1])
+            result.position, held = float(value[0]), bool(value[1])
+            result.reached_goal = not why and abs(result.position - width) < 0.002
+            result.stalled = held and not result.reached_goal
+            result.effort = (force if force > 0 else default_force) if result.stalled else 0.0
+        if why or not ok:
+            self.get_logger().warning(f"gripper goal refused: {why or value}")
+            goal_handle.abort()
         else:
-            res.width, res.holding = -1.0, False
-        res.success, res.message = ok and not why, why or ("" if ok else str(value))
-        return res
+            goal_handle.succeed()
+        return result
 
     # -- trajectories -------------------------------------------------------------------------
     def _on_goal(self, goal) -> GoalResponse:
@@ -276,48 +316,86 @@ class SimRobot(Node):
         return GoalResponse.ACCEPT
 
     def _execute_trajectory(self, goal_handle):
-        result = FollowTrajectory.Result()
+        goal = goal_handle.request
+        R = FollowJointTrajectory.Result
+        result = R(error_code=R.SUCCESSFUL)
+
+        def fail(code: int, message: str):
+            result.error_code, result.error_string = code, message
+            self.get_logger().warning(f"follow_joint_trajectory: {message}")
+            goal_handle.abort()
+            return result
+
         with self._busy:
             try:
-                traj = from_joint_trajectory(goal_handle.request.trajectory, JOINT_NAMES)
+                traj = from_joint_trajectory(goal.trajectory, JOINT_NAMES)
+                path_tol = joint_tolerances(goal.path_tolerance, JOINT_NAMES, np.inf)
+                goal_tol = joint_tolerances(goal.goal_tolerance, JOINT_NAMES, self._goal_tolerance)
             except TrajectoryFormatError as exc:
-                result.message = str(exc)
-                goal_handle.abort()
-                return result
+                return fail(R.INVALID_JOINTS if exc.wrong_joints else R.INVALID_GOAL, str(exc))
+            if goal.multi_dof_trajectory.points:
+                return fail(R.INVALID_JOINTS, "this arm has no multi-DOF joints (multi_dof_trajectory must be empty)")
             ok, value = self._run(lambda: (self.cell.commanded_positions, self.cell.joint_positions()))
             if not ok:
-                result.message = str(value)
-                goal_handle.abort()
-                return result
+                return fail(R.INVALID_GOAL, str(value))
             q_set, q_now = value
+            # waypoints at any times (a MoveIt plan) become control-period samples, as a joint
+            # trajectory controller interpolates them; a first point after t = 0 is reached from here
+            late_start = traj.times[0] > 1e-9
+            has_velocities = all(len(p.velocities) == len(JOINT_NAMES) for p in goal.trajectory.points)
+            traj = resample(traj.times, traj.positions, traj.velocities if has_velocities else None,
+                            self.cell.config.control_period, start=q_set)
             gap = float(min(np.abs(traj.positions[0] - q_set).max(), np.abs(traj.positions[0] - q_now).max()))
-            if gap > 0.05:
-                result.message = (f"trajectory starts {gap:.3f} rad away from both the current setpoint and the "
-                                  "measured joints (limit 0.05)")
-                goal_handle.abort()
-                return result
-            feedback = FollowTrajectory.Feedback()
+            if gap > 0.05 and not late_start:
+                return fail(R.INVALID_GOAL, f"trajectory starts {gap:.3f} rad away from both the current setpoint "
+                                            "and the measured joints (limit 0.05)")
+            t_goal = goal.goal_time_tolerance.sec + goal.goal_time_tolerance.nanosec * 1e-9
+            t_goal = t_goal if t_goal > 0 else self._goal_time
             n = len(traj.times)
+            feedback = FollowJointTrajectory.Feedback(joint_names=list(JOINT_NAMES))
+            violation: list[str] = []
 
-            def on_sample(k: int) -> None:
+            def on_sample(k: int) -> None:   # physics thread, after the step of sample k
+                k = min(k, n - 1)
+                q = self.cell.joint_positions()
+                err = q - traj.positions[k]
+                if not violation and np.any(bad := np.abs(err) > path_tol):
+                    j = int(np.argmax(bad))
+                    violation.append(f"{JOINT_NAMES[j]} is {abs(err[j]):.4f} rad from the trajectory at point {k} "
+                                     f"(path tolerance {path_tol[j]:g})")
                 if k % 12 == 0 or k == n - 1:
-                    feedback.point_index, feedback.progress = k, (k + 1) / n
+                    feedback.header.stamp = seconds_to_time(self.cell.sim_time)
+                    feedback.desired = JointTrajectoryPoint(positions=[float(x) for x in traj.positions[k]])
+                    feedback.actual = JointTrajectoryPoint(positions=[float(x) for x in q])
+                    feedback.error = JointTrajectoryPoint(positions=[float(x) for x in -err])
                     goal_handle.publish_feedback(feedback)
 
-            ok, value = self._run(lambda: self.cell.follow(traj, lambda: goal_handle.is_cancel_requested, on_sample),
-                                     timeout=traj.duration * 20 + 60)
+            def run():
+                done, _ = self.cell.follow(traj, lambda: goal_handle.is_cancel_requested or bool(violation), on_sample)
+                settle = 0   # within goal_time_tolerance of the end the joints must reach the goal
+                periods = int(t_goal / self.cell.config.control_period)
+                while done == n and settle < periods and np.any(
+                        np.abs(self.cell.joint_positions() - traj.positions[-1]) > goal_tol):
+                    self.cell.step()
+                    settle += 1
+                return done, self.cell.joint_positions() - traj.positions[-1]
+
+            ok, value = self._run(run, timeout=traj.duration * 20 + t_goal * 20 + 60)
             if not ok:
-                result.message = value
-                goal_handle.abort()
-                return result
-            done, err = value
-            result.points_executed, result.max_tracking_error = int(done), float(err)
+                return fail(R.INVALID_GOAL, str(value))
+            done, final_err = value
+            if violation:
+                return fail(R.PATH_TOLERANCE_VIOLATED, f"{violation[0]}; stopped smoothly")
             if done < n:
-                result.message = f"cancelled after {done} of {n} points; stopped smoothly"
+                result.error_string = f"cancelled after {done} of {n} points; stopped smoothly"
                 goal_handle.canceled()
-            else:
-                result.success, result.message = True, ""
-                goal_handle.succeed()
+                return result
+            if np.any(bad := np.abs(final_err) > goal_tol):
+                j = int(np.argmax(bad))
+                return fail(R.GOAL_TOLERANCE_VIOLATED,
+                            f"{JOINT_NAMES[j]} ends {abs(final_err[j]):.4f} rad from the goal "
+                            f"(goal tolerance {goal_tol[j]:g}, after {t_goal:g} s)")
+            goal_handle.succeed()
             return result
 
     def destroy_node(self) -> None:
@@ -325,6 +403,7 @@ class SimRobot(Node):
         if hasattr(self, "_thread"):
             self._thread.join(5.0)
         self._action.destroy()
+        self._gripper_action.destroy()
         self.cell.close()
         super().destroy_node()
 

@@ -5,7 +5,8 @@ For each candidate in order: analytic IK (all branches and windings), the collis
 within-limits branch nearest the current joints for the pre-grasp, grasp and lift poses, a
 straight approach; the first candidate with a plan is executed with Ruckig motions
 (time-optimal, jerk-limited, within the joint limits), streamed to the robot's
-``follow_trajectory`` action; feedback by phase; cancel at any point stops the arm smoothly.
+FollowJointTrajectory action (ur_robot_driver's, or sim_robot's); feedback by phase; cancel at any
+point stops the arm smoothly.
 A goal that arrives while another runs is REJECTED (the caller retries or waits). A robot
 process that dies mid-trajectory aborts the goal with "robot error: ..." (its feedback stops for
 ``robot_timeout`` s, or a new process takes its name); the next goal drives the new process.
@@ -18,9 +19,16 @@ norm is more than 0.01 away from 1, a width outside the 2F-85 stroke [0, 0.085] 
 with its reason in skipped_indices / skipped_reasons, like an IK failure, and the others are
 still tried. Quaternions within 0.01 of unit norm are normalised (the same rotation).
 
-Robot side: /joint_states, <robot>/follow_trajectory (gpnet_msgs/action/FollowTrajectory),
-<robot>/gripper (gpnet_msgs/srv/GripperCommand), /static_transforms (latched,
-gpnet_msgs/TransformArray: where base_link and the camera are). ``robot`` parameter: sim_robot.
+Robot side, standard ROS 2 interfaces only (the same for sim_robot and a real UR5 + 2F-85):
+  /joint_states            sensor_msgs/JointState (``joint_names``: UR names by default)
+  ``arm_action``           control_msgs/action/FollowJointTrajectory
+                           (/scaled_joint_trajectory_controller/follow_joint_trajectory)
+  ``gripper_action``       control_msgs/action/GripperCommand (/robotiq_gripper_controller/gripper_cmd);
+                           an opening w maps to position gripper.position_closed + w / 0.085 *
+                           (gripper.position_open - gripper.position_closed): metres by default, a
+                           Robotiq driver's knuckle angle when those two are set to its values
+  /tf, /tf_static          tf2_msgs/TFMessage: grasps are transformed into ``base_frame`` (``base``,
+                           the arm's DH base frame as ur_description names it)
 """
 from __future__ import annotations
 
@@ -29,35 +37,40 @@ import time
 from dataclasses import replace
 
 import numpy as np
+from action_msgs.msg import GoalStatus
+from control_msgs.action import FollowJointTrajectory, GripperCommand
+from control_msgs.msg import JointTolerance
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
-from gpnet_msgs.action import ExecuteGrasp, FollowTrajectory
-from gpnet_msgs.msg import TransformArray
-from gpnet_msgs.srv import GripperCommand
+from gpnet_msgs.action import ExecuteGrasp
 from gpnet_ros.core.request_checks import execute_goal_problem, grasp_candidate_problem
 from gpnet_ros.kinematics.ur5 import JOINT_NAMES, JointLimits
-from gpnet_ros.nodes.node_runner import LATCHED, run_node
+from gpnet_ros.kinematics.ur_frames import BASE
+from gpnet_ros.nodes.node_runner import StartupError, run_node
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
 from gpnet_ros.ros.endpoint_watch import EndpointWatch
-from gpnet_ros.ros.futures import ServiceTimeout, ServiceUnavailable, call_service, send_goal, wait_future
+from gpnet_ros.ros.futures import send_goal, wait_future
 from gpnet_ros.ros.parameters import Param, declare_parameters
-from gpnet_ros.ros.robot_messages import frame_transform, from_transform_array, pose_to_matrix, to_joint_trajectory
+from gpnet_ros.ros.robot_messages import pose_to_matrix, to_joint_trajectory
+from gpnet_ros.ros.tf_buffer import TfBuffer, TransformLookupError
 from gpnet_ros.trajectories.grasp_execution import ExecutionConfig, GraspExecutor, Phase
 
 
 class RosRobot:
-    """The executor's Robot interface over the robot node's action, service and joint states."""
+    """The executor's Robot interface over the robot's FollowJointTrajectory and GripperCommand
+    actions and its joint states."""
 
     def __init__(self, node: "UR5Executor") -> None:
         self.node = node
         self.poll = lambda: None   # set per goal: checks the goal's cancel request
+        self._last_gripper: tuple[float, float | None] | None = None
         # the robot process this goal began with (one per goal): a respawned robot mid-goal has
         # lost the arm's and the object's state, so the goal fails instead of going on with it
-        self.process = EndpointWatch(node, f"{node.robot_name}/follow_trajectory/_action/status")
+        self.process = EndpointWatch(node, f"{node.arm_action}/_action/status")
 
     def _same_process(self) -> None:
         if lost := self.process.lost(fresh=True):
@@ -71,13 +84,21 @@ class RosRobot:
 
     def follow(self, trajectory, should_stop=None) -> tuple[int, float]:
         node = self.node
-        goal = FollowTrajectory.Goal(trajectory=to_joint_trajectory(trajectory, JOINT_NAMES, Header()))
+        goal = FollowJointTrajectory.Goal(trajectory=to_joint_trajectory(trajectory, node.joint_names, Header()))
+        # the executor judges tracking itself (max_tracking_error); the robot checks the end point
+        goal.goal_tolerance = [JointTolerance(name=n, position=node.max_tracking_error) for n in node.joint_names]
         if not node.follow_client.wait_for_server(timeout_sec=10.0):
-            raise RuntimeError("the robot's follow_trajectory action is not available")
+            raise RuntimeError(f"the robot's {node.arm_action} action is not available")
         self._same_process()
         heard = [time.monotonic()]     # the robot's last feedback: it sends some every few samples
-        handle = send_goal(node.follow_client, goal, 10.0,
-                           feedback_callback=lambda _f: heard.__setitem__(0, time.monotonic()))
+        worst = [0.0]                  # largest |desired - actual| the feedback reported, rad
+
+        def on_feedback(msg) -> None:
+            heard[0] = time.monotonic()
+            if msg.feedback.error.positions:
+                worst[0] = max(worst[0], float(np.max(np.abs(msg.feedback.error.positions))))
+
+        handle = send_goal(node.follow_client, goal, 10.0, feedback_callback=on_feedback)
         if handle is None:
             raise RuntimeError("the robot rejected the trajectory (busy?)")
         result = handle.get_result_async()
@@ -96,27 +117,46 @@ class RosRobot:
                 raise RuntimeError(f"{lost.lstrip('/')} during a trajectory")
             if time.monotonic() - heard[0] > node.robot_timeout:
                 raise RuntimeError(f"no feedback from the robot for {node.robot_timeout:g} s during a trajectory")
-        res = result.result().result
-        if not res.success and not cancelled and res.points_executed == 0:
-            raise RuntimeError(f"the robot refused the trajectory: {res.message}")
-        return int(res.points_executed), float(res.max_tracking_error)
+        response = result.result()
+        res, R = response.result, FollowJointTrajectory.Result
+        n = len(trajectory.times)
+        if response.status == GoalStatus.STATUS_SUCCEEDED:
+            return n, worst[0]
+        if response.status == GoalStatus.STATUS_CANCELED:
+            return 0, worst[0]        # fewer than all samples: the executor reports "cancelled"
+        if res.error_code == R.GOAL_TOLERANCE_VIOLATED:   # e.g. the fingers pushed by contact
+            return n, max(worst[0], node.max_tracking_error * 1.001)
+        raise RuntimeError(f"the robot refused the trajectory (error code {res.error_code}): {res.error_string}")
 
-    def _gripper(self, width: float, force: float | None) -> GripperCommand.Response:
-        request = GripperCommand.Request(width=float(width), force=float(force or 0.0))
-        try:  # the reasons a goal reports, in the executor's words
-            res = call_service(self.node.gripper_client, request, 30.0)
-        except ServiceUnavailable as exc:
-            raise RuntimeError("the robot's gripper service is not available") from exc
-        except ServiceTimeout as exc:
-            raise RuntimeError("gripper command timed out") from exc
+    def _gripper(self, width: float, force: float | None) -> tuple[float, bool]:
+        """Send a GripperCommand goal for opening ``width`` (m); (width reached, stalled)."""
+        node = self.node
+        goal = GripperCommand.Goal()
+        goal.command.position, goal.command.max_effort = node.gripper_position(width), float(force or 0.0)
+        if not node.gripper_client.wait_for_server(timeout_sec=10.0):
+            raise RuntimeError("the robot's gripper action is not available")
+        handle = send_goal(node.gripper_client, goal, 10.0)
+        if handle is None:
+            raise RuntimeError("the robot's gripper rejected the command")
+        result = handle.get_result_async()
+        if not wait_future(result, 30.0):
+            raise RuntimeError("gripper command timed out")
         self._same_process()  # the answer may have come from a new robot process
-        return res
+        response = result.result()
+        if response.status != GoalStatus.STATUS_SUCCEEDED:
+            raise RuntimeError(f"the gripper refused the command (position {goal.command.position:g})")
+        self._last_gripper = (width, force)
+        return node.gripper_width(response.result.position), bool(response.result.stalled)
 
     def set_gripper(self, width: float, force: float | None = None) -> float:
-        return float(self._gripper(width, force).width)
+        return self._gripper(width, force)[0]
 
     def holding(self) -> bool:
-        return bool(self._gripper(-1.0, None).holding)
+        """The fingers stall on something: the last command sent again (it returns at once),
+        as GripperCommand has no query; an open gripper holds nothing."""
+        if self._last_gripper is None:
+            return False
+        return self._gripper(*self._last_gripper)[1]
 
 
 class UR5Executor(Node):
@@ -124,8 +164,16 @@ class UR5Executor(Node):
         super().__init__("ur5_executor")
         # all read once at start-up
         v = declare_parameters(self, [Param(*spec, read_only=True) for spec in (
-            ("robot", "sim_robot", "name of the robot node (its follow_trajectory action and gripper service)"),
-            ("transform_timeout", 5.0, "wall s a goal waits for its frame in /static_transforms", (0.0, 60.0)),
+            ("arm_action", "/scaled_joint_trajectory_controller/follow_joint_trajectory",
+             "the arm's control_msgs/FollowJointTrajectory action"),
+            ("gripper_action", "/robotiq_gripper_controller/gripper_cmd", "the gripper's control_msgs/GripperCommand "
+             "action"),
+            ("joint_names", list(JOINT_NAMES), "the arm's joint names, shoulder_pan ... wrist_3 (in /joint_states and "
+             "the trajectories)"),
+            ("base_frame", BASE, "frame of the arm's kinematics (ur_description's 'base': the DH base)"),
+            ("gripper.position_open", 0.085, "GripperCommand position of the fully open 2F-85 (85 mm)", (-10.0, 10.0)),
+            ("gripper.position_closed", 0.0, "GripperCommand position of the closed 2F-85", (-10.0, 10.0)),
+            ("transform_timeout", 5.0, "wall s a goal waits for its frame in tf", (0.0, 60.0)),
             ("robot_timeout", 10.0, "wall s without feedback from the robot before a trajectory fails", (0.5, 600.0)),
             ("velocity_scale", 1.0, "fraction of the UR5 joint velocity limit (180 deg/s)", (0.01, 1.0)),
             ("max_acceleration", 3.0, "joint acceleration limit, rad/s^2", (0.1, 40.0)),
@@ -139,6 +187,14 @@ class UR5Executor(Node):
             ("max_tracking_error", 0.15, "rad of tracking error before a motion fails", (0.001, 1.0)),
             ("grasp_force", 40.0, "finger force, N", (1.0, 200.0)))])
         self.transform_timeout, self.robot_timeout = v["transform_timeout"], v["robot_timeout"]
+        self.joint_names = [str(n) for n in v["joint_names"]]
+        if len(self.joint_names) != len(JOINT_NAMES) or len(set(self.joint_names)) != len(JOINT_NAMES):
+            raise StartupError(f"ur5_executor: joint_names must be 6 different names, got {self.joint_names}")
+        self.arm_action, self.base_frame = str(v["arm_action"]), str(v["base_frame"])
+        self.max_tracking_error = float(v["max_tracking_error"])
+        self._grip_open, self._grip_closed = float(v["gripper.position_open"]), float(v["gripper.position_closed"])
+        if self._grip_open == self._grip_closed:
+            raise StartupError("ur5_executor: gripper.position_open and gripper.position_closed must differ")
         base = JointLimits()
         limits = JointLimits(base.lower, base.upper, tuple(x * v["velocity_scale"] for x in base.velocity),
                              (v["max_acceleration"],) * 6, (v["max_jerk"],) * 6)
@@ -147,22 +203,29 @@ class UR5Executor(Node):
             "grasp_force")})
         self._joints: np.ndarray | None = None
         self._joints_seq = 0
-        self._transforms: dict = {}
         self._busy = threading.Lock()
         group = ReentrantCallbackGroup()
-        robot = self.robot_name = str(v["robot"])
-        self.follow_client = ThreadSafeActionClient(self, FollowTrajectory, f"{robot}/follow_trajectory",
-                                                    callback_group=group)
-        self.gripper_client = self.create_client(GripperCommand, f"{robot}/gripper", callback_group=group)
+        self.follow_client = ThreadSafeActionClient(self, FollowJointTrajectory, self.arm_action, callback_group=group)
+        self.gripper_client = ThreadSafeActionClient(self, GripperCommand, str(v["gripper_action"]),
+                                                     callback_group=group)
         self.create_subscription(JointState, "joint_states", self._on_joints, 10, callback_group=group)
-        self.create_subscription(TransformArray, "/static_transforms", self._on_tf, LATCHED, callback_group=group)
+        self._tf = TfBuffer(self, callback_group=group)
         self._server = ActionServer(self, ExecuteGrasp, "execute_grasp", self._execute, goal_callback=self._on_goal,
                                     cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=group)
-        self.get_logger().info(f"ur5_executor up: robot '{robot}', execute_grasp ready (goals while busy are rejected)")
+        self.get_logger().info(f"ur5_executor up: arm {self.arm_action}, gripper {v['gripper_action']}; execute_grasp "
+                               "ready (goals while busy are rejected)")
+
+    def gripper_position(self, width: float) -> float:
+        """GripperCommand position for an opening of ``width`` m (linear between closed and open)."""
+        return self._grip_closed + float(width) / self._config.gripper.max_width * (self._grip_open - self._grip_closed)
+
+    def gripper_width(self, position: float) -> float:
+        return (float(position) - self._grip_closed) / (self._grip_open - self._grip_closed) * \
+            self._config.gripper.max_width
 
     def _on_joints(self, msg: JointState) -> None:
         try:
-            self._joints = np.array([msg.position[list(msg.name).index(n)] for n in JOINT_NAMES])
+            self._joints = np.array([msg.position[list(msg.name).index(n)] for n in self.joint_names])
             self._joints_seq += 1
         except (ValueError, IndexError):
             pass
@@ -176,16 +239,13 @@ class UR5Executor(Node):
             time.sleep(0.005)
         return self._joints_seq != seq
 
-    def _on_tf(self, msg: TransformArray) -> None:
-        self._transforms = from_transform_array(msg)
-
-    def _lookup(self, target: str, source: str) -> np.ndarray | None:
-        """T_target_source from /static_transforms, waiting up to ``transform_timeout`` s for it
-        (a goal may arrive before the robot's latched transforms, as tf2 lookups wait)."""
-        end = time.monotonic() + self.transform_timeout
-        while (T := frame_transform(self._transforms, target, source)) is None and time.monotonic() < end:
-            time.sleep(0.02)
-        return T
+    def _lookup(self, target: str, source: str) -> tuple[np.ndarray | None, str]:
+        """(T_target_source from tf, waiting up to ``transform_timeout`` s for it (a goal may
+        arrive before the robot's frames), "") or (None, why)."""
+        try:
+            return self._tf.lookup(target, source, self.transform_timeout), ""
+        except TransformLookupError as exc:
+            return None, str(exc)
 
     def latest_joints(self) -> np.ndarray | None:
         return None if self._joints is None else self._joints.copy()
@@ -209,10 +269,9 @@ class UR5Executor(Node):
             goal_handle.abort()
             return result
         frame = goal.grasps.header.frame_id or "world"
-        T_base_frame = self._lookup("base_link", frame)
+        T_base_frame, why = self._lookup(self.base_frame, frame)
         if T_base_frame is None:
-            result.reason = (f"unknown frame '{frame}': known {sorted({f for k in self._transforms for f in k})} "
-                             "(from /static_transforms)")
+            result.reason = f"unknown frame '{frame}': {why} (from /tf and /tf_static)"
             goal_handle.abort()
             return result
         refused, cands = {}, []
@@ -265,6 +324,7 @@ class UR5Executor(Node):
     def destroy_node(self) -> None:
         self._server.destroy()
         self.follow_client.destroy()
+        self.gripper_client.destroy()
         super().destroy_node()
 
 

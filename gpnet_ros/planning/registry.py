@@ -34,6 +34,7 @@ class PlanStatus(enum.Enum):
     OUT_OF_WORKSPACE = "out of workspace"
     NO_GRASPS = "no grasps"
     INTERNAL_ERROR = "internal error"
+    NO_TRANSFORM = "no transform"
 
 
 class Planner(Protocol):

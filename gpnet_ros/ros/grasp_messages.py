@@ -13,6 +13,7 @@ from gpnet_msgs.msg import Grasp, GraspArray
 from gpnet_ros.core.grasp_geometry import GraspPoses, quat_xyzw_to_rotation
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.core.gripper_outline import gripper_segments
+from gpnet_ros.gripper.spec import GripperSpec
 
 
 def _pose(centre: np.ndarray, quat_xyzw: np.ndarray) -> Pose:
@@ -35,17 +36,46 @@ def to_pose_array(grasps: GraspSet, header: Header) -> PoseArray:
     return msg
 
 
-def to_grasp_array(grasps: GraspSet, header: Header, planner: str = "", planning_time: float = 0.0) -> GraspArray:
-    """gpnet_msgs/GraspArray with scores, widths, contacts and pitch, in ``header.frame_id``."""
+#: The 2F-85 on a UR flange: tool0 is this far behind the grasp frame along -approach, metres.
+TCP_OFFSET = GripperSpec().tcp_depth
+APPROACH_DISTANCE = 0.10
+
+
+def tool0_centres(grasps: GraspSet, tcp_offset: float = TCP_OFFSET, back_off: float = 0.0) -> np.ndarray:
+    """(N,3) origins of the tool0 frames that put each grasp frame at its pose (tool0 has the
+    grasp's orientation, ``tcp_offset`` behind it along -approach), backed off by ``back_off``."""
+    if len(grasps) == 0:
+        return np.zeros((0, 3))
+    return grasps.centres - (tcp_offset + back_off) * grasps.rotations[:, :, 2]
+
+
+def to_tool0_pose_array(grasps: GraspSet, header: Header, tcp_offset: float = TCP_OFFSET,
+                        back_off: float = 0.0) -> PoseArray:
+    """Best-first PoseArray of the tool0 poses of the grasps (``back_off`` > 0: pre-grasps)."""
+    msg = PoseArray(header=header)
+    if len(grasps):
+        q = grasps.poses.quats_xyzw()
+        msg.poses = [_pose(c, qi) for c, qi in zip(tool0_centres(grasps, tcp_offset, back_off), q, strict=True)]
+    return msg
+
+
+def to_grasp_array(grasps: GraspSet, header: Header, planner: str = "", planning_time: float = 0.0,
+                   tcp_offset: float = TCP_OFFSET, approach_distance: float = APPROACH_DISTANCE) -> GraspArray:
+    """gpnet_msgs/GraspArray with scores, widths, contacts, pitch and the tool0 / pre-grasp
+    poses, in ``header.frame_id``."""
     msg = GraspArray(header=header, planner=planner, planning_time=float(planning_time))
     if len(grasps) == 0:
         return msg
     q = grasps.poses.quats_xyzw()
     c1, c2, phi = grasps.contacts()
+    tool0 = tool0_centres(grasps, tcp_offset)
+    pre = tool0_centres(grasps, tcp_offset, approach_distance)
     for i in range(len(grasps)):
         msg.grasps.append(
             Grasp(
                 pose=_pose(grasps.centres[i], q[i]),
+                tool0_pose=_pose(tool0[i], q[i]),
+                pre_grasp_pose=_pose(pre[i], q[i]),
                 width=float(grasps.widths[i]),
                 score=float(grasps.scores[i]),
                 contact_1=_point(c1[i]),

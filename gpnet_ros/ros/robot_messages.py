@@ -1,21 +1,26 @@
-"""Conversions for the robot side: joint trajectories and states, poses, static transforms
-(the one boundary for them). Quaternions (x, y, z, w); metres, radians, seconds."""
+"""Conversions for the robot side: joint trajectories and states, poses, control_msgs
+tolerances (the one boundary for them). Quaternions (x, y, z, w); metres, radians, seconds.
+Transforms: gpnet_ros.ros.tf_buffer."""
 from __future__ import annotations
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
-from geometry_msgs.msg import Pose, Transform, TransformStamped
+from geometry_msgs.msg import Pose
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from gpnet_msgs.msg import TransformArray
 from gpnet_ros.trajectories.ruckig_motion import SampledTrajectory
 
 
 class TrajectoryFormatError(ValueError):
-    """A JointTrajectory that cannot be executed; the message says why."""
+    """A JointTrajectory that cannot be executed; the message says why. ``wrong_joints``: the
+    joint names are the problem (control_msgs' INVALID_JOINTS), else the points (INVALID_GOAL)."""
+
+    def __init__(self, message: str, wrong_joints: bool = False) -> None:
+        super().__init__(message)
+        self.wrong_joints = wrong_joints
 
 
 def seconds_to_time(t: float) -> Time:
@@ -41,7 +46,7 @@ def from_joint_trajectory(msg: JointTrajectory, joint_names) -> SampledTrajector
     """The trajectory with its joints in ``joint_names`` order; clear errors for bad messages."""
     names = list(msg.joint_names)
     if sorted(names) != sorted(joint_names):
-        raise TrajectoryFormatError(f"joint_names {names} must be exactly {list(joint_names)}")
+        raise TrajectoryFormatError(f"joint_names {names} must be exactly {list(joint_names)}", wrong_joints=True)
     if not msg.points:
         raise TrajectoryFormatError("trajectory has no points")
     order = [names.index(n) for n in joint_names]
@@ -83,41 +88,16 @@ def matrix_to_pose(T: np.ndarray) -> Pose:
     return pose
 
 
-def to_transform_array(transforms: dict[tuple[str, str], np.ndarray], stamp: Time) -> TransformArray:
-    """{(parent, child): T_parent_child} -> TransformArray."""
-    msg = TransformArray()
-    for (parent, child), T in transforms.items():
-        tr = Transform()
-        tr.translation.x, tr.translation.y, tr.translation.z = (float(v) for v in T[:3, 3])
-        q = Rotation.from_matrix(T[:3, :3]).as_quat()
-        tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w = (float(v) for v in q)
-        msg.transforms.append(TransformStamped(header=Header(frame_id=parent, stamp=stamp), child_frame_id=child,
-                                               transform=tr))
-    return msg
-
-
-def from_transform_array(msg: TransformArray) -> dict[tuple[str, str], np.ndarray]:
-    out = {}
-    for t in msg.transforms:
-        T = np.eye(4)
-        r = t.transform.rotation
-        T[:3, :3] = Rotation.from_quat([r.x, r.y, r.z, r.w]).as_matrix()
-        T[:3, 3] = (t.transform.translation.x, t.transform.translation.y, t.transform.translation.z)
-        out[(t.header.frame_id, t.child_frame_id)] = T
+def joint_tolerances(tolerances, joint_names, default: float) -> np.ndarray:
+    """Position tolerance per joint (rad, ``joint_names`` order) from control_msgs/JointTolerance
+    entries: 0 (or no entry) = ``default``, negative = no limit (inf). Raises
+    TrajectoryFormatError (wrong_joints) for a tolerance on a joint the robot does not have."""
+    out = np.full(len(joint_names), float(default))
+    for t in tolerances:
+        if t.name not in joint_names:
+            raise TrajectoryFormatError(f"tolerance for unknown joint '{t.name}'", wrong_joints=True)
+        if not np.isfinite(t.position):
+            raise TrajectoryFormatError(f"tolerance of {t.name} is not finite")
+        if t.position != 0:
+            out[list(joint_names).index(t.name)] = np.inf if t.position < 0 else float(t.position)
     return out
-
-
-def frame_transform(transforms: dict[tuple[str, str], np.ndarray], target: str, source: str) -> np.ndarray | None:
-    """T_target_source through at most one intermediate frame (the cell has a star of static
-    transforms around ``world``); None when unknown."""
-    if target == source:
-        return np.eye(4)
-    known = dict(transforms)
-    for (a, b), T in list(transforms.items()):
-        known.setdefault((b, a), np.linalg.inv(T))
-    if (target, source) in known:
-        return known[(target, source)]
-    for (a, b), T in known.items():
-        if a == target and (b, source) in known:
-            return T @ known[(b, source)]
-    return None

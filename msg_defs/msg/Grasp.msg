@@ -11,6 +11,15 @@
 # Pose of the grasp frame; orientation is a unit quaternion (x, y, z, w).
 geometry_msgs/Pose pose
 
+# Pose of the arm's tool0 (flange) frame that puts the grasp frame here: pose * Tz(-tcp_offset)
+# (grasp_server's tcp_offset parameter, the 2F-85 on a UR flange: 0.14 m). What MoveIt or an IK
+# solver for the arm's tool0 needs.
+geometry_msgs/Pose tool0_pose
+
+# tool0 pose of the pre-grasp: the grasp backed off along -approach by grasp_server's
+# approach_distance parameter (metres), same orientation.
+geometry_msgs/Pose pre_grasp_pose
+
 # Opening width at the contacts, metres: |contact_2 - contact_1|, in [0, 0.085].
 float64 width
 

@@ -1,0 +1,2 @@
+# A set of transforms, as /tf and /tf_static carry them.
+geometry_msgs/TransformStamped[] transforms
