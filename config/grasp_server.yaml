@@ -10,3 +10,7 @@ grasp_server:
     use_table_plane: true  # object frame from /table_plane (segmentation_node) when in the cloud's frame
     seed: 0                # seed of sampling planners
     stats_period: 1.0      # seconds between ~/stats messages
+    target_frame: ""       # publish grasps in this frame (e.g. base_link), via tf; "" = the cloud's frame
+    tf_timeout: 0.5        # seconds to wait for the transform to target_frame
+    tcp_offset: 0.14       # tool0 -> grasp frame along the approach, m (2F-85 on a UR flange)
+    approach_distance: 0.1 # pre-grasp back-off along -approach, m
