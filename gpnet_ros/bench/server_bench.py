@@ -43,6 +43,7 @@ def run_server_bench(clouds: int = 60, points: int = 20000, planner: str = "gpne
     from sensor_msgs.msg import PointCloud2
     from std_msgs.msg import Header
 
+    from gpnet_ros.core.progress import Progress
     from gpnet_ros.launch.processes import NodeProcess, ros_environment, wait_for
     from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
 
@@ -82,9 +83,7 @@ def run_server_bench(clouds: int = 60, points: int = 20000, planner: str = "gpne
         msg = xyz_to_cloud(scenes[0], first)
         if not spin_until(lambda: (pub.publish(msg), (1, 0) in got)[1], 120.0):
             raise RuntimeError("no answer from the nodes; logs in " + str(logs))
-        from tqdm import tqdm
-
-        for i in tqdm(range(warmup + clouds), desc="bench server", dynamic_ncols=True):
+        for i in Progress(range(warmup + clouds), desc="bench server", unit="cloud"):
             h = Header(frame_id="camera_depth_optical_frame")
             h.stamp.sec, h.stamp.nanosec = 100 + i, 0
             cloud = xyz_to_cloud(scenes[i % len(scenes)], h)

@@ -39,8 +39,8 @@ def add_parser(sub) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
 
+    from gpnet_ros.core.progress import Progress
     from gpnet_ros.eval.grasp_protocol import run_trial
     from gpnet_ros.eval.protocol_objects import DEFAULT_OBJECTS
     from gpnet_ros.eval.protocol_report import markdown_table, write_report
@@ -68,7 +68,7 @@ def _run(args: argparse.Namespace) -> int:
         for name in names:
             planner = factories[name]()
             recs = results.setdefault(name, [])
-            bar = tqdm(total=len(models) * args.trials, desc=name, unit="trial", dynamic_ncols=True)
+            bar = Progress(total=len(models) * args.trials, desc=name, unit="trial")
             for i, model in enumerate(models):
                 for t in range(args.trials):
                     rec, cloud = run_trial(cell, model, planner, t, args.seed * 1000 + 10 * i + t)
@@ -78,6 +78,9 @@ def _run(args: argparse.Namespace) -> int:
                     if not rec.grasp_camera:
                         row.pop("grasp_camera")
                     recs.append(row)
+                    bar.write(f"  {name}: {model.name} trial {t + 1}/{args.trials}: "
+                              f"{'SUCCESS' if rec.success else 'FAIL'}{'' if rec.success else f' ({rec.reason})'}, "
+                              f"planning {rec.planning_s * 1e3:.0f} ms")
                     bar.set_postfix(success=f"{sum(r['success'] for r in recs)}/{len(recs)}")
                     bar.update(1)
             bar.close()

@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from gpnet_ros import __version__
+from gpnet_ros.core.progress import Progress
 from gpnet_ros.core.atomic_io import atomic_write_text
 from gpnet_ros.data.storage import (FORMAT_VERSION, DatasetError, canonical_json, read_record, sha256_file,
                                     split_objects, write_manifest, write_record)
@@ -260,8 +261,6 @@ def generate_dataset(objects_dir: Path, out_dir: Path, config: GenerateConfig, w
     ``limit`` stops after that many newly generated objects (for tests of resumption) and
     then writes no manifest.
     """
-    from tqdm import tqdm
-
     objects_dir, out_dir = Path(objects_dir), Path(out_dir)
     files = list_object_files(objects_dir)
     with _claimed_out_dir(out_dir, config):
@@ -270,8 +269,6 @@ def generate_dataset(objects_dir: Path, out_dir: Path, config: GenerateConfig, w
 
 def _generate_claimed(files: list[Path], objects_dir: Path, out_dir: Path, config: GenerateConfig, workers: int,
                       ray_address: str | None, progress: bool, limit: int | None) -> dict:
-    from tqdm import tqdm
-
     grasp_dir = out_dir / "grasps"
     grasp_dir.mkdir(parents=True, exist_ok=True)
     previous = _previous_checksums(out_dir)
@@ -280,8 +277,8 @@ def _generate_claimed(files: list[Path], objects_dir: Path, out_dir: Path, confi
         todo = todo[:limit]
     log.info("%d objects, %d to generate, %s", len(files), len(todo),
              f"Ray cluster {ray_address}" if ray_address else f"{workers} workers")
-    bar = tqdm(total=len(files), initial=len(files) - len(todo), unit="obj", disable=not progress,
-               desc="generate", dynamic_ncols=True)
+    bar = Progress(total=len(files), initial=len(files) - len(todo), unit="obj", disable=not progress,
+                   desc="generate")
     total_trials, t_start = 0, time.perf_counter()
     log_path = out_dir / "generation_log.jsonl"
 

@@ -24,6 +24,7 @@ import numpy as np
 
 from gpnet_ros.core.grasp_geometry import backed_off, quat_xyzw_to_rotation
 from gpnet_ros.core.grasp_set import GraspSet
+from gpnet_ros.core.progress import Progress
 from gpnet_ros.core.trial_label import TrialLabel
 from gpnet_ros.data.storage import read_manifest, read_record
 from gpnet_ros.eval.metrics import KS, rates_at_k, rule_based
@@ -139,13 +140,12 @@ def evaluate(planners: dict[str, Planner], objects: list[EvalObject], config: Ev
              progress: bool = True) -> dict:
     """Run every planner on every view of every object; returns the results dictionary
     (per object, per category, overall; see :func:`summarise`)."""
-    from tqdm import tqdm
 
     from gpnet_ros.sim.world import TrialWorld
 
     per_object: dict[str, dict[str, list[ViewResult]]] = {name: {} for name in planners}
     total = len(objects) * len(planners) * max(1, config.views_per_object)
-    bar = tqdm(total=total, desc="eval", unit="view", disable=not progress, dynamic_ncols=True)
+    bar = Progress(total=total, desc="eval", unit="view", disable=not progress)
     for oi, obj in enumerate(objects):
         world = TrialWorld() if config.sim else None
         try:

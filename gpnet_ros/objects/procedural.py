@@ -34,6 +34,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from gpnet_ros.core.progress import Progress
+
 from .decomposition import convex_parts, store_parts
 from .families import FAMILIES, FAMILY_BUILDERS, family_scale
 from .meshio import export_obj, extents_of, is_solid, union
@@ -496,7 +498,5 @@ def generate_objects(
         raise ValueError(f"seed must be non-negative, got {seed}")
     jobs = [(c, seed * 1000 + i) for c in categories for i in range(per_category)]
     if progress:
-        from tqdm import tqdm
-
-        jobs = tqdm(jobs, desc="objects", unit="obj")
+        jobs = Progress(jobs, desc="objects", unit="obj")
     return [generate_object(c, s, out_dir, decompose=decompose) for c, s in jobs]

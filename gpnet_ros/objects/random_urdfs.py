@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+from gpnet_ros.core.progress import Progress
 from gpnet_ros.core.reserved_objects import (
     CATEGORY,
     RESERVED_FROM,
@@ -61,9 +62,7 @@ def import_random_urdfs(indices: range, out_dir: Path, progress: bool = False) -
     out_dir = Path(out_dir)
     items = list(indices)
     if progress:
-        from tqdm import tqdm
-
-        items = tqdm(items, desc="random_urdfs", unit="obj")
+        items = Progress(items, desc="random_urdfs", unit="obj")
     models = []
     for i in items:
         try:

@@ -34,6 +34,7 @@ import torch
 
 from gpnet_ros.core.atomic_io import atomic_write_text
 from gpnet_ros.core.figures import pyplot, save_figure
+from gpnet_ros.core.progress import Progress
 from gpnet_ros.model.checkpoint import read_checkpoint, save_checkpoint
 from gpnet_ros.model.gpnet import GPNet, GPNetConfig
 from gpnet_ros.model.losses import antipodal_loss, classification_loss, regression_loss
@@ -316,7 +317,6 @@ def validation_objects(roots: Sequence[Path], count: int, views: int) -> list:
 
 def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, config: TrainConfig, device: str,
            resume: bool, progress: bool, init: Path | None, rank: int, world: int) -> dict:
-    from tqdm import tqdm
 
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
@@ -386,8 +386,8 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
             "sample_stream": SAMPLE_STREAM, "world_size": world}
     per_rank = config.batch_size // world
     mine = range(rank * per_rank, (rank + 1) * per_rank)
-    bar = tqdm(range(start, config.steps), initial=start, total=config.steps, desc="train",
-               disable=not progress or rank, dynamic_ncols=True)
+    bar = Progress(range(start, config.steps), initial=start, total=config.steps, desc="train", unit="step",
+                   disable=not progress or bool(rank))
     t0 = time.time() - elapsed  # elapsed_s counts on across resumes
     hist_file = None
     if rank == 0:  # rewritten atomically from the kept rows, then appended to line by line
