@@ -286,23 +286,30 @@ def test_predict_bench_measures_each_check_setting_in_one_run(capsys):
     assert "checks=cloud" in capsys.readouterr().out
 
 
-def test_loading_zeroes_tiny_weights_without_changing_the_grasps():
-    """The shipped model has weights of 1e-38..1e-35 (Adam's coupled decay on dead units);
-    load_model zeroes them (they slow CPU products ~20x) and the planner's grasps stay the same."""
-    from gpnet_ros.model.checkpoint import read_checkpoint
+def test_loading_zeroes_tiny_weights_without_changing_the_grasps(tmp_path):
+    """Adam's coupled decay leaves weights of 1e-38..1e-35 on dead units (the v1 models had 673k;
+    they slow CPU products ~20x). load_model zeroes them and the planner's grasps stay the same.
+    The shipped v2 model was trained with them zeroed, so a copy gets 5000 of them here."""
+    from gpnet_ros.model.checkpoint import read_checkpoint, write_payload
     from gpnet_ros.model.tiny_weights import TINY, zero_tiny_weights
     from gpnet_ros.planning.gpnet_planner import GPNetPlanner, default_model_path
 
     payload = read_checkpoint(default_model_path())
+    rng = np.random.default_rng(0)
+    for name in [k for k, v in payload["state_dict"].items() if v.dtype == torch.float32 and v.numel() > 5000][:5]:
+        flat = payload["state_dict"][name].view(-1)
+        idx = torch.as_tensor(rng.choice(flat.numel(), 1000, replace=False))
+        flat[idx] = torch.as_tensor(rng.uniform(1e-38, 1e-35, 1000), dtype=torch.float32)
+    path = write_payload(tmp_path / "tiny.pt", payload)
     raw = GPNet(GPNetConfig.from_dict(payload["config"]))
     raw.load_state_dict(payload["state_dict"])
     raw.eval()
-    loaded, _ = load_model(default_model_path())
+    loaded, _ = load_model(path)
 
     def tiny(m):
         return sum(int(((p.abs() < TINY) & (p != 0)).sum()) for p in m.parameters())
 
-    assert tiny(raw) > 1000 and tiny(loaded) == 0
+    assert tiny(raw) >= 5000 and tiny(loaded) == 0
     for a, b in zip(raw.parameters(), loaded.parameters(), strict=True):   # nothing else moved
         big = a.abs() >= TINY
         assert torch.equal(a[big], b[big]) and torch.all(b[~big] == 0)
