@@ -122,7 +122,8 @@ class GraspServer(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._worker = LatestWorker(self._on_cloud_worker, name="grasp_server-planner")  # counts clouds itself
         group = ReentrantCallbackGroup()
-        self._tf = TfBuffer(self, callback_group=group)
+        self._tf: TfBuffer | None = None   # subscribed on first use: /tf costs CPU at every message
+        self._tf_group = group
         self.create_subscription(PointCloud2, "object_points", self._on_cloud, qos_profile_sensor_data,
                                  callback_group=group)
         self.create_subscription(TablePlane, "table_plane", self._on_table, LATCHED, callback_group=group)
@@ -209,7 +210,9 @@ class GraspServer(Node):
         if not target or target == cloud_frame:
             return grasps, ""
         try:
-            T = self._tf.lookup(target, cloud_frame, float(self.get_parameter("tf_timeout").value))
+            if self._tf is None:
+                self._tf = TfBuffer(self, callback_group=self._tf_group)
+            T = self._tf.lookup(target, cloud_frame, max(float(self.get_parameter("tf_timeout").value), 0.0))
         except TransformLookupError as exc:
             return GraspSet.empty(target), f"no transform from '{cloud_frame}' to target_frame '{target}': {exc}"
         return grasps.transformed(T, target), ""

@@ -88,6 +88,7 @@ class SimRobot(Node):
             ("camera_period", 2.0, "sim seconds between camera clouds (0 = only right after a reset)", (0.0, 600.0)),
             ("depth_noise", 0.001, "std of the depth noise, m", (0.0, 0.05)),
             ("joint_state_rate", 50.0, "joint state rate (sim Hz)", (1.0, 500.0)),
+            ("tf_rate", 10.0, "rate of the arm's frames on /tf (sim Hz; at most the joint state rate)", (0.5, 500.0)),
             ("camera.distance", 0.6, "camera distance", (0.1, 3.0)),
             ("camera.elevation_deg", 55.0, "camera elevation_deg", (5.0, 90.0)),
             ("camera.azimuth_deg", -90.0, "camera azimuth_deg", (-360.0, 360.0)),
@@ -104,6 +105,7 @@ class SimRobot(Node):
              (0.0, 60.0)))])
         rtf, self._camera_period, self._noise = v["real_time_factor"], v["camera_period"], v["depth_noise"]
         self._state_period = 1.0 / v["joint_state_rate"]
+        self._tf_period, self._last_tf = 1.0 / v["tf_rate"], -1e9
         cam = [v[f"camera.{k}"] for k in ("distance", "elevation_deg", "azimuth_deg")]
         self._cache = Path(v["cache_dir"] or tempfile.mkdtemp(prefix="gpnet_sim_"))
         self._rtf = rtf
@@ -196,7 +198,10 @@ class SimRobot(Node):
         states = p.getJointStates(cell.robot, idx, physicsClientId=cell.client)
         self._pub_joints.publish(JointState(header=Header(stamp=stamp), name=list(JOINT_NAMES) + list(FINGER_NAMES),
                                             position=[s[0] for s in states], velocity=[s[1] for s in states]))
-        self._tf.send(joint_transforms([s[0] for s in states[:len(JOINT_NAMES)]]), stamp)
+        t = self.cell.sim_time
+        if t - self._last_tf >= self._tf_period - 1e-9:   # /tf costs every subscriber: at tf_rate only
+            self._last_tf = t
+            self._tf.send(joint_transforms([s[0] for s in states[:len(JOINT_NAMES)]]), stamp)
 
     def _publish_cloud(self) -> None:
         self._last_cloud = self.cell.sim_time
