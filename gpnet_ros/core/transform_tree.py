@@ -51,7 +51,10 @@ class TransformTree:
 
     def frames(self) -> set[str]:
         with self._lock:
-            return set(self._edges) | {e.parent for e in self._edges.values()}
+            return self._frames()
+
+    def _frames(self) -> set[str]:   # caller holds the lock
+        return set(self._edges) | {e.parent for e in self._edges.values()}
 
     def _path_to_root(self, frame: str) -> list[str]:
         path, seen = [frame], {frame}
@@ -65,7 +68,7 @@ class TransformTree:
     def lookup(self, target: str, source: str) -> np.ndarray:
         """T_target_source (4,4); raises TransformLookupError for an unknown or unconnected frame."""
         with self._lock:
-            known = set(self._edges) | {e.parent for e in self._edges.values()}
+            known = self._frames()
             for name in (target, source):
                 if name not in known:
                     raise TransformLookupError(
@@ -73,7 +76,8 @@ class TransformTree:
             if target == source:
                 return np.eye(4)
             up_s, up_t = self._path_to_root(source), self._path_to_root(target)
-            common = next((f for f in up_s if f in set(up_t)), None)
+            on_target_path = set(up_t)
+            common = next((f for f in up_s if f in on_target_path), None)
             if common is None:
                 raise TransformLookupError(
                     f"frames '{target}' and '{source}' are not connected (roots '{up_t[-1]}' and '{up_s[-1]}')")

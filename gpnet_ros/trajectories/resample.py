@@ -42,7 +42,7 @@ def resample(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray | 
         q_a, q_b = q[seg], q[seg + 1]
         if v is None:
             pos = q_a + s * (q_b - q_a)
-            vel = np.repeat((q_b - q_a) / h, 1, axis=0)
+            vel = (q_b - q_a) / h
         else:
             v_a, v_b = v[seg] * h, v[seg + 1] * h   # tangents scaled to the unit interval
             h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
