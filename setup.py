@@ -16,7 +16,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
         (f"share/{PACKAGE}/models", glob("models/*.pt") + glob("models/*.md")),
     ],
@@ -34,6 +34,8 @@ setup(
             f"ur5_executor = {PACKAGE}.nodes.ur5_executor:main",
             f"grasp_trial = {PACKAGE}.nodes.grasp_trial:main",
             f"echo_grasps = {PACKAGE}.nodes.echo_grasps:main",
+            f"viewer = {PACKAGE}.nodes.viewer:main",
+            f"recorder = {PACKAGE}.nodes.recorder:main",
             f"gpnet = {PACKAGE}.cli.main:main",
         ],
     },

@@ -37,6 +37,9 @@ def ros_node(ros_domain):
     from rclpy.context import Context
 
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    from gpnet_ros.ros.dds_profile import ensure_dds_profile
+
+    ensure_dds_profile()  # as every node and launcher of gpnet_ros does
     context = Context()
     rclpy.init(context=context, domain_id=ros_domain)
     node = rclpy.create_node(f"test_node_{ros_domain}", context=context)

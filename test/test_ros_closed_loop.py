@@ -111,12 +111,19 @@ def test_reset_unreachable_cancel_and_restart(ros_node, arm, tmp_path):
     assert ex.stop() == 0
 
 
-def test_one_full_trial_end_to_end(ros_domain, tmp_path):
+def test_one_full_trial_end_to_end_recorded_and_replayed(ros_domain, tmp_path):
+    """One lift trial over the whole graph, recorded by the recorder node; the bag then replays
+    through a fresh segmentation_node + grasp_server to the same grasps (gpnet replay)."""
+    from gpnet_ros.core.rosbag_io import bag_contents
+    from gpnet_ros.launch.replay import replay_bag
+
     env = ros_environment(ros_domain)
+    bag = tmp_path / "bag"
     nodes = [_start("sim_robot", ["-p", "camera_period:=0.0"], env, tmp_path),
              _start("segmentation_node", [], env, tmp_path),
              _start("grasp_server", ["-p", "planner:=antipodal"], env, tmp_path),
-             _start("ur5_executor", ["-p", "use_sim_time:=true"], env, tmp_path)]
+             _start("ur5_executor", ["-p", "use_sim_time:=true"], env, tmp_path),
+             _start("recorder", ["-p", f"output:={bag}"], env, tmp_path)]
     try:
         trial = _start("grasp_trial", ["-p", "use_sim_time:=true", "-p", "objects:=['soda_can:1001']",
                                        "-p", "trials:=1", "-p", f"out_dir:={tmp_path / 'out'}"], env, tmp_path)
@@ -130,5 +137,13 @@ def test_one_full_trial_end_to_end(ros_domain, tmp_path):
         assert "| soda_can_1001 | 1/1 |" in (tmp_path / "out" / "results.md").read_text()
         assert (tmp_path / "out" / "results_antipodal.png").stat().st_size > 10000
     finally:
-        codes = [n.stop() for n in nodes]
-    assert codes == [0, 0, 0, 0]
+        codes = [n.stop() for n in reversed(nodes)][::-1]
+    assert codes == [0, 0, 0, 0, 0], nodes[-1].log_text()[-2000:]
+    topics = bag_contents(bag).topics
+    for name in ("/camera/points", "/object_points", "/table_plane", "/grasps", "/grasps/scored",
+                 "/grasps/markers", "/joint_states", "/tf", "/tf_static", "/diagnostics"):
+        assert topics.get(name, ("", 0))[1] > 0, (name, topics)
+    assert replay_bag(bag, tmp_path / "replay", domain_id=ros_domain, timeout=60) == 0
+    replay = json.loads((tmp_path / "replay" / "replay.json").read_text())
+    assert replay["clouds"] >= 1 and replay["same"] == replay["clouds"]
+    assert all(r["recorded"] > 0 and r["planner"] == "antipodal" for r in replay["records"]), replay

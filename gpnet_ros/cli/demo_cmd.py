@@ -16,6 +16,10 @@ def add_parser(sub) -> None:
     p.add_argument("--max-restarts", type=int, default=3,
                    help="a node that dies is respawned at most this many times (the trial it interrupted fails)")
     p.add_argument("--gui", action="store_true", help="open the PyBullet window")
+    p.add_argument("--record", type=Path, default=None, metavar="DIR",
+                   help="record a rosbag2 bag (MCAP) of the run into DIR (must not exist); replay: gpnet replay DIR")
+    p.add_argument("--view", action="store_true", help="serve a live 3D view for Foxglove (ws://127.0.0.1:PORT)")
+    p.add_argument("--view-port", type=int, default=8765, help="the live view's WebSocket port")
     p.add_argument("--perception", action="store_true", help="only the perception demo (scene -> grasps)")
     p.set_defaults(func=_run)
 
@@ -32,4 +36,5 @@ def _run(args: argparse.Namespace) -> int:
 
     return run_closed_loop_demo(args.object, args.trials, args.planner, args.out, seed=args.seed,
                                 real_time_factor=args.real_time_factor, gui=args.gui,
-                                max_restarts=args.max_restarts)
+                                max_restarts=args.max_restarts, record=args.record, view=args.view,
+                                view_port=args.view_port)

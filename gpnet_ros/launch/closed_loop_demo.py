@@ -61,7 +61,10 @@ def _read_trials(run_out: Path, planner: str) -> list[dict] | None:
 
 def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, planners: list[str] | None = None,
                          out_dir: Path = Path("out/demo"), domain_id: int | None = None, seed: int = 0,
-                         real_time_factor: float = 10.0, gui: bool = False, max_restarts: int = 3) -> int:
+                         real_time_factor: float = 10.0, gui: bool = False, max_restarts: int = 3,
+                         record: Path | None = None, view: bool = False, view_port: int = 8765) -> int:
+    """Run the demo (see the module docstring). ``record``: a rosbag2 bag folder to create (the
+    recorder node, its default topics); ``view``: also run the Foxglove viewer on ``view_port``."""
     from gpnet_ros.eval.protocol_report import markdown_table, write_report
 
     objects = list(objects or DEFAULT_OBJECTS)
@@ -79,14 +82,30 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
         NodeProcess("grasp_server", ["-p", f"planner:={planners[0]}"], env=env, log_path=logs / "grasp_server.log"),
         NodeProcess("ur5_executor", ["-p", "use_sim_time:=true"], env=env, log_path=logs / "ur5_executor.log"),
     ]
-    print(f"[demo] starting sim_robot, segmentation_node, grasp_server, ur5_executor (ROS_DOMAIN_ID={domain_id}, "
-          f"logs {logs})", flush=True)
+    extras = []
+    if record is not None:
+        record = Path(record).resolve()
+        if record.exists():
+            print(f"[demo] {record} exists already; a bag is never overwritten: choose another --record folder")
+            return 2
+        extras.append(NodeProcess("recorder", ["-p", f"output:={record}"], env=env, log_path=logs / "recorder.log"))
+    if view:
+        extras.append(NodeProcess("viewer", ["-p", f"port:={view_port}"], env=env, log_path=logs / "viewer.log"))
+    print("[demo] starting sim_robot, segmentation_node, grasp_server, ur5_executor"
+          + "".join(f", {n.name}" for n in extras) + f" (ROS_DOMAIN_ID={domain_id}, logs {logs})", flush=True)
+    if record is not None:
+        print(f"[demo] recording to {record} (open it in Foxglove, `ros2 bag info`, or `gpnet replay {record}`)")
+    if view:
+        print(f"[demo] live view: open ws://127.0.0.1:{view_port} in Foxglove (Open connection -> "
+              "Foxglove WebSocket), then add a 3D panel", flush=True)
     t_start = time.monotonic()
     results: dict[str, list[dict]] = {}
     codes: list[int] = []
     supervisor = Supervisor(nodes, max_restarts=max_restarts, prefix="[demo]")
     complete = False
     try:
+        for n in extras:  # not respawned: a restarted recorder would refuse its existing bag
+            n.start()
         supervisor.start()
         for planner in planners:
             print(f"[demo] protocol with planner '{planner}': {len(objects)} objects x {trials} trials", flush=True)
@@ -115,7 +134,8 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
         else:
             complete = True
     finally:
-        codes = supervisor.stop()
+        extra_codes = [n.stop() for n in extras]  # the recorder closes its bag on SIGINT
+        codes = supervisor.stop() + extra_codes
         respawned = {k: v for k, v in supervisor.restarts.items() if v}
         print(f"[demo] nodes stopped, exit codes {codes}"
               + (f"; respawned {respawned}" if respawned else ""), flush=True)

@@ -15,6 +15,7 @@ from typing import Callable
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 
 from gpnet_ros.core.ament_prefix import ensure_ament_prefix
+from gpnet_ros.ros.dds_profile import ensure_dds_profile
 
 PACKAGE = "gpnet_ros"
 
@@ -46,8 +47,10 @@ def config_file(name: str, package: str = PACKAGE) -> Path:
 
 
 def ros_environment(domain_id: int | None = None, localhost_only: bool = True) -> dict[str, str]:
-    """The current environment with ROS_DOMAIN_ID and localhost-only discovery set."""
+    """The current environment with ROS_DOMAIN_ID, localhost-only discovery and the Fast DDS
+    profile (``ensure_dds_profile``) set."""
     ensure_ament_prefix()
+    ensure_dds_profile()
     env = dict(os.environ)
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)

@@ -13,6 +13,8 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from gpnet_ros.ros.dds_profile import ensure_dds_profile
+
 #: Latched topics (table plane, static transforms): the last message reaches late subscribers.
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -20,7 +22,9 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threads: int = 2) -> int:
     """Create the node after ``rclpy.init``, spin it on a multi-threaded executor until
     SIGINT/SIGTERM or an external shutdown, then destroy it. Returns the process exit code
-    (0 on a clean shutdown, 1 when the node failed to start)."""
+    (0 on a clean shutdown, 1 when the node failed to start). Fast DDS gets gpnet_ros's profile
+    (gpnet_ros.ros.dds_profile) unless one is chosen."""
+    ensure_dds_profile()
     rclpy.init(args=args)
     node = None
     code = 0
