@@ -13,6 +13,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Grasp.msg"
   "msg/GraspArray.msg"
   "msg/TablePlane.msg"
+  "msg/SegmentedObject.msg"
+  "msg/SegmentedObjectArray.msg"
   "srv/PlanGrasps.srv"
   "srv/ResetScene.srv"
   "srv/GetObjectState.srv"

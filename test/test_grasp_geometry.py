@@ -457,3 +457,27 @@ def test_row_wise_distances_equal_the_pairwise_diagonal():
     np.testing.assert_allclose(rotation_angle_rows(a, a @ np.diag([-1.0, -1.0, 1.0])), 0.0, atol=1e-6)
     with pytest.raises(ValueError):
         rotation_angle_rows(a, b[:3])
+
+
+def test_single_matrix_quaternion_conversions_match_scipy():
+    """matrix_to_quat / quat_to_matrix (the per-message fast path) agree with scipy on random
+    rotations and on the half-turns where a naive trace formula divides by zero."""
+    from scipy.spatial.transform import Rotation
+
+    from gpnet_ros.core.grasp_geometry import matrix_to_quat, quat_to_matrix
+
+    Rs = list(Rotation.random(500, random_state=3).as_matrix())
+    Rs += [np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0]),
+           Rotation.from_rotvec([0.0, np.pi - 1e-9, 0.0]).as_matrix(),
+           Rotation.from_rotvec([1.0, 1.0, 1.0]).as_matrix()]
+    for R in Rs:
+        q = np.array(matrix_to_quat(R))
+        ref = Rotation.from_matrix(R).as_quat()
+        assert q[3] >= 0 and np.isclose(np.linalg.norm(q), 1.0)
+        assert min(np.abs(q - ref).max(), np.abs(q + ref).max()) < 1e-9
+        assert np.allclose(quat_to_matrix(*q), R, atol=1e-12)
+    assert np.allclose(quat_to_matrix(0.0, 0.0, 0.0, 2.0), np.eye(3))   # normalised first
+    with pytest.raises(ValueError, match="no rotation"):
+        quat_to_matrix(0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="no rotation"):
+        quat_to_matrix(float("nan"), 0.0, 0.0, 1.0)

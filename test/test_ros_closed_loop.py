@@ -141,8 +141,18 @@ def test_one_full_trial_end_to_end_recorded_and_replayed(ros_domain, tmp_path):
     assert codes == [0, 0, 0, 0, 0], nodes[-1].log_text()[-2000:]
     topics = bag_contents(bag).topics
     for name in ("/camera/points", "/object_points", "/table_plane", "/grasps", "/grasps/scored",
-                 "/grasps/markers", "/joint_states", "/tf", "/tf_static", "/diagnostics"):
+                 "/grasps/markers", "/joint_states", "/tf", "/tf_static", "/diagnostics",
+                 "/camera/color/image_raw", "/camera/color/camera_info"):
         assert topics.get(name, ("", 0))[1] > 0, (name, topics)
+    # the colour image at the grasp: the gripper and the can in view, not a blank frame
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import Image
+
+    from gpnet_ros.core.rosbag_io import read_messages
+
+    image = deserialize_message(next(read_messages(bag, ["/camera/color/image_raw"])).data, Image)
+    rgb = np.frombuffer(bytes(image.data), np.uint8).reshape(image.height, image.width, 3)
+    assert image.encoding == "rgb8" and rgb.shape == (240, 320, 3) and rgb.std() > 10
     assert replay_bag(bag, tmp_path / "replay", domain_id=ros_domain, timeout=60) == 0
     replay = json.loads((tmp_path / "replay" / "replay.json").read_text())
     assert replay["clouds"] >= 1 and replay["same"] == replay["clouds"]

@@ -100,3 +100,32 @@ def test_object_frame_from_a_tilted_plane_is_the_table_frame(scene):
     assert np.allclose(local[:, 2], world_z, atol=0.004)
     assert np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3)) and np.linalg.det(T[:3, :3]) > 0
     assert np.linalg.norm(local[:, :2].mean(0)) < 1e-9
+
+
+def test_every_object_is_reported_with_indices_and_boxes():
+    """Three separate boxes: three objects, ids from the largest, each with its own input points
+    (indices into the input array), a box around them and its height; every target rule picks
+    the object it names."""
+    a = _box((0.2, 0.0, 0.0), (0.04, 0.04, 0.05), 1500, seed=2)       # small, low
+    b = _box((-0.2, 0.1, 0.0), (0.06, 0.06, 0.10), 4000, seed=3)      # large
+    c = _box((0.0, -0.2, 0.0), (0.03, 0.03, 0.15), 2500, seed=4)      # tall, thin
+    pts = np.concatenate([_table(), a, b, c])
+    seg = segment_tabletop(pts)
+    assert seg.ok and seg.clusters == 3 and [o.id for o in seg.objects] == [0, 1, 2]
+    sizes = [len(o.points) for o in seg.objects]
+    assert sizes == sorted(sizes, reverse=True) and seg.target_id == 0
+    centres = {o.id: o.base[:2] for o in seg.objects}
+    assert np.linalg.norm(centres[0] - [-0.2, 0.1]) < 0.01          # b, the largest
+    for o in seg.objects:
+        assert np.array_equal(pts[o.indices], o.points)             # indices into the input
+        assert np.all(o.points >= o.bbox_min) and np.all(o.points <= o.bbox_max)
+        assert np.allclose(o.centroid, o.points.mean(axis=0))
+    assert len({int(i) for o in seg.objects for i in o.indices}) == sum(sizes)   # no point in two objects
+    tall = segment_tabletop(pts, SegmentationConfig(target="highest"))
+    assert tall.objects[tall.target_id].height == pytest.approx(0.15, abs=0.01)
+    assert np.linalg.norm(tall.object_base[:2] - [0.0, -0.2]) < 0.01
+    # a camera 0.5 m above the small box: "nearest_camera" measures from the frame origin
+    from_camera = pts - [0.2, 0.0, 0.5]
+    near = segment_tabletop(from_camera, SegmentationConfig(target="nearest_camera"))
+    assert np.linalg.norm(near.object_base[:2]) < 0.01
+    assert np.array_equal(near.object_points, near.objects[near.target_id].points)

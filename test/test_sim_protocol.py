@@ -150,3 +150,37 @@ def test_eval_command_takes_objects_as_the_protocol_does(tmp_path, capsys):
     assert main(args + ["--object", "teapot:3"]) == 2 and "unknown category 'teapot'" in capsys.readouterr().err
     assert main(args + ["--object", str(tmp_path / "missing.urdf")]) == 2
     assert "no such object file" in capsys.readouterr().err
+
+
+def test_trial_picture_shows_the_colour_image_of_the_grasp(cell, can, tmp_path):
+    """The per-trial panel gets the colour view at the grasp beside the depth view, cropped to the
+    same window; without an image the panel has the depth view only."""
+    import matplotlib.image as mpimg
+
+    from gpnet_ros.eval.protocol_report import trial_grid, write_results_json
+
+    cell.reset_scene(can, 0)
+    cloud = cell.render_cloud()
+    rgb = cell.render_colour()
+    assert rgb.shape == (240, 320, 3) and rgb.dtype == np.uint8 and rgb.std() > 10
+    c = cell.config.intrinsics
+    centre = np.median(cloud[np.linalg.norm(cloud - np.median(cloud, 0), axis=1) < 0.05], 0)
+    G = np.eye(4)
+    G[:3, 3] = centre
+    marked = rgb.copy()
+    u, v = int(c.fx * centre[0] / centre[2] + c.cx), int(c.fy * centre[1] / centre[2] + c.cy)
+    marked[v - 6:v + 6, u - 6:u + 6] = (255, 0, 255)   # magenta: in no depth colour map, not in the scene
+    base = {"object": "can", "trial": 0, "success": True, "cloud_camera": cloud, "grasp_camera": G.tolist(),
+            "width": 0.066}
+    with_image = dict(base, image_rgb=marked, image_k=[c.fx, c.fy, c.cx, c.cy])
+
+    def magenta(png):
+        img = mpimg.imread(png)[..., :3]
+        return int(((img[..., 0] > 0.9) & (img[..., 1] < 0.15) & (img[..., 2] > 0.9)).sum())
+
+    assert magenta(trial_grid([with_image], tmp_path / "a.png", "t")) > 50   # the mark, in the window
+    assert magenta(trial_grid([base], tmp_path / "b.png", "t")) == 0
+    # the arrays stay out of results.json
+    write_results_json({"antipodal": [with_image]}, tmp_path)
+    text = (tmp_path / "results.json").read_text()
+    assert "image_rgb" not in text and "cloud_camera" not in text and '"width": 0.066' in text

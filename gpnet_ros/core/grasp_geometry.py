@@ -57,6 +57,7 @@ non-finite values raise ``ValueError``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Tuple, Union
 
@@ -368,6 +369,44 @@ def rotation_to_quat_xyzw(R: ArrayLike) -> np.ndarray:
     q = Rotation.from_matrix(Rb).as_quat()
     q = np.where(q[:, 3:4] < 0, -q, q)
     return q[0] if single else q
+
+
+def matrix_to_quat(R: ArrayLike) -> tuple[float, float, float, float]:
+    """One rotation matrix ``(3, 3)`` to an ``(x, y, z, w)`` quaternion with ``w >= 0``, in plain
+    float arithmetic (Shepperd's method: the largest of w, x, y, z is found first, so no
+    cancellation). For per-message conversions (tf, poses): scipy's ``Rotation.from_matrix``
+    costs hundreds of microseconds a call, this about ten. ``R`` must be a rotation (it is not
+    re-orthogonalised)."""
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(R, dtype=float)[:3, :3].tolist()
+    trace = a + e + i
+    if trace > max(a, e, i):
+        s = 2.0 * math.sqrt(max(1.0 + trace, 0.0))
+        q = ((h - f) / s, (c - g) / s, (d - b) / s, 0.25 * s)
+    elif a >= e and a >= i:
+        s = 2.0 * math.sqrt(max(1.0 + a - e - i, 0.0))
+        q = (0.25 * s, (b + d) / s, (c + g) / s, (h - f) / s)
+    elif e >= i:
+        s = 2.0 * math.sqrt(max(1.0 - a + e - i, 0.0))
+        q = ((b + d) / s, 0.25 * s, (f + h) / s, (c - g) / s)
+    else:
+        s = 2.0 * math.sqrt(max(1.0 - a - e + i, 0.0))
+        q = ((c + g) / s, (f + h) / s, 0.25 * s, (d - b) / s)
+    n = math.sqrt(sum(v * v for v in q))
+    sign = -1.0 if q[3] < 0 else 1.0
+    return (sign * q[0] / n, sign * q[1] / n, sign * q[2] / n, sign * q[3] / n)
+
+
+def quat_to_matrix(x: float, y: float, z: float, w: float) -> np.ndarray:
+    """One ``(x, y, z, w)`` quaternion (normalised here) to a ``(3, 3)`` rotation matrix, in plain
+    float arithmetic (the per-message counterpart of :func:`quat_xyzw_to_rotation`). ValueError
+    for a zero or non-finite quaternion."""
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if not math.isfinite(n) or n < 1e-12:
+        raise ValueError(f"quaternion ({x}, {y}, {z}, {w}) has no rotation")
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
 def quat_xyzw_to_rotation(q: ArrayLike) -> np.ndarray:

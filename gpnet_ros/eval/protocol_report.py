@@ -60,6 +60,10 @@ def markdown_table(results: dict[str, list[dict]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: Record entries that only feed the pictures (arrays), left out of results.json.
+_PICTURE_KEYS = ("cloud_camera", "image_rgb", "image_k")
+
+
 def write_results_json(results: dict[str, list[dict]], out_dir: Path, complete: bool = True) -> dict:
     """``out_dir/results.json`` (summaries and records without clouds), written atomically, so a
     run that is killed keeps every trial written before; ``complete`` False marks a partial run.
@@ -67,7 +71,8 @@ def write_results_json(results: dict[str, list[dict]], out_dir: Path, complete: 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     sums = {p: summarize(r) for p, r in results.items()}
-    plain = {p: [{k: v for k, v in rec.items() if k != "cloud_camera"} for rec in recs] for p, recs in results.items()}
+    plain = {p: [{k: v for k, v in rec.items() if k not in _PICTURE_KEYS} for rec in recs]
+             for p, recs in results.items()}
     atomic_write_text(out_dir / "results.json", json.dumps({"summary": sums, "trials": plain, "complete": complete},
                                                            indent=1, default=_jsonable))
     return sums
@@ -100,10 +105,13 @@ def _jsonable(x):
 
 def trial_grid(records: list[dict], png: Path, title: str) -> Path:
     """One panel per trial: the camera cloud projected (pinhole, coloured by depth) with the
-    executed grasp's gripper outline; green title for success, red for failure."""
+    executed grasp's gripper outline; green title for success, red for failure. Records with a
+    colour image of the grasp (``image_rgb`` (H, W, 3) uint8 and ``image_k`` fx, fy, cx, cy)
+    get a second panel beside it: the same window of that image."""
     plt = pyplot()
     objects = list(OrderedDict.fromkeys(r["object"] for r in records))
-    cols = max(sum(1 for r in records if r["object"] == o) for o in objects)
+    per = 2 if any("image_rgb" in r for r in records) else 1
+    cols = per * max(sum(1 for r in records if r["object"] == o) for o in objects)
     fig, axes = plt.subplots(len(objects), cols, figsize=(2.6 * cols, 2.2 * len(objects)), squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
@@ -112,29 +120,53 @@ def trial_grid(records: list[dict], png: Path, title: str) -> Path:
         i = objects.index(r["object"])
         j = counters.get(i, 0)
         counters[i] = j + 1
-        ax = axes[i, j]
-        pts = np.asarray(r.get("cloud_camera", np.zeros((0, 3))), dtype=float)
-        pts = pts[pts[:, 2] > 1e-3] if len(pts) else pts
-        G = r.get("grasp_camera")
-        G = np.asarray(G, dtype=float) if G is not None and len(G) else None
-        uv = pts[:, :2] / pts[:, 2:3] if len(pts) else np.zeros((0, 2))
-        centre = G[:2, 3] / G[2, 3] if G is not None else (np.median(uv, axis=0) if len(uv) else np.zeros(2))
-        half = 0.16  # normalised image coordinates (about 10 cm at 0.6 m)
-        win = np.all(np.abs(uv - centre) < half, axis=1) if len(uv) else np.zeros(0, bool)
-        if win.any():
-            z = pts[win, 2]
-            ax.scatter(uv[win, 0], uv[win, 1], c=z, s=1.5, cmap="viridis_r",
-                       vmin=np.percentile(z, 2), vmax=np.percentile(z, 98), linewidths=0)
-        if G is not None:
-            seg = gripper_segments(G[None, :3, 3], G[None, :3, :3], [float(r.get("width", 0.08))])[0]
-            for a, b in seg:
-                if a[2] > 1e-3 and b[2] > 1e-3:
-                    ax.plot([a[0] / a[2], b[0] / b[2]], [a[1] / a[2], b[1] / b[2]],
-                            color="red" if not r["success"] else "lime", lw=2)
-        ax.set_xlim(centre[0] - half, centre[0] + half)
-        ax.set_ylim(centre[1] + half, centre[1] - half)
-        ax.set_aspect("equal")
-        ax.set_title(f"{r['object']} #{r['trial']}: {'success' if r['success'] else 'fail'}", fontsize=7,
-                     color="green" if r["success"] else "red")
+        window = _depth_panel(axes[i, per * j], r)
+        if per == 2 and "image_rgb" in r:
+            _colour_panel(axes[i, per * j + 1], r, window)
     fig.suptitle(title, fontsize=10)
     return save_figure(fig, png, dpi=90)
+
+
+#: Half-size of a panel's window in normalised image coordinates (about 10 cm at 0.6 m).
+_HALF_WINDOW = 0.16
+
+
+def _depth_panel(ax, r: dict) -> np.ndarray:
+    """The trial's camera cloud around the grasp, projected; returns the window centre (x/z, y/z)."""
+    pts = np.asarray(r.get("cloud_camera", np.zeros((0, 3))), dtype=float)
+    pts = pts[pts[:, 2] > 1e-3] if len(pts) else pts
+    G = r.get("grasp_camera")
+    G = np.asarray(G, dtype=float) if G is not None and len(G) else None
+    uv = pts[:, :2] / pts[:, 2:3] if len(pts) else np.zeros((0, 2))
+    centre = G[:2, 3] / G[2, 3] if G is not None else (np.median(uv, axis=0) if len(uv) else np.zeros(2))
+    half = _HALF_WINDOW
+    win = np.all(np.abs(uv - centre) < half, axis=1) if len(uv) else np.zeros(0, bool)
+    if win.any():
+        z = pts[win, 2]
+        ax.scatter(uv[win, 0], uv[win, 1], c=z, s=1.5, cmap="viridis_r",
+                   vmin=np.percentile(z, 2), vmax=np.percentile(z, 98), linewidths=0)
+    if G is not None:
+        seg = gripper_segments(G[None, :3, 3], G[None, :3, :3], [float(r.get("width", 0.08))])[0]
+        for a, b in seg:
+            if a[2] > 1e-3 and b[2] > 1e-3:
+                ax.plot([a[0] / a[2], b[0] / b[2]], [a[1] / a[2], b[1] / b[2]],
+                        color="red" if not r["success"] else "lime", lw=2)
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] + half, centre[1] - half)
+    ax.set_aspect("equal")
+    ax.set_title(f"{r['object']} #{r['trial']}: {'success' if r['success'] else 'fail'}", fontsize=7,
+                 color="green" if r["success"] else "red")
+    return np.asarray(centre, float)
+
+
+def _colour_panel(ax, r: dict, centre: np.ndarray) -> None:
+    """The colour image at the grasp, cropped to the depth panel's window (pixels from fx, fy, cx, cy)."""
+    img = np.asarray(r["image_rgb"], dtype=np.uint8)
+    fx, fy, cx, cy = (float(v) for v in r["image_k"])
+    h, w = img.shape[:2]
+    u0, u1 = fx * (centre[0] - _HALF_WINDOW) + cx, fx * (centre[0] + _HALF_WINDOW) + cx
+    v0, v1 = fy * (centre[1] - _HALF_WINDOW) + cy, fy * (centre[1] + _HALF_WINDOW) + cy
+    ax.imshow(img, interpolation="bilinear")
+    ax.set_xlim(max(u0, -0.5), min(u1, w - 0.5))
+    ax.set_ylim(min(v1, h - 0.5), max(v0, -0.5))
+    ax.set_title("at the grasp (colour)", fontsize=7)

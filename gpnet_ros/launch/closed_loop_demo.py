@@ -27,10 +27,12 @@ def _yaml_list(items: list[str]) -> str:
 
 
 class _TrialLines:
-    """Prints grasp_trial's per-trial log lines as they are written."""
+    """Prints grasp_trial's per-trial log lines as they are written, each with the count, the
+    rate and the time left (plain lines: the demo's output is a log as often as a terminal)."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, total: int) -> None:
         self._path, self._offset = path, 0
+        self._total, self._done, self._t0 = total, 0, time.monotonic()
 
     def print_new(self) -> bool:
         """Print the complete new trial lines; always False (to chain in a predicate)."""
@@ -44,7 +46,11 @@ class _TrialLines:
         self._offset += end
         for line in chunk[:end].decode(errors="replace").splitlines():
             if " trial " in line and ("SUCCESS" in line or "fail" in line):
-                print("  " + line.split("]: ", 1)[-1], flush=True)
+                self._done += 1
+                per = (time.monotonic() - self._t0) / self._done
+                left = round(max(0, self._total - self._done) * per)
+                print(f"  [{self._done}/{self._total}, {60 / per:.1f} trials/min, {left // 60}:{left % 60:02d} "
+                      f"left] " + line.split("]: ", 1)[-1], flush=True)
         return False
 
 
@@ -80,7 +86,9 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
                     env=env, log_path=logs / "sim_robot.log"),
         NodeProcess("segmentation_node", [], env=env, log_path=logs / "segmentation_node.log"),
         NodeProcess("grasp_server", ["-p", f"planner:={planners[0]}"], env=env, log_path=logs / "grasp_server.log"),
-        NodeProcess("ur5_executor", ["-p", "use_sim_time:=true"], env=env, log_path=logs / "ur5_executor.log"),
+        # no use_sim_time: ur5_executor keeps no time of its own (its timeouts are wall time), and
+        # every /clock message would wake its executor for nothing
+        NodeProcess("ur5_executor", [], env=env, log_path=logs / "ur5_executor.log"),
     ]
     extras = []
     if record is not None:
@@ -114,7 +122,7 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
                                                 "-p", f"trials:={trials}", "-p", f"seed:={seed}",
                                                 "-p", f"planner:={planner}", "-p", f"out_dir:={run_out}"],
                                 env=env, log_path=logs / f"grasp_trial_{planner}.log").start()
-            follower = _TrialLines(trial.log_path)
+            follower = _TrialLines(trial.log_path, len(objects) * trials)
             finished = supervisor.wait_while(
                 lambda follower=follower, trial=trial: follower.print_new() or trial.alive(), 3600.0)
             if not finished:

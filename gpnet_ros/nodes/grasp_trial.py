@@ -24,12 +24,13 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
-from sensor_msgs.msg import PointCloud2
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_srvs.srv import Trigger
 
 from gpnet_msgs.action import ExecuteGrasp
@@ -83,6 +84,12 @@ class GraspTrial(Node):
         # the segmented object (reliable QoS, the camera cloud's stamp): the picture's fallback
         self._objects: dict = {}
         self.create_subscription(PointCloud2, "object_points", self._on_object_points, 10, callback_group=group)
+        # sim_robot's colour view when the gripper closes: the picture's second panel
+        self._images: dict = {}
+        self._camera_k: list[float] = []
+        self.create_subscription(Image, "camera/color/image_raw", self._on_image, 5, callback_group=group)
+        self.create_subscription(CameraInfo, "camera/color/camera_info", self._on_camera_info, 5,
+                                 callback_group=group)
         self.exit_code = 1
         self._thread = threading.Thread(target=self._protocol_thread, name="grasp_trial", daemon=True)
         self._thread.start()
@@ -98,7 +105,28 @@ class GraspTrial(Node):
     def _on_object_points(self, msg: PointCloud2) -> None:
         self._keep(self._objects, msg)
 
-    def _keep(self, store: dict, msg: PointCloud2) -> None:
+    def _on_image(self, msg: Image) -> None:
+        if msg.encoding == "rgb8" and len(msg.data) == msg.height * msg.step and msg.step >= 3 * msg.width:
+            self._keep(self._images, msg)
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        with self._lock:
+            self._camera_k = [msg.k[0], msg.k[4], msg.k[2], msg.k[5]]
+
+    def _grasp_image(self, since: float) -> tuple[np.ndarray, list[float]] | None:
+        """The first colour image since sim time ``since`` (the gripper closing on the object; the
+        executor's later "still holding?" commands may send more) as (H, W, 3) uint8, and fx, fy,
+        cx, cy."""
+        with self._lock:
+            later = [m for m in self._images.values() if time_to_seconds(m.header.stamp) >= since - 1e-6]
+            k = list(self._camera_k)
+        if not later or not k:
+            return None
+        m = min(later, key=lambda im: time_to_seconds(im.header.stamp))
+        rows = np.frombuffer(bytes(m.data), np.uint8).reshape(m.height, m.step)
+        return rows[:, :3 * m.width].reshape(m.height, m.width, 3).copy(), k
+
+    def _keep(self, store: dict, msg) -> None:
         with self._lock:
             store[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = msg
             while len(store) > 8:
@@ -140,8 +168,7 @@ class GraspTrial(Node):
                     rec = _failed_record(self._names.get(spec, spec), t, pose_seed, f"error: {exc}")
                 records.append(rec)  # on disk before the line that reports it
                 write_results_json({planner or self._planner_seen or "planner": records}, out, complete=False)
-                self.get_logger().info(f"{rec['object']} trial {t + 1}/{trials}: "
-                                       f"{'SUCCESS' if rec['success'] else 'fail'} {rec['reason']}")
+                self.get_logger().info(f"{rec['object']} trial {t + 1}/{trials}: " + trial_outcome(rec))
         name = planner or self._planner_seen or "planner"
         write_report({name: records}, out)
         print(markdown_table({name: records}), flush=True)
@@ -236,6 +263,8 @@ class GraspTrial(Node):
                 return rec
         result = result_future.result().result
         rec["execution_s"] = time.monotonic() - t1
+        if (image := self._grasp_image(ready)) is not None:
+            rec["image_rgb"], rec["image_k"] = image
         rec["sim_time_s"] = max(0.0, self.get_clock().now().nanoseconds * 1e-9 - sim0)  # < 0: sim_robot restarted
         state = self._call(self._state, GetObjectState.Request())
         rec.update(grasp_index=int(result.grasp_index), object_held=bool(state.held), rise=float(state.rise_max),
@@ -256,6 +285,15 @@ class GraspTrial(Node):
             rec["reason"] = (f"object rose {state.rise_max:.3f} m but was not held when the judge looked "
                              f"after the return")
         return rec
+
+
+def trial_outcome(rec: dict) -> str:
+    """'SUCCESS' or 'fail (reason)', then the planning and execution times of a trial record."""
+    text = "SUCCESS" if rec["success"] else f"fail ({rec['reason'] or 'no reason recorded'})"
+    text += f", planning {rec['planning_s'] * 1e3:.0f} ms"
+    if rec.get("execution_s"):
+        text += f", execution {rec['execution_s']:.1f} s ({rec['sim_time_s']:.1f} s simulated)"
+    return text
 
 
 def _failed_record(name: str, trial: int, pose_seed: int, reason: str = "") -> dict:

@@ -29,7 +29,8 @@ from gpnet_ros.ros.parameters import Param, declare_parameters
 
 #: What ``gpnet demo --record`` keeps: the perception inputs and outputs, the robot, diagnostics.
 DEFAULT_TOPICS = ["/camera/points", "/object_points", "/table_plane", "/grasps", "/grasps/scored",
-                  "/grasps/markers", "/joint_states", "/tf", "/tf_static", "/diagnostics"]
+                  "/grasps/markers", "/joint_states", "/tf", "/tf_static", "/diagnostics",
+                  "/camera/color/image_raw", "/camera/color/camera_info"]
 
 
 def _message_class(msgtype: str):
@@ -130,7 +131,11 @@ class Recorder(Node):
             self._closed = True
             self._bag.close()
         counts = ", ".join(f"{t} {n}" for t, n in self._bag.counts.items())
-        self.get_logger().info(f"bag closed: {self._bag.path} ({counts or 'no messages'})")
+        line = f"bag closed: {self._bag.path} ({counts or 'no messages'})"
+        if self.context.ok():
+            self.get_logger().info(line)
+        else:  # after Ctrl-C the context is gone, and with it /rosout
+            print(f"[recorder] {line}", flush=True)
 
     def destroy_node(self) -> None:
         self.close()

@@ -5,6 +5,8 @@ first; clouds arriving while one is processed replace each other) it runs the RO
 ``gpnet_ros.segmentation.tabletop.segment_tabletop`` and publishes, in the cloud's frame and
 stamp:
   /object_points  sensor_msgs/PointCloud2   the target object's points (empty when none)
+  /objects        gpnet_msgs/SegmentedObjectArray  every object found (id, centroid, box, height,
+                  the indices of its points in the input cloud) and which one is the target
   /table_plane    gpnet_msgs/TablePlane     latched; valid = false when no plane was found
   /diagnostics    diagnostic_msgs/DiagnosticArray  WARN with the reason for empty scenes
   ~/stats         diagnostic_msgs/DiagnosticArray  counts and latency percentiles (1 Hz)
@@ -25,13 +27,13 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
-from gpnet_msgs.msg import TablePlane
+from gpnet_msgs.msg import SegmentedObjectArray, TablePlane
 from gpnet_ros.core.latency_stats import LatencyStats
 from gpnet_ros.core.latest_worker import LatestWorker
 from gpnet_ros.nodes.node_runner import LATCHED, StartupError, run_node
 from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.pointcloud2 import CloudFormatError, cloud_to_xyz, xyz_to_cloud
-from gpnet_ros.ros.segmentation_messages import diagnostics, to_table_plane
+from gpnet_ros.ros.segmentation_messages import diagnostics, to_object_array, to_table_plane
 from gpnet_ros.segmentation.tabletop import SegmentationConfig, segment_tabletop
 
 # parameter name -> (description, range (low, high) or None); defaults from SegmentationConfig
@@ -48,7 +50,8 @@ _PARAMS = {
     "outlier_std_ratio": ("statistical outlier removal: std ratio", (0.1, 10.0)),
     "cluster_eps": ("DBSCAN neighbourhood radius, m", (0.001, 0.2)),
     "cluster_min_points": ("DBSCAN minimum points per cluster", (1, 100000)),
-    "target": ("which cluster to publish: 'largest' or 'nearest' (to target_point)", None),
+    "target": ("which object is the target (on /object_points): 'largest', 'nearest' (to target_point), "
+               "'nearest_camera' (to the frame origin: the sensor) or 'highest' (above the table)", None),
     "target_point": ("[x, y, z] in the cloud frame for target 'nearest', m", None),
     "full_resolution": ("publish the object at the input's resolution (else the voxel grid)", None),
     "seed": ("RANSAC seed", (0, 2**31 - 1)),
@@ -81,6 +84,7 @@ class SegmentationNode(Node):
         self._stats = LatencyStats()
         self._pub_object = self.create_publisher(PointCloud2, "object_points", 10)
         self._pub_table = self.create_publisher(TablePlane, "table_plane", LATCHED)
+        self._pub_objects = self.create_publisher(SegmentedObjectArray, "objects", 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._pub_stats = self.create_publisher(DiagnosticArray, "~/stats", 10)
         self._worker = LatestWorker(self._segment, name="segmentation-worker")  # counts clouds itself
@@ -121,20 +125,23 @@ class SegmentationNode(Node):
         t0 = time.perf_counter()
         header = cloud.header
         try:
-            points = cloud_to_xyz(cloud)
+            points = cloud_to_xyz(cloud, drop_nan=False)   # row-major: /objects' indices are cloud indices
         except CloudFormatError as exc:
             self._report(header, "error", f"bad cloud: {exc}", {})
             self._pub_object.publish(xyz_to_cloud(np.zeros((0, 3)), header))
+            self._pub_objects.publish(to_object_array([], -1, self._config.target, header))
             return
         with self._lock:
             config = self._config
         seg = segment_tabletop(points, config)
         self._pub_table.publish(to_table_plane(seg.plane, seg.object_base, header))
         self._pub_object.publish(xyz_to_cloud(seg.object_points, header))
+        self._pub_objects.publish(to_object_array(seg.objects, seg.target_id, config.target, header))
         elapsed = time.perf_counter() - t0
         self._stats.record(elapsed)
         self._stats.count("objects_found" if seg.ok else "empty_scenes")
         values = {"input_points": seg.input_points, "object_points": len(seg.object_points), "clusters": seg.clusters,
+                  "objects": len(seg.objects), "target_id": seg.target_id,
                   **{f"{k}_ms": round(v * 1e3, 1) for k, v in seg.timings_s.items()}}
         if seg.ok:
             self._report(header, "ok", "object found", values)

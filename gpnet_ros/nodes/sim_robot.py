@@ -2,15 +2,17 @@
 
 One thread owns the physics and runs it continuously, paced at ``real_time_factor`` times real
 time (0 = as fast as it goes); everything else reaches it through a command queue. Publishes:
-  /clock              rosgraph_msgs/Clock (sim time; the other nodes may run on it)
+  /clock              rosgraph_msgs/Clock (sim time at clock_rate, 50 sim Hz; the other nodes may run on it)
   /joint_states       sensor_msgs/JointState (six arm joints + the two finger joints)
   /camera/points      sensor_msgs/PointCloud2 in camera_depth_optical_frame (right after a reset
                       and every camera_period s of sim time; the robot is in the picture)
+  /camera/color/image_raw, /camera/color/camera_info   sensor_msgs/Image (rgb8) + CameraInfo of the
+                      same camera, each time the gripper closes (grasp_images): the moment of the grasp
   /tf_static          tf2_msgs/TFMessage (latched): world -> base_link, ur_description's fixed
                       joints (base_link -> base, wrist_3_link -> flange -> tool0), tool0 -> the
                       2F-85 fingertip TCP, world -> camera_link -> camera_depth_optical_frame
   /tf                 tf2_msgs/TFMessage: the six arm joints' frames (forward kinematics of the
-                      joint states, ur_description names), at the joint state rate
+                      joint states, ur_description names), at tf_rate
 Serves (as ur_robot_driver and a Robotiq 2F-85 driver on Jazzy do):
   /scaled_joint_trajectory_controller/follow_joint_trajectory   control_msgs/action/FollowJointTrajectory
                       (UR joint names; one goal at a time, a goal while busy is rejected; path and goal
@@ -46,7 +48,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState, PointCloud2
+from sensor_msgs.msg import CameraInfo, Image, JointState, PointCloud2
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
@@ -85,9 +87,14 @@ class SimRobot(Node):
         super().__init__("sim_robot")
         v = declare_parameters(self, [Param(*spec, read_only=True) for spec in (   # all read once at start-up
             ("real_time_factor", 10.0, "sim seconds per wall second (0 = unpaced)", (0.0, 1000.0)),
+            ("idle_real_time_factor", 1.0, "the pace while no command runs (no trajectory, gripper motion or reset): "
+             "the world only holds still then, and a slower pace leaves the CPU to the planner (at most "
+             "real_time_factor; 0 = real_time_factor)", (0.0, 1000.0)),
             ("camera_period", 2.0, "sim seconds between camera clouds (0 = only right after a reset)", (0.0, 600.0)),
             ("depth_noise", 0.001, "std of the depth noise, m", (0.0, 0.05)),
             ("joint_state_rate", 50.0, "joint state rate (sim Hz)", (1.0, 500.0)),
+            ("clock_rate", 50.0, "/clock rate (sim Hz; at most the 120 Hz control rate). Every message wakes "
+             "every use_sim_time node: at real_time_factor 10 this is 500 messages a wall second", (1.0, 1000.0)),
             ("tf_rate", 10.0, "rate of the arm's frames on /tf (sim Hz; at most the joint state rate)", (0.5, 500.0)),
             ("camera.distance", 0.6, "camera distance", (0.1, 3.0)),
             ("camera.elevation_deg", 55.0, "camera elevation_deg", (5.0, 90.0)),
@@ -101,14 +108,21 @@ class SimRobot(Node):
             ("tcp_frame", "gripper_tcp", "frame at the 2F-85's grasp centre, child of tool0", None),
             ("goal_tolerance", 0.02, "default goal tolerance per joint, rad (a goal's JointTolerance 0 means this)",
              (0.0, 1.0)),
+            ("grasp_images", True, "publish a colour image (camera/color/image_raw + camera_info) each time the "
+             "gripper closes: the moment of the grasp, for pictures", None),
             ("goal_time_tolerance", 1.0, "default sim s after the trajectory's end to reach the goal tolerance",
              (0.0, 60.0)))])
         rtf, self._camera_period, self._noise = v["real_time_factor"], v["camera_period"], v["depth_noise"]
         self._state_period = 1.0 / v["joint_state_rate"]
         self._tf_period, self._last_tf = 1.0 / v["tf_rate"], -1e9
+        self._clock_period, self._last_clock = 1.0 / v["clock_rate"], -1e9
         cam = [v[f"camera.{k}"] for k in ("distance", "elevation_deg", "azimuth_deg")]
         self._cache = Path(v["cache_dir"] or tempfile.mkdtemp(prefix="gpnet_sim_"))
         self._rtf = rtf
+        idle = v["idle_real_time_factor"]
+        self._idle_rtf = rtf if idle <= 0 else (min(idle, rtf) if rtf > 0 else idle)
+        self._idle = False
+        self._paces: list[tuple[float, float]] = []   # (sim s, wall s) per trajectory
         self._rng = np.random.default_rng(0)
         config = CellConfig(camera=CameraPose(distance=cam[0], elevation_deg=cam[1], azimuth_deg=cam[2]))
         try:
@@ -118,6 +132,9 @@ class SimRobot(Node):
         self._pub_clock = self.create_publisher(Clock, "/clock", 10)
         self._pub_joints = self.create_publisher(JointState, "joint_states", 10)
         self._pub_cloud = self.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
+        self._grasp_images = bool(v["grasp_images"])
+        self._pub_image = self.create_publisher(Image, "camera/color/image_raw", 5)
+        self._pub_info = self.create_publisher(CameraInfo, "camera/color/camera_info", 5)
         self._goal_tolerance, self._goal_time = v["goal_tolerance"], v["goal_time_tolerance"]
         self._tf = TfBroadcaster(self)
         T_world_link = config.camera.matrix() @ np.linalg.inv(T_LINK_OPTICAL)
@@ -151,13 +168,15 @@ class SimRobot(Node):
 
     # -- physics thread --------------------------------------------------------------------
     def _loop(self) -> None:
-        self._anchor = (time.monotonic(), self.cell.sim_time)
+        self._anchor, self._anchor_idle = (time.monotonic(), self.cell.sim_time), False
         while self._running and self.context.ok():
             try:
                 fn, done = self._commands.get_nowait()
             except queue.Empty:
-                self.cell.step()  # idle: hold the arm, let the world run
+                self._idle = True
+                self.cell.step()  # idle: hold the arm, let the world run (at idle_real_time_factor)
                 continue
+            self._idle = False
             try:
                 done["value"] = fn()
             except Exception as exc:  # a failed command answers its caller, the loop goes on
@@ -167,10 +186,13 @@ class SimRobot(Node):
     def _pace(self) -> None:
         """Sleep so that sim time runs at most real_time_factor times wall time; after a stall
         (a reset, rendering) pacing restarts from now instead of racing to catch up."""
-        if self._rtf <= 0 or not hasattr(self, "_anchor"):
+        rtf = self._idle_rtf if self._idle else self._rtf
+        if rtf <= 0 or not hasattr(self, "_anchor"):
             return
+        if self._idle != self._anchor_idle:   # the pace changed: measure from now
+            self._anchor, self._anchor_idle = (time.monotonic(), self.cell.sim_time), self._idle
         wall0, sim0 = self._anchor
-        ahead = wall0 + (self.cell.sim_time - sim0) / self._rtf - time.monotonic()
+        ahead = wall0 + (self.cell.sim_time - sim0) / rtf - time.monotonic()
         if ahead > 0:
             time.sleep(ahead)
         elif ahead < -0.2:
@@ -182,7 +204,9 @@ class SimRobot(Node):
             return
         t = self.cell.sim_time
         stamp = seconds_to_time(t)
-        self._pub_clock.publish(Clock(clock=stamp))
+        if t - self._last_clock >= self._clock_period - 1e-9:
+            self._last_clock = t
+            self._pub_clock.publish(Clock(clock=stamp))
         if t - self._last_state >= self._state_period - 1e-9:
             self._last_state = t
             self._publish_joints(stamp)
@@ -208,6 +232,31 @@ class SimRobot(Node):
         pts = self.cell.render_cloud(self._noise, self._rng)
         stamp = seconds_to_time(self.cell.sim_time)
         self._pub_cloud.publish(xyz_to_cloud(pts, Header(frame_id=CAMERA_FRAME, stamp=stamp)))
+
+    def _note_pace(self, sim_s: float, wall_s: float, every: int = 20) -> None:
+        """Log the pace of the trajectories (sim s per wall s) every ``every`` of them: the median
+        and the whole-motion ratio, against real_time_factor (the physics may not keep up)."""
+        self._paces.append((sim_s, wall_s))
+        if len(self._paces) % every == 0:
+            ratios = sorted(s / max(w, 1e-9) for s, w in self._paces[-every:])
+            total = sum(s for s, _ in self._paces) / max(sum(w for _, w in self._paces), 1e-9)
+            self.get_logger().info(f"motion pace: {ratios[len(ratios) // 2]:.1f}x real time (median of the last "
+                                   f"{every} trajectories), {total:.1f}x over all {len(self._paces)}; "
+                                   f"real_time_factor {self._rtf:g}")
+
+    def _publish_colour(self) -> None:
+        """The colour view now (camera/color/image_raw, rgb8) and its intrinsics (camera_info),
+        in the depth camera's optical frame (one simulated camera renders both)."""
+        rgb = self.cell.render_colour()
+        header = Header(frame_id=CAMERA_FRAME, stamp=seconds_to_time(self.cell.sim_time))
+        h, w = rgb.shape[:2]
+        self._pub_image.publish(Image(header=header, height=h, width=w, encoding="rgb8", is_bigendian=0,
+                                      step=3 * w, data=rgb.tobytes()))
+        c = self.cell.config.intrinsics
+        self._pub_info.publish(CameraInfo(header=header, height=h, width=w, distortion_model="plumb_bob",
+                                          d=[0.0] * 5, k=[c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
+                                          r=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                                          p=[c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0]))
 
     def _run(self, fn, timeout: float = 120.0) -> tuple[bool, object]:
         """Run ``fn`` on the physics thread (directly before it starts): (True, value) or
@@ -296,7 +345,11 @@ class SimRobot(Node):
 
         def move():
             if not why:
+                # an image when the fingers close on something, not when a closed gripper is asked again
+                closing = width < self.cell.gripper_width() - 1e-3 and not self.cell.holding()
                 self.cell.set_gripper(width, force if force > 0 else None)
+                if closing and self._grasp_images:
+                    self._publish_colour()
             return self.cell.gripper_width(), self.cell.holding()
 
         ok, value = self._run(move)
@@ -376,6 +429,7 @@ class SimRobot(Node):
                     goal_handle.publish_feedback(feedback)
 
             def run():
+                wall0, sim0 = time.monotonic(), self.cell.sim_time
                 done, _ = self.cell.follow(traj, lambda: goal_handle.is_cancel_requested or bool(violation), on_sample)
                 settle = 0   # within goal_time_tolerance of the end the joints must reach the goal
                 periods = int(t_goal / self.cell.config.control_period)
@@ -383,6 +437,7 @@ class SimRobot(Node):
                         np.abs(self.cell.joint_positions() - traj.positions[-1]) > goal_tol):
                     self.cell.step()
                     settle += 1
+                self._note_pace(self.cell.sim_time - sim0, time.monotonic() - wall0)
                 return done, self.cell.joint_positions() - traj.positions[-1]
 
             ok, value = self._run(run, timeout=traj.duration * 20 + t_goal * 20 + 60)

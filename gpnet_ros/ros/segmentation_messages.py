@@ -10,7 +10,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 from std_msgs.msg import Header
 
-from gpnet_msgs.msg import TablePlane
+from gpnet_msgs.msg import SegmentedObject, SegmentedObjectArray, TablePlane
 
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
 
@@ -33,6 +33,23 @@ def from_table_plane(msg: TablePlane) -> tuple[np.ndarray, np.ndarray] | None:
     plane = plane / np.linalg.norm(plane[:3])
     base = np.array([msg.object_base.x, msg.object_base.y, msg.object_base.z], dtype=float)
     return plane, base
+
+
+def _point(xyz) -> Point:
+    return Point(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
+
+
+def to_object_array(objects: list, target_id: int, target_rule: str, header: Header) -> SegmentedObjectArray:
+    """SegmentedObjectArray of gpnet_ros.segmentation.tabletop.SegmentedObject's (indices that
+    are -1, the voxel-grid case, are left out)."""
+    out = SegmentedObjectArray(header=header, target_id=int(target_id), target_rule=target_rule)
+    for o in objects:
+        idx = np.asarray(o.indices)
+        out.objects.append(SegmentedObject(
+            id=int(o.id), centroid=_point(o.centroid), bbox_min=_point(o.bbox_min), bbox_max=_point(o.bbox_max),
+            base=_point(o.base), height=float(o.height), num_points=len(o.points),
+            indices=idx.astype(np.uint32).tolist() if len(idx) and idx.min() >= 0 else []))
+    return out
 
 
 def diagnostics(node_name: str, level: str, message: str, values: dict, header: Header) -> DiagnosticArray:

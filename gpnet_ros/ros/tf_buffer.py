@@ -19,10 +19,10 @@ import numpy as np
 from geometry_msgs.msg import TransformStamped
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from scipy.spatial.transform import Rotation
 from std_msgs.msg import Header
 from tf2_msgs.msg import TFMessage
 
+from gpnet_ros.core.grasp_geometry import matrix_to_quat, quat_to_matrix
 from gpnet_ros.core.transform_tree import TransformLookupError, TransformTree
 
 # tf2_ros's QoS: listeners keep 100, the static broadcaster latches its one accumulated message
@@ -42,18 +42,18 @@ def to_transform_stamped(parent: str, child: str, T: np.ndarray, stamp) -> Trans
     tr = msg.transform
     tr.translation.x, tr.translation.y, tr.translation.z = (float(v) for v in T[:3, 3])
     tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w = (
-        float(v) for v in Rotation.from_matrix(T[:3, :3]).as_quat())
+        matrix_to_quat(T[:3, :3]))
     return msg
 
 
 def transform_to_matrix(msg: TransformStamped) -> np.ndarray:
     """geometry_msgs/TransformStamped -> T_parent_child (4,4); ValueError for a zero quaternion."""
     r, t = msg.transform.rotation, msg.transform.translation
-    q = np.array([r.x, r.y, r.z, r.w], dtype=float)
-    if not np.all(np.isfinite(q)) or np.linalg.norm(q) < 1e-9:
-        raise ValueError(f"transform {msg.header.frame_id} -> {msg.child_frame_id} has no valid rotation")
     T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat(q).as_matrix()
+    try:
+        T[:3, :3] = quat_to_matrix(r.x, r.y, r.z, r.w)
+    except ValueError:
+        raise ValueError(f"transform {msg.header.frame_id} -> {msg.child_frame_id} has no valid rotation") from None
     T[:3, 3] = (t.x, t.y, t.z)
     return T
 

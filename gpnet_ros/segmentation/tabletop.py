@@ -11,9 +11,13 @@ Steps (all in the cloud's own frame, metres):
   4. points within ``plane_distance`` of the plane or under it removed, and those higher than
      ``max_object_height`` above it;
   5. statistical outlier removal;
-  6. DBSCAN clusters; the target is the largest cluster or the one nearest ``target_point``;
-  7. the target's points at the input's resolution (input points above the table within a
-     voxel of the cluster's down-sampled points), so the planner sees the camera's sampling.
+  6. DBSCAN clusters: every cluster is an object (``Segmentation.objects``, ids 0, 1, ... from
+     the largest); the target is chosen by ``target``: the largest, the one nearest
+     ``target_point`` ("nearest"), nearest the frame origin ("nearest_camera": the sensor, for
+     camera frames) or the highest above the table ("highest");
+  7. each object's points at the input's resolution (input points above the table within a
+     voxel of the cluster's down-sampled points, each given to the cluster of its nearest
+     down-sampled point), so the planner sees the camera's sampling.
 
 The result carries a status and a human-readable reason for every empty outcome (no points,
 no plane, no object), so a node can publish diagnostics instead of silently nothing.
@@ -35,10 +39,32 @@ class SegmentationStatus(enum.Enum):
     NO_OBJECT = "no object cluster"
 
 
+#: Ways to choose the target among the objects found.
+TARGETS = ("largest", "nearest", "nearest_camera", "highest")
+
+
+@dataclass(frozen=True)
+class SegmentedObject:
+    """One object on the table, in the input cloud's frame (metres): ``points`` (M, 3);
+    ``indices`` (M,) of those points in the input array (-1 without ``full_resolution``: the
+    points are then voxel centres); ``centroid`` (3,); axis-aligned
+    ``bbox_min`` / ``bbox_max`` (3,); ``base`` (3,) the centroid projected onto the table plane;
+    ``height`` its highest point above the plane."""
+
+    id: int
+    points: np.ndarray
+    indices: np.ndarray
+    centroid: np.ndarray
+    bbox_min: np.ndarray
+    bbox_max: np.ndarray
+    base: np.ndarray
+    height: float
+
+
 @dataclass(frozen=True)
 class SegmentationConfig:
     """Parameters (metres unless stated). ``crop_min``/``crop_max``: workspace box in the cloud
-    frame (None: no box); ``target``: "largest" or "nearest" (to ``target_point``)."""
+    frame (None: no box); ``target``: one of TARGETS (see the module docstring)."""
 
     voxel_size: float = 0.004
     max_range: float = 2.0
@@ -58,8 +84,8 @@ class SegmentationConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.target not in ("largest", "nearest"):
-            raise ValueError(f"target must be 'largest' or 'nearest', got {self.target!r}")
+        if self.target not in TARGETS:
+            raise ValueError(f"target must be one of {', '.join(TARGETS)}; got {self.target!r}")
         for name in ("voxel_size", "max_range", "plane_distance", "max_object_height", "cluster_eps"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -75,7 +101,8 @@ class SegmentationConfig:
 class Segmentation:
     """object_points (M,3) float64 in the input frame; plane (4,) a,b,c,d with a unit normal
     pointing away from the table; object_base (3,) the cluster centroid projected onto the plane;
-    clusters: how many clusters were found; timings_s per step."""
+    clusters: how many clusters were found; objects: every object found (ids from the largest),
+    target_id: the id of the target among them (-1 when none); timings_s per step."""
 
     status: SegmentationStatus
     reason: str = ""
@@ -83,6 +110,8 @@ class Segmentation:
     plane: Optional[np.ndarray] = None
     object_base: Optional[np.ndarray] = None
     clusters: int = 0
+    objects: list = field(default_factory=list)
+    target_id: int = -1
     input_points: int = 0
     timings_s: dict = field(default_factory=dict)
 
@@ -107,6 +136,7 @@ def segment_tabletop(points: np.ndarray, config: SegmentationConfig = Segmentati
     t = {"start": time.perf_counter()}
     pts = np.asarray(points, dtype=float).reshape(-1, 3) if np.size(points) else np.zeros((0, 3))
     n_in = len(pts)
+    index = np.arange(n_in)
 
     def done(status, reason="", **kw) -> Segmentation:
         t["end"] = time.perf_counter()
@@ -115,12 +145,13 @@ def segment_tabletop(points: np.ndarray, config: SegmentationConfig = Segmentati
         timings["total"] = t["end"] - t["start"]
         return Segmentation(status, reason, input_points=n_in, timings_s=timings, **kw)
 
-    pts = pts[np.all(np.isfinite(pts), axis=1)]
-    pts = pts[np.linalg.norm(pts, axis=1) <= config.max_range]
+    keep = np.all(np.isfinite(pts), axis=1)
+    keep[keep] = np.linalg.norm(pts[keep], axis=1) <= config.max_range
     if config.crop_min is not None:
-        pts = pts[np.all(pts >= np.asarray(config.crop_min), axis=1)]
+        keep &= np.all(pts >= np.asarray(config.crop_min), axis=1)
     if config.crop_max is not None:
-        pts = pts[np.all(pts <= np.asarray(config.crop_max), axis=1)]
+        keep &= np.all(pts <= np.asarray(config.crop_max), axis=1)
+    pts, index = pts[keep], index[keep]
     if len(pts) < config.min_plane_points:
         return done(SegmentationStatus.NO_POINTS,
                     f"{len(pts)} finite points inside the workspace (of {n_in}); need {config.min_plane_points}")
@@ -154,19 +185,50 @@ def segment_tabletop(points: np.ndarray, config: SegmentationConfig = Segmentati
         return done(SegmentationStatus.NO_OBJECT,
                     f"no cluster of >= {config.cluster_min_points} points among {len(cand)} above the table",
                     plane=plane)
-    if config.target == "largest":
-        best = max(ids, key=lambda c: int((labels == c).sum()))
-    else:
-        goal = np.asarray(config.target_point, dtype=float)
-        best = min(ids, key=lambda c: float(np.linalg.norm(cand[labels == c].mean(axis=0) - goal)))
-    sel = cand[labels == best]
-    if config.full_resolution:
-        from scipy.spatial import cKDTree
+    objects = _objects(pts, index, cand, labels, ids, plane, config)
+    target = choose_target(objects, config.target, config.target_point)
+    return done(SegmentationStatus.OK, object_points=target.points, plane=plane, object_base=target.base,
+                clusters=len(ids), objects=objects, target_id=target.id)
 
+
+def _objects(pts: np.ndarray, index: np.ndarray, cand: np.ndarray, labels: np.ndarray, ids: list,
+             plane: np.ndarray, config: SegmentationConfig) -> list[SegmentedObject]:
+    """The clusters as objects, ids 0.. from the largest (ties: by centroid x, y, z). With
+    ``full_resolution`` each input point above the table within a voxel of a cluster's
+    down-sampled points goes to the cluster of its nearest one."""
+    from scipy.spatial import cKDTree
+
+    keep = labels >= 0
+    if config.full_resolution:
         h = pts @ plane[:3] + plane[3]
-        up = pts[(h > config.plane_distance) & (h < config.max_object_height)]
-        near, _ = cKDTree(sel).query(up, distance_upper_bound=config.voxel_size)
-        sel = up[np.isfinite(near)]
-    centre = sel.mean(axis=0)
-    base = centre - (centre @ plane[:3] + plane[3]) * plane[:3]
-    return done(SegmentationStatus.OK, object_points=sel, plane=plane, object_base=base, clusters=len(ids))
+        above = (h > config.plane_distance) & (h < config.max_object_height)
+        up, up_index = pts[above], index[above]
+        dist, nearest = cKDTree(cand[keep]).query(up, distance_upper_bound=config.voxel_size)
+        found = np.isfinite(dist)
+        point_labels, points, indices = labels[keep][nearest[found]], up[found], up_index[found]
+    else:
+        point_labels, points, indices = labels[keep], cand[keep], np.full(int(keep.sum()), -1)
+    groups = []
+    for c in ids:
+        m = point_labels == c
+        if m.any():
+            groups.append((points[m], indices[m]))
+    groups.sort(key=lambda g: (-len(g[0]), *np.round(g[0].mean(axis=0), 6)))
+    out = []
+    for i, (p, idx) in enumerate(groups):
+        centre = p.mean(axis=0)
+        heights = p @ plane[:3] + plane[3]
+        out.append(SegmentedObject(i, p, idx, centre, p.min(axis=0), p.max(axis=0),
+                                   centre - (centre @ plane[:3] + plane[3]) * plane[:3], float(heights.max())))
+    return out
+
+
+def choose_target(objects: list[SegmentedObject], target: str = "largest",
+                  point: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> SegmentedObject:
+    """The target among ``objects`` (non-empty) by ``target`` (one of TARGETS)."""
+    if target == "largest":
+        return objects[0]
+    if target == "highest":
+        return max(objects, key=lambda o: (o.height, -o.id))
+    goal = np.zeros(3) if target == "nearest_camera" else np.asarray(point, dtype=float)
+    return min(objects, key=lambda o: (float(np.linalg.norm(o.centroid - goal)), o.id))

@@ -19,7 +19,7 @@ from gpnet_ros.gripper.spec import GripperSpec
 from gpnet_ros.kinematics.ur5 import JointLimits, forward_kinematics, ik_nearest, tcp_transform
 from gpnet_ros.sim.robot_model import JOINT_EFFORT, write_ur5_urdf
 from gpnet_ros.sim.scene_camera import CameraPose
-from gpnet_ros.sim.views import CameraIntrinsics, backproject, render_depth
+from gpnet_ros.sim.views import CameraIntrinsics, backproject, render_depth, render_rgb
 from gpnet_ros.sim.world import TrialWorld
 from gpnet_ros.trajectories.ruckig_motion import SampledTrajectory, plan_stop
 
@@ -180,6 +180,10 @@ class RobotCell:
         if depth_noise_std > 0:
             depth = depth + (rng or np.random.default_rng()).normal(0, depth_noise_std, depth.shape).astype(np.float32)
         return backproject(depth, c)[0].astype(np.float32)
+
+    def render_colour(self) -> np.ndarray:
+        """The camera's colour view, (H, W, 3) uint8 (robot included), for pictures."""
+        return render_rgb(self.client, self.config.camera.matrix(), self.config.intrinsics)
 
     # -- control -----------------------------------------------------------------------------
     def _hold_arm(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:

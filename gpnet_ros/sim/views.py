@@ -254,6 +254,23 @@ def render_depth(client: int, T_world_camera: np.ndarray, intrinsics: CameraIntr
     return depth.astype(np.float32)
 
 
+def render_rgb(client: int, T_world_camera: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
+    """``(H, W, 3)`` uint8 colour image of PyBullet client ``client`` seen from the optical frame
+    ``T_world_camera`` (TinyRenderer, its default light, no shadows): what a colour camera beside
+    the depth camera sees, for pictures."""
+    c = intrinsics
+    _, _, rgba, _, _ = p.getCameraImage(
+        c.width,
+        c.height,
+        viewMatrix=opengl_view_matrix(T_world_camera),
+        projectionMatrix=opengl_projection_matrix(c),
+        shadow=0,
+        renderer=p.ER_TINY_RENDERER,
+        physicsClientId=client,
+    )
+    return np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)[..., :3].copy()
+
+
 class ViewRenderer:
     """A PyBullet DIRECT world holding one visual-only object mesh (and optionally a table).
 
