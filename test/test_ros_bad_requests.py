@@ -347,7 +347,7 @@ def test_perception_side_refuses_bad_requests_and_keeps_serving(ros_node, ros_do
                               target_point=[0.0, NAN, 0.0], crop_max=[-2000.0, 0.0, 0.0], seed=-4)
         _refused(results)
         assert "crop_min must have 3 numbers" in results["crop_min"].reason
-        assert "'largest' or 'nearest'" in results["target"].reason
+        assert "target must be one of largest, nearest, nearest_camera, highest" in results["target"].reason
         assert "target_point must be 3 finite numbers" in results["target_point"].reason
         assert "must not exceed crop_max" in results["crop_max"].reason
         kept = _get_params(ros_node, "segmentation_node", "voxel_size", "target", "crop_max")

@@ -3,6 +3,7 @@ segmentation_node, grasp_server, grasp_trial), each test on its own ROS_DOMAIN_I
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from std_msgs.msg import Header
 from gpnet_msgs.action import ExecuteGrasp
 from gpnet_msgs.msg import Grasp, GraspArray
 from gpnet_msgs.srv import GetObjectState, ResetScene
-from gpnet_ros.launch.processes import NodeProcess, ros_environment
+from gpnet_ros.launch.processes import NodeProcess, ros_environment, wait_for
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
 from gpnet_ros.ros.robot_messages import matrix_to_pose, pose_to_matrix
 
@@ -124,7 +125,9 @@ def test_one_full_trial_end_to_end_recorded_and_replayed(ros_domain, tmp_path):
              _start("grasp_server", ["-p", "planner:=antipodal"], env, tmp_path),
              _start("ur5_executor", ["-p", "use_sim_time:=true"], env, tmp_path),
              _start("recorder", ["-p", f"output:={bag}"], env, tmp_path)]
-    try:
+    try:   # record from the first cloud on: the recorder has subscribed, on both sides of the match
+        assert wait_for(lambda: "recording /camera/points" in nodes[-1].log_text(), 60), nodes[-1].log_text()
+        time.sleep(1.0)
         trial = _start("grasp_trial", ["-p", "use_sim_time:=true", "-p", "objects:=['soda_can:1001']",
                                        "-p", "trials:=1", "-p", f"out_dir:={tmp_path / 'out'}"], env, tmp_path)
         trial.process.wait(300)

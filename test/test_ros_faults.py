@@ -84,7 +84,7 @@ def test_grasp_server_killed_while_a_trial_waits_on_it(ros_node, ros_domain, tmp
         assert spin_until(ros_node, lambda: "trial 1/2: fail" in trial.log_text(), 200), trial.log_text()
         # "restarted" when the new process shows up first, "went away" when the old one's DDS
         # lease (20 s) runs out first
-        assert re.search(r"trial 1/2: fail grasp_server (restarted|went away) while planning", trial.log_text())
+        assert re.search(r"trial 1/2: fail \(grasp_server (restarted|went away) while planning\)", trial.log_text())
         first = json.loads((out / "results.json").read_text())     # written as soon as the trial ended
         assert first["complete"] is False and [len(r) for r in first["trials"].values()] == [1]
         seg.start()

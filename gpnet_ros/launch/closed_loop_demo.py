@@ -115,6 +115,11 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
         for n in extras:  # not respawned: a restarted recorder would refuse its existing bag
             n.start()
         supervisor.start()
+        if record is not None:   # the first clouds must not go out before the recorder hears them
+            recorder = extras[0]
+            if not supervisor.wait_while(lambda: "recording /camera/points" not in recorder.log_text(), 60.0):
+                print("[demo] the recorder has not subscribed to /camera/points after 60 s; going on", flush=True)
+            time.sleep(1.0)      # its subscription matched on both sides (best-effort clouds)
         for planner in planners:
             print(f"[demo] protocol with planner '{planner}': {len(objects)} objects x {trials} trials", flush=True)
             run_out = out_dir / planner
