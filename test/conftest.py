@@ -100,3 +100,15 @@ def run_goal(node, client, goal, cancel_when=None, on_feedback=None, timeout: fl
         timeout -= 0.05
         assert timeout > 0, "goal timed out"
     return result.result(), feedback
+
+
+def box_surface(centre, size, n: int, rng):
+    """``n`` points (n, 3) uniformly on the faces of an axis-aligned box of ``size`` (x, y, z)
+    standing on z = 0 at ``centre`` (x, y, z of its foot), from ``rng`` (a numpy Generator)."""
+    import numpy as np
+
+    size = np.asarray(size, dtype=float)
+    p = rng.uniform(-0.5, 0.5, (n, 3)) * size
+    face = rng.integers(0, 3, n)
+    p[np.arange(n), face] = np.sign(rng.uniform(-1, 1, n)) * size[face] / 2
+    return p + np.asarray(centre, dtype=float) + [0.0, 0.0, size[2] / 2]

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+from conftest import box_surface
 
 from gpnet_ros.core.grasp_geometry import GraspPoses, euler_to_rotation
 from gpnet_ros.core.grasp_set import GraspSet
@@ -82,3 +83,34 @@ class _Broken:
 def test_planner_failure_is_reported_not_raised():
     res = plan_grasps(_Broken(), PlanRequest(points=np.zeros((10, 3)) + [0, 0, 0.05]))
     assert res.status is PlanStatus.INTERNAL_ERROR and "boom" in res.message
+
+
+def _box_surface(centre, size, n, seed):
+    return box_surface(centre, size, n, np.random.default_rng(seed))
+
+
+def test_grasps_that_would_hit_the_rest_of_the_scene_are_dropped():
+    """A 5 cm box with a second one 2.5 cm away along +x: with the neighbour as obstacles, no
+    grasp closes along x any more (the +x finger would enter it), grasps along y stay; an
+    obstacle all around leaves none, with the reason."""
+    from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
+
+    obj = _box_surface((0.0, 0.0, 0.0), (0.05, 0.05, 0.08), 3000, 1)
+    neighbour = _box_surface((0.075, 0.0, 0.0), (0.05, 0.05, 0.08), 3000, 2)
+    planner = AntipodalPlanner()
+
+    def along_x(result):
+        return np.abs(result.grasps.rotations[:, :, 0] @ [1.0, 0.0, 0.0]) > 0.9
+
+    free = plan_grasps(planner, PlanRequest(points=obj, max_grasps=50, seed=3))
+    assert free.status is PlanStatus.OK and along_x(free).any() and "obstacle_rejected" not in free.planner_stats
+    blocked = plan_grasps(planner, PlanRequest(points=obj, max_grasps=50, seed=3, obstacles=neighbour))
+    assert blocked.status is PlanStatus.OK and not along_x(blocked).any()
+    assert blocked.planner_stats["obstacle_rejected"] > 0
+    assert "obstacles" in blocked.timings_s and "obstacles" not in free.timings_s
+    far = plan_grasps(planner, PlanRequest(points=obj, max_grasps=50, seed=3, obstacles=neighbour + [1.0, 0, 0]))
+    assert np.allclose(far.grasps.centres, free.grasps.centres) and far.planner_stats["obstacle_rejected"] == 0
+    ring = np.concatenate([_box_surface((dx, dy, 0.0), (0.05, 0.05, 0.12), 2000, 5)
+                           for dx in (-0.06, 0.0, 0.06) for dy in (-0.06, 0.0, 0.06) if dx or dy])
+    walled = plan_grasps(planner, PlanRequest(points=obj, max_grasps=50, seed=3, obstacles=ring))
+    assert walled.status is PlanStatus.NO_GRASPS and "rest of the scene" in walled.message

@@ -153,6 +153,7 @@ def test_one_full_trial_end_to_end_recorded_and_replayed(ros_domain, tmp_path):
 
     from gpnet_ros.core.rosbag_io import read_messages
 
+    assert topics["/camera/color/image_raw"][1] == 1   # one trial, one grasp, one image (not one per re-close)
     image = deserialize_message(next(read_messages(bag, ["/camera/color/image_raw"])).data, Image)
     rgb = np.frombuffer(bytes(image.data), np.uint8).reshape(image.height, image.width, 3)
     assert image.encoding == "rgb8" and rgb.shape == (240, 320, 3) and rgb.std() > 10

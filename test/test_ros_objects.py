@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import spin_until
+from conftest import box_surface, spin_until
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import qos_profile_sensor_data
@@ -22,15 +22,9 @@ def _scene() -> np.ndarray:
     rng = np.random.default_rng(5)
     table = np.c_[rng.uniform(-0.4, 0.4, (20000, 2)), np.zeros(20000)]
 
-    def box(centre, size, n):
-        p = rng.uniform(-0.5, 0.5, (n, 3)) * size
-        face = rng.integers(0, 3, n)
-        p[np.arange(n), face] = np.sign(rng.uniform(-1, 1, n)) * np.asarray(size)[face] / 2
-        return p + np.asarray(centre) + [0, 0, size[2] / 2]
-
-    pts = np.concatenate([table, box((0.2, 0.0, 0.0), (0.04, 0.04, 0.05), 1500),
-                          box((-0.2, 0.1, 0.0), (0.06, 0.06, 0.10), 4000),
-                          box((0.0, -0.2, 0.0), (0.03, 0.03, 0.15), 2500)])
+    pts = np.concatenate([table, box_surface((0.2, 0.0, 0.0), (0.04, 0.04, 0.05), 1500, rng),
+                          box_surface((-0.2, 0.1, 0.0), (0.06, 0.06, 0.10), 4000, rng),
+                          box_surface((0.0, -0.2, 0.0), (0.03, 0.03, 0.15), 2500, rng)])
     pts = np.concatenate([pts, np.full((30000 - len(pts), 3), np.nan)])   # invalid pixels
     return pts
 
@@ -80,3 +74,71 @@ def test_every_object_is_published_and_the_target_follows_the_rule(ros_node, ros
         assert abs(chosen.base.x) < 0.01 and abs(chosen.base.y + 0.2) < 0.01
     finally:
         assert node.stop() == 0
+
+
+def test_grasp_server_keeps_grasps_clear_of_the_other_objects(ros_node, ros_domain, tmp_path):
+    """Two boxes 2.5 cm apart along x: segmentation_node publishes the smaller one as
+    /obstacle_points, and grasp_server drops every grasp whose finger would enter it; with
+    avoid_obstacles off, such grasps come back."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from gpnet_msgs.msg import GraspArray
+    from gpnet_ros.ros.grasp_messages import from_grasp_array
+
+    env = ros_environment(ros_domain)
+    seg = NodeProcess("segmentation_node", [], env=env, log_path=tmp_path / "segmentation_node.log").start()
+    server = NodeProcess("grasp_server", ["-p", "planner:=antipodal", "-p", "max_grasps:=50"], env=env,
+                         log_path=tmp_path / "grasp_server.log").start()
+    try:
+        rng = np.random.default_rng(6)
+        table = np.c_[rng.uniform(-0.3, 0.3, (20000, 2)), np.zeros(20000)]
+
+        pts = np.concatenate([table, box_surface((0.0, 0.0, 0.0), (0.05, 0.05, 0.08), 4000, rng),
+                              box_surface((0.075, 0.0, 0.0), (0.05, 0.05, 0.10), 2500, rng)])
+        grasps: list[GraspArray] = []
+        diags: list[DiagnosticArray] = []
+        ros_node.create_subscription(GraspArray, "grasps/scored", grasps.append, 10)
+        ros_node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
+        pub = ros_node.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
+
+        def plan(sec: int) -> GraspArray:
+            header = Header(frame_id="world")
+            header.stamp.sec = sec
+            cloud = xyz_to_cloud(pts, header)
+            assert spin_until(ros_node, lambda: (pub.publish(cloud), any(g.header.stamp.sec == sec for g in grasps))[1],
+                              60), seg.log_text() + server.log_text()
+            return next(g for g in grasps if g.header.stamp.sec == sec)
+
+        def in_neighbour(msg: GraspArray) -> np.ndarray:
+            """Per grasp: does a finger of the open (85 mm) gripper reach more than 5 mm into the
+            second box (the check's resolution: 3 mm voxels, 2 points tolerated)?
+            An independent model: each finger a slab from the pad's face out to 10 mm behind it
+            (the 2F-85's 2 mm setback + 8 mm finger), 22 mm wide, from the pad's tip 60 mm back
+            towards the palm, sampled on a grid in the grasp frame."""
+            g = from_grasp_array(msg)
+            u = np.stack(np.meshgrid(np.linspace(0.0, 0.010, 5), np.linspace(-0.011, 0.011, 5),
+                                     np.linspace(-0.06, 0.0185, 30), indexing="ij"), -1).reshape(-1, 3)
+            hit = np.zeros(len(g), bool)
+            for side in (-1.0, 1.0):
+                local = np.c_[side * (0.0425 + u[:, 0]), u[:, 1], u[:, 2]]          # (K, 3), grasp frame
+                world = np.einsum("gij,kj->gki", g.rotations, local) + g.centres[:, None]
+                hit |= ((world[..., 0] > 0.055) & (world[..., 0] < 0.095) & (np.abs(world[..., 1]) < 0.02)
+                        & (world[..., 2] < 0.095)).any(axis=1)
+            return hit
+
+        avoided = plan(1)
+        assert spin_until(ros_node, lambda: any(d.status[0].name == "grasp_server" and d.header.stamp.sec == 1
+                                                for d in diags), 10)
+        status = next(d.status[0] for d in diags if d.status[0].name == "grasp_server" and d.header.stamp.sec == 1)
+        values = {kv.key: kv.value for kv in status.values}
+        assert len(avoided.grasps) > 0 and not in_neighbour(avoided).any(), values["obstacles"]
+        assert values["obstacles"].endswith("points") and int(values["obstacles"].split()[0]) > 1000
+
+        client = ros_node.create_client(SetParameters, "grasp_server/set_parameters")
+        assert client.wait_for_service(timeout_sec=20)
+        future = client.call_async(SetParameters.Request(parameters=[Parameter(
+            name="avoid_obstacles", value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=False))]))
+        assert spin_until(ros_node, future.done, 20) and future.result().results[0].successful
+        assert in_neighbour(plan(2)).any()   # the check is what kept them out
+    finally:
+        assert seg.stop() == 0 and server.stop() == 0

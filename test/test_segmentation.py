@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import box_surface
 from scipy.spatial import cKDTree
 
 from gpnet_ros.planning.registry import object_frame
@@ -58,11 +59,7 @@ def _table(n=20000, seed=0):
 
 
 def _box(centre, size=(0.05, 0.05, 0.08), n=3000, seed=1):
-    rng = np.random.default_rng(seed)
-    pts = rng.uniform(-0.5, 0.5, (n, 3)) * size
-    face = rng.integers(0, 3, n)
-    pts[np.arange(n), face] = np.sign(rng.uniform(-1, 1, n)) * np.asarray(size)[face] / 2
-    return pts + np.asarray(centre) + [0, 0, size[2] / 2]
+    return box_surface(centre, size, n, np.random.default_rng(seed))
 
 
 def test_bare_table_is_no_object():

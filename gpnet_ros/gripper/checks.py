@@ -193,6 +193,20 @@ class GripperChecks:
 
         return check
 
+    def clear_of_points(self, points: np.ndarray, grasps: GraspSet) -> np.ndarray:
+        """bool (G,): at most ``collision_tolerance`` of ``points`` (K, 3, the grasps' frame: the
+        rest of a scene, e.g. the other objects; downsampled on ``voxel_size``) lie inside each
+        grasp's gripper, opened as checked (the finger and palm boxes of :meth:`cloud_counts`)."""
+        if len(grasps) == 0:
+            return np.zeros(0, dtype=bool)
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        if len(pts) == 0:
+            return np.ones(len(grasps), dtype=bool)
+        P = voxel_downsample(pts, self.voxel_size)
+        hits, _ = self.cloud_counts(P, grasps.centres, grasps.rotations, grasps.widths, self.opening(grasps.widths))
+        return hits <= self.collision_tolerance
+
     # -- building blocks (the antipodal planner runs them on its own candidates) ----------------
     def height_map(self, P: np.ndarray) -> tuple[cKDTree, HeightMap]:
         """KD-tree of the downsampled cloud ``P`` (M, 3) and its height map, whose gaps are

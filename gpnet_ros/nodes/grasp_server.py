@@ -14,7 +14,10 @@ and serves ~/plan_grasps (gpnet_msgs/srv/PlanGrasps) on demand.
 
 The object frame is built from the latest /table_plane (gpnet_msgs/TablePlane, latched, from
 segmentation_node) when it is in the cloud's frame, else from the ``table_height`` parameter
-(a z-up cloud frame). Clouds are planned on one worker thread, newest first: a cloud that
+(a z-up cloud frame). With ``avoid_obstacles``, grasps whose open gripper would hold points of
+the cloud's /obstacle_points (segmentation_node: the other objects on the table, same stamp)
+are dropped, so the grasps are collision-free in the scene, not only on the object. Clouds
+are planned on one worker thread, newest first: a cloud that
 arrives while another is being planned replaces any cloud still waiting (counted as dropped),
 so a slow planner never builds a backlog and never blocks the executor.
 
@@ -33,6 +36,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray
 from rcl_interfaces.msg import SetParametersResult
@@ -92,6 +96,9 @@ class GraspServer(Node):
             Param("table_wait", 0.5, "seconds a cloud waits for the /table_plane with its own stamp (when that topic "
                   "has a publisher) before the latest plane in its frame is used", (0.0, 10.0)),
             Param("seed", 0, "seed of sampling planners", (0, 2**31 - 1)),
+            Param("avoid_obstacles", True, "drop grasps whose gripper would hit /obstacle_points (the other "
+                  "objects of the scene, with the cloud's stamp; waited for up to table_wait s when that topic has "
+                  "a publisher)"),
             Param("target_frame", "", "publish grasps in this frame (e.g. base_link), transformed with tf; '' = the "
                   "cloud's frame"),
             Param("tf_timeout", 0.5, "seconds to wait for the transform to target_frame", (0.0, 30.0)),
@@ -110,7 +117,8 @@ class GraspServer(Node):
         self._planner_name, self._planner = self._load(self.get_parameter("planner").value, StartupError)
         self._table: TablePlane | None = None                 # the newest plane
         self._recent_tables: dict[tuple[str, int, int], TablePlane] = {}   # by (frame, stamp)
-        self._table_cond = threading.Condition()
+        self._table_cond = threading.Condition()   # guards the tables and the obstacles
+        self._recent_obstacles: dict[tuple[str, int, int], PointCloud2] = {}   # by (frame, stamp)
         self._stats = LatencyStats()
 
         self._pub_poses = self.create_publisher(PoseArray, "grasps", 10)
@@ -128,6 +136,8 @@ class GraspServer(Node):
                                  callback_group=group)
         self.create_subscription(TablePlane, "table_plane", self._on_table, LATCHED, callback_group=group)
         self._table_topic = self.resolve_topic_name("table_plane")
+        self.create_subscription(PointCloud2, "obstacle_points", self._on_obstacles, 10, callback_group=group)
+        self._obstacle_topic = self.resolve_topic_name("obstacle_points")
         self.create_service(PlanGrasps, "~/plan_grasps", self._on_service, callback_group=group)
         self.create_timer(float(self.get_parameter("stats_period").value), self._publish_stats,
                           callback_group=MutuallyExclusiveCallbackGroup())
@@ -204,6 +214,31 @@ class GraspServer(Node):
                 return parsed[0], "plane of this cloud" if msg.header.stamp == header.stamp else "latest plane"
         return None, "table_height"
 
+    def _obstacles_for(self, header: Header, wait: bool) -> tuple[np.ndarray | None, str]:
+        """(the other objects' points (K, 3) for this cloud, or None; where they came from)."""
+        if not self.get_parameter("avoid_obstacles").value:
+            return None, "off"
+        key = (header.frame_id, header.stamp.sec, header.stamp.nanosec)
+        timeout = float(self.get_parameter("table_wait").value)
+        with self._table_cond:  # segmentation publishes them just before the object cloud
+            if wait and timeout > 0 and self.count_publishers(self._obstacle_topic) > 0:
+                self._table_cond.wait_for(lambda: key in self._recent_obstacles, timeout)
+            msg = self._recent_obstacles.get(key)
+        if msg is None:
+            return None, "none for this cloud"
+        try:
+            points = cloud_to_xyz(msg)
+        except CloudFormatError as exc:
+            return None, f"unreadable: {exc}"
+        return points, f"{len(points)} points"
+
+    def _on_obstacles(self, msg: PointCloud2) -> None:
+        with self._table_cond:
+            self._recent_obstacles[(msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec)] = msg
+            while len(self._recent_obstacles) > 16:
+                self._recent_obstacles.pop(next(iter(self._recent_obstacles)))
+            self._table_cond.notify_all()
+
     def _to_target(self, grasps: GraspSet, cloud_frame: str):
         """(grasps in target_frame (or the cloud's when it is ''), "") or (empty, why)."""
         target = str(self.get_parameter("target_frame").value).lstrip("/")
@@ -228,7 +263,7 @@ class GraspServer(Node):
 
     def _plan(self, cloud: PointCloud2, max_grasps: int, table: TablePlane | None = None, wait: bool = False):
         """(grasps in the output frame, status, message, seconds, planner name, timings in ms,
-        table source)."""
+        where the table plane and the obstacles came from)."""
         t0 = time.perf_counter()
         try:
             points = cloud_to_xyz(cloud)
@@ -237,8 +272,9 @@ class GraspServer(Node):
             return GraspSet.empty(cloud.header.frame_id), PlanStatus.BAD_FORMAT, str(exc), elapsed, "", {}, ""
         t1 = time.perf_counter()
         plane, table_source = self._table_for(cloud.header, table, wait)
+        obstacles, obstacle_source = self._obstacles_for(cloud.header, wait)
         request = PlanRequest(points=points, table_height=float(self.get_parameter("table_height").value),
-                              table_plane=plane,
+                              table_plane=plane, obstacles=obstacles,
                               max_grasps=max_grasps or int(self.get_parameter("max_grasps").value),
                               frame=cloud.header.frame_id, seed=int(self.get_parameter("seed").value))
         t2 = time.perf_counter()
@@ -257,7 +293,7 @@ class GraspServer(Node):
                    **{f"{k}_ms": v * 1e3 for k, v in result.timings_s.items()},
                    **{f"planner_{k}_ms": v * 1e3 for k, v in result.planner_stats.items() if isinstance(v, float)},
                    "total_ms": elapsed * 1e3}
-        return grasps, status, message, elapsed, name, timings, table_source
+        return grasps, status, message, elapsed, name, timings, {"table": table_source, "obstacles": obstacle_source}
 
     def _on_cloud(self, cloud: PointCloud2) -> None:
         self._worker.submit(cloud)
@@ -271,7 +307,7 @@ class GraspServer(Node):
             self._table_cond.notify_all()
 
     def _on_cloud_worker(self, cloud: PointCloud2) -> None:
-        grasps, status, message, elapsed, name, timings, table_source = self._plan(cloud, 0, wait=True)
+        grasps, status, message, elapsed, name, timings, sources = self._plan(cloud, 0, wait=True)
         stamp = f"{cloud.header.stamp.sec}.{cloud.header.stamp.nanosec:09d}"
         if status is not PlanStatus.OK:
             self.get_logger().warning(f"no grasps for cloud at {stamp}: {message}")
@@ -284,7 +320,7 @@ class GraspServer(Node):
                                                   float(self.get_parameter("approach_distance").value)))
         self._pub_scored.publish(self._messages(grasps, header, name, elapsed))
         self._pub_markers.publish(to_markers(grasps, header))
-        values = {"planner": name, "status": status.value, "grasps": len(grasps), "table": table_source,
+        values = {"planner": name, "status": status.value, "grasps": len(grasps), **sources,
                   **{k: round(v, 2) for k, v in timings.items()}}
         level = "ok" if status is PlanStatus.OK else "warn"
         self._pub_diag.publish(diagnostics(self.get_name(), level, message or "grasps planned", values, cloud.header))

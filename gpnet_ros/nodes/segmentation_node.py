@@ -7,6 +7,9 @@ stamp:
   /object_points  sensor_msgs/PointCloud2   the target object's points (empty when none)
   /objects        gpnet_msgs/SegmentedObjectArray  every object found (id, centroid, box, height,
                   the indices of its points in the input cloud) and which one is the target
+  /obstacle_points sensor_msgs/PointCloud2  the other objects' points (empty when the target is
+                  alone), published just before /object_points: grasp_server keeps its grasps clear
+                  of them
   /table_plane    gpnet_msgs/TablePlane     latched; valid = false when no plane was found
   /diagnostics    diagnostic_msgs/DiagnosticArray  WARN with the reason for empty scenes
   ~/stats         diagnostic_msgs/DiagnosticArray  counts and latency percentiles (1 Hz)
@@ -85,6 +88,7 @@ class SegmentationNode(Node):
         self._pub_object = self.create_publisher(PointCloud2, "object_points", 10)
         self._pub_table = self.create_publisher(TablePlane, "table_plane", LATCHED)
         self._pub_objects = self.create_publisher(SegmentedObjectArray, "objects", 10)
+        self._pub_obstacles = self.create_publisher(PointCloud2, "obstacle_points", 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._pub_stats = self.create_publisher(DiagnosticArray, "~/stats", 10)
         self._worker = LatestWorker(self._segment, name="segmentation-worker")  # counts clouds itself
@@ -128,6 +132,7 @@ class SegmentationNode(Node):
             points = cloud_to_xyz(cloud, drop_nan=False)   # row-major: /objects' indices are cloud indices
         except CloudFormatError as exc:
             self._report(header, "error", f"bad cloud: {exc}", {})
+            self._pub_obstacles.publish(xyz_to_cloud(np.zeros((0, 3)), header))
             self._pub_object.publish(xyz_to_cloud(np.zeros((0, 3)), header))
             self._pub_objects.publish(to_object_array([], -1, self._config.target, header))
             return
@@ -135,6 +140,8 @@ class SegmentationNode(Node):
             config = self._config
         seg = segment_tabletop(points, config)
         self._pub_table.publish(to_table_plane(seg.plane, seg.object_base, header))
+        others = [o.points for o in seg.objects if o.id != seg.target_id]
+        self._pub_obstacles.publish(xyz_to_cloud(np.concatenate(others) if others else np.zeros((0, 3)), header))
         self._pub_object.publish(xyz_to_cloud(seg.object_points, header))
         self._pub_objects.publish(to_object_array(seg.objects, seg.target_id, config.target, header))
         elapsed = time.perf_counter() - t0

@@ -132,7 +132,7 @@ class SimRobot(Node):
         self._pub_clock = self.create_publisher(Clock, "/clock", 10)
         self._pub_joints = self.create_publisher(JointState, "joint_states", 10)
         self._pub_cloud = self.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
-        self._grasp_images = bool(v["grasp_images"])
+        self._grasp_images, self._image_due = bool(v["grasp_images"]), True
         self._pub_image = self.create_publisher(Image, "camera/color/image_raw", 5)
         self._pub_info = self.create_publisher(CameraInfo, "camera/color/camera_info", 5)
         self._goal_tolerance, self._goal_time = v["goal_tolerance"], v["goal_time_tolerance"]
@@ -283,6 +283,7 @@ class SimRobot(Node):
 
     def _reset(self, category: str, seed: int, path: str, pose, pose_seed: int):
         model = self._model(category, seed, path)
+        self._image_due = True   # a new scene: its first grasp gets an image
         T = self.cell.place_object(model, pose) if pose is not None else self.cell.reset_scene(model, pose_seed)
         self._publish_joints(seconds_to_time(self.cell.sim_time))
         self._publish_cloud()
@@ -345,11 +346,16 @@ class SimRobot(Node):
 
         def move():
             if not why:
-                # an image when the fingers close on something, not when a closed gripper is asked again
-                closing = width < self.cell.gripper_width() - 1e-3 and not self.cell.holding()
+                now = self.cell.gripper_width()
+                closing, opening = width < now - 1e-3, width > now + 1e-3
                 self.cell.set_gripper(width, force if force > 0 else None)
-                if closing and self._grasp_images:
+                # one image per grasp: at the first close after an opening (a closed gripper asked
+                # again, as the executor's "still holding?" does, makes none)
+                if closing and self._image_due and self._grasp_images:
                     self._publish_colour()
+                    self._image_due = False
+                elif opening:
+                    self._image_due = True
             return self.cell.gripper_width(), self.cell.holding()
 
         ok, value = self._run(move)

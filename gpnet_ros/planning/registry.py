@@ -16,6 +16,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from gpnet_ros.core.grasp_set import GraspSet
+from gpnet_ros.gripper.checks import GripperChecks
 from gpnet_ros.planning.nms import nms
 
 log = logging.getLogger(__name__)
@@ -49,7 +50,10 @@ class Planner(Protocol):
 class PlanRequest:
     """points: (N, 3) in ``frame`` (metres). The table: ``table_plane`` (a, b, c, d) in ``frame``
     with its unit normal pointing away from the table (from segmentation: any frame, a camera's
-    included), or, when that is None, the plane z = ``table_height`` of a z-up ``frame``."""
+    included), or, when that is None, the plane z = ``table_height`` of a z-up ``frame``.
+    ``obstacles``: (K, 3) points of the rest of the scene in ``frame`` (the other objects of a
+    cluttered table): a grasp whose open gripper would hold more than a couple of them is dropped,
+    whichever planner proposed it."""
 
     points: np.ndarray
     table_height: float = 0.0
@@ -59,6 +63,7 @@ class PlanRequest:
     seed: int = 0
     nms_distance: float = 0.04
     nms_angle: float = float(np.deg2rad(60.0))
+    obstacles: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -122,13 +127,40 @@ def plan_grasps(planner: Planner, request: PlanRequest) -> PlanResult:
         log.exception("planner %s failed", getattr(planner, "name", planner))
         return PlanResult(empty, PlanStatus.INTERNAL_ERROR, f"planner failed: {exc}", T)
     t1 = time.perf_counter()
+    stats = dict(raw.stats)
+    raw, blocked = _clear_of_obstacles(raw, request.obstacles, T)
+    if blocked is not None:
+        stats["obstacle_rejected"] = blocked
+    t_obs = time.perf_counter()
     kept = nms(raw, request.nms_distance, request.nms_angle, max_keep=request.max_grasps)
     t2 = time.perf_counter()
-    timings = {"prepare": t0 - t_start, "planner": t1 - t0, "nms": t2 - t1}
-    stats = dict(raw.stats)
+    timings = {"prepare": t0 - t_start, "planner": t1 - t0, "nms": t2 - t_obs}
+    if blocked is not None:
+        timings["obstacles"] = t_obs - t1
     if len(kept) == 0:
-        return PlanResult(empty, PlanStatus.NO_GRASPS, "no grasp survived the planner's filters", T, timings, stats)
+        why = ("every grasp the planner found would hit the rest of the scene" if blocked
+               else "no grasp survived the planner's filters")
+        return PlanResult(empty, PlanStatus.NO_GRASPS, why, T, timings, stats)
     return PlanResult(kept.transformed(T, request.frame), PlanStatus.OK, "", T, timings, stats)
+
+
+#: Obstacle points farther than this from the object frame's origin cannot touch a gripper at
+#: one of its grasps (the anchor cube's half-extent plus the gripper's reach), metres.
+OBSTACLE_RADIUS = 0.35
+
+
+def _clear_of_obstacles(grasps: GraspSet, obstacles: np.ndarray | None, T: np.ndarray) -> tuple[GraspSet, int | None]:
+    """(the grasps (object frame) whose gripper is clear of ``obstacles`` (request frame), how
+    many were dropped); (grasps, None) when there are no obstacles to check."""
+    if obstacles is None or len(grasps) == 0:
+        return grasps, None
+    obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    local = (obs[np.all(np.isfinite(obs), axis=1)] - T[:3, 3]) @ T[:3, :3]
+    local = local[np.linalg.norm(local, axis=1) < OBSTACLE_RADIUS]
+    if len(local) == 0:
+        return grasps, 0
+    ok = GripperChecks().clear_of_points(local, grasps)
+    return grasps.subset(np.flatnonzero(ok)), int((~ok).sum())
 
 
 def available_planners(model_path: str | None = None, device: str = "cpu",
