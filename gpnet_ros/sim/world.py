@@ -155,6 +155,42 @@ def compound_urdf(name: str, part_files: list[str], mass: float, cache_dir: Opti
     return path
 
 
+def create_object_body(cid: int, model: "ObjectModel",
+                       cache_dir: Optional[Path] = None) -> tuple[int, np.ndarray]:
+    """One dynamic multibody of ``model`` in PyBullet client ``cid``, parked at (1, 1, 2): one
+    convex mesh shape per ``model.collision_paths`` entry in the model frame (a compound URDF
+    for several), the inertia diagonal from the watertight ``mesh_path`` scaled to ``mass``,
+    no collision margin. Returns (body id, the mesh's vertices (V, 3) in the model frame)."""
+    parts = [str(Path(f).resolve()) for f in model.collision_paths] or [str(Path(model.mesh_path).resolve())]
+    if len(parts) == 1:
+        shape = p.createCollisionShape(p.GEOM_MESH, fileName=parts[0], physicsClientId=cid)
+        if shape < 0:
+            raise RuntimeError(f"PyBullet could not load collision meshes of {model.name}")
+        body = p.createMultiBody(baseMass=float(model.mass), baseCollisionShapeIndex=shape,
+                                 basePosition=(1.0, 1.0, 2.0), physicsClientId=cid)
+    else:
+        # createCollisionShapeArray silently keeps only the first 16 shapes
+        # (PyBullet's MAX_COMPOUND_COLLISION_SHAPES); a URDF link takes any number.
+        urdf = compound_urdf(model.name, parts, float(model.mass), cache_dir)
+        body = p.loadURDF(str(urdf), basePosition=(1.0, 1.0, 2.0), physicsClientId=cid)
+    mesh = trimesh.load(str(model.mesh_path), force="mesh", process=True)
+    inertia_diag = None
+    if mesh.is_volume and mesh.volume > 0:
+        inertia = np.asarray(mesh.moment_inertia) * (float(model.mass) / mesh.volume)
+        inertia_diag = [float(v) for v in np.diag(inertia)]
+    # collisionMargin 0: Bullet pads convex meshes by a 1 mm margin by
+    # default, which lifts resting objects 1 mm and shows up as 1 mm of
+    # false penetration in getClosestPoints (the gripper's and the table's
+    # box/plane shapes keep their margin inside the geometry).
+    dyn = dict(lateralFriction=float(model.friction), restitution=0.0, collisionMargin=0.0)
+    if inertia_diag is not None:
+        dyn["localInertiaDiagonal"] = inertia_diag
+    else:
+        log.warning("mesh of %s is not a volume; using Bullet's inertia", model.name)
+    p.changeDynamics(body, -1, physicsClientId=cid, **dyn)
+    return body, np.asarray(mesh.vertices, dtype=float)
+
+
 class TrialWorld:
     """A PyBullet DIRECT world with a table plane, a gripper and one object.
 
@@ -252,37 +288,10 @@ class TrialWorld:
             p.removeBody(self._object.body, physicsClientId=cid)
             p.removeState(self._object.clean_state, physicsClientId=cid)
             self._object = None
-        parts = [str(Path(f).resolve()) for f in model.collision_paths] or [str(Path(model.mesh_path).resolve())]
-        if len(parts) == 1:
-            shape = p.createCollisionShape(p.GEOM_MESH, fileName=parts[0], physicsClientId=cid)
-            if shape < 0:
-                raise RuntimeError(f"PyBullet could not load collision meshes of {model.name}")
-            body = p.createMultiBody(baseMass=float(model.mass), baseCollisionShapeIndex=shape,
-                                     basePosition=(1.0, 1.0, 2.0), physicsClientId=cid)
-        else:
-            # createCollisionShapeArray silently keeps only the first 16 shapes
-            # (PyBullet's MAX_COMPOUND_COLLISION_SHAPES); a URDF link takes any number.
-            urdf = compound_urdf(model.name, parts, float(model.mass), self.cache_dir)
-            body = p.loadURDF(str(urdf), basePosition=(1.0, 1.0, 2.0), physicsClientId=cid)
-        mesh = trimesh.load(str(model.mesh_path), force="mesh", process=True)
-        inertia_diag = None
-        if mesh.is_volume and mesh.volume > 0:
-            inertia = np.asarray(mesh.moment_inertia) * (float(model.mass) / mesh.volume)
-            inertia_diag = [float(v) for v in np.diag(inertia)]
-        # collisionMargin 0: Bullet pads convex meshes by a 1 mm margin by
-        # default, which lifts resting objects 1 mm and shows up as 1 mm of
-        # false penetration in getClosestPoints (the gripper's and the table's
-        # box/plane shapes keep their margin inside the geometry).
-        dyn = dict(lateralFriction=float(model.friction), restitution=0.0, collisionMargin=0.0)
-        if inertia_diag is not None:
-            dyn["localInertiaDiagonal"] = inertia_diag
-        else:
-            log.warning("mesh of %s is not a volume; using Bullet's inertia", model.name)
-        p.changeDynamics(body, -1, physicsClientId=cid, **dyn)
+        body, vertices = create_object_body(cid, model, self.cache_dir)
         self.park_gripper()
         state = p.saveState(physicsClientId=cid)
-        self._object = _LoadedObject(model.name, body, float(model.friction),
-                                     np.asarray(mesh.vertices, dtype=float), state)
+        self._object = _LoadedObject(model.name, body, float(model.friction), vertices, state)
         return body
 
     def park_gripper(self) -> None:
