@@ -112,3 +112,18 @@ def box_surface(centre, size, n: int, rng):
     face = rng.integers(0, 3, n)
     p[np.arange(n), face] = np.sign(rng.uniform(-1, 1, n)) * size[face] / 2
     return p + np.asarray(centre, dtype=float) + [0.0, 0.0, size[2] / 2]
+
+
+def robot_cell():
+    """A fresh PyBullet robot cell (gpnet_ros.sim.robot_world.RobotCell), closed afterwards:
+    ``yield from robot_cell()`` in a module-scoped fixture."""
+    import tempfile
+    from pathlib import Path
+
+    from gpnet_ros.sim.robot_world import RobotCell
+
+    c = RobotCell(cache_dir=Path(tempfile.mkdtemp()))
+    try:
+        yield c
+    finally:
+        c.close()

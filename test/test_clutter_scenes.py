@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import robot_cell
 
 from gpnet_ros.objects.procedural import generate_object
 from gpnet_ros.segmentation.tabletop import segment_tabletop
@@ -16,9 +17,7 @@ from gpnet_ros.sim.robot_world import RobotCell
 
 @pytest.fixture(scope="module")
 def cell():
-    c = RobotCell(cache_dir=Path(tempfile.mkdtemp()))
-    yield c
-    c.close()
+    yield from robot_cell()
 
 
 @pytest.fixture(scope="module")

@@ -1,24 +1,19 @@
 """The executor and the lift protocol in the PyBullet cell (real physics, real planners)."""
 from __future__ import annotations
 
-import tempfile
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import robot_cell
 
 from gpnet_ros.eval.grasp_protocol import run_trial
 from gpnet_ros.objects.procedural import generate_object
 from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
-from gpnet_ros.sim.robot_world import RobotCell
 from gpnet_ros.trajectories.grasp_execution import GraspExecutor
 
 
 @pytest.fixture(scope="module")
 def cell():
-    c = RobotCell(cache_dir=Path(tempfile.mkdtemp()))
-    yield c
-    c.close()
+    yield from robot_cell()
 
 
 @pytest.fixture(scope="module")

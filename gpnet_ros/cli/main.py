@@ -5,6 +5,7 @@
   gpnet train ...       train GPNet on a dataset
   gpnet eval ...        planners side by side: rule-based and simulation success/coverage@k%
   gpnet replay BAG      plan again on a recorded run's clouds and compare the grasps
+  gpnet clutter ...     clutter removal (piles, packed rows) in one process, planners side by side
   gpnet bench data      trials/s and time per stage of dataset generation
   gpnet version         versions of gpnet_ros and its main dependencies
 
@@ -36,7 +37,7 @@ def _cmd_version(_: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from gpnet_ros.cli import bench_cmd, data_cmd, demo_cmd, eval_cmd, protocol_cmd, replay_cmd, train_cmd
+    from gpnet_ros.cli import bench_cmd, clutter_cmd, data_cmd, demo_cmd, eval_cmd, protocol_cmd, replay_cmd, train_cmd
 
     parser = argparse.ArgumentParser(prog="gpnet", description="GPNet grasp planning without ROS, and demos.")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -45,6 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo_cmd.add_parser(sub)
     protocol_cmd.add_parser(sub)
     replay_cmd.add_parser(sub)
+    clutter_cmd.add_parser(sub)
     data_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
     eval_cmd.add_parser(sub)

@@ -82,6 +82,10 @@ ARM_ACTION = "/scaled_joint_trajectory_controller/follow_joint_trajectory"
 GRIPPER_ACTION = "/robotiq_gripper_controller/gripper_cmd"
 
 
+class _Stopping(RuntimeError):
+    """Raised in the physics thread when the node stops, to end a running command at once."""
+
+
 class SimRobot(Node):
     def __init__(self) -> None:
         super().__init__("sim_robot")
@@ -174,7 +178,10 @@ class SimRobot(Node):
                 fn, done = self._commands.get_nowait()
             except queue.Empty:
                 self._idle = True
-                self.cell.step()  # idle: hold the arm, let the world run (at idle_real_time_factor)
+                try:
+                    self.cell.step()  # idle: hold the arm, let the world run (at idle_real_time_factor)
+                except _Stopping:
+                    break
                 continue
             self._idle = False
             try:
@@ -199,9 +206,9 @@ class SimRobot(Node):
             self._anchor = (time.monotonic(), self.cell.sim_time)
 
     def _after_step(self) -> None:
-        if not self.context.ok():  # shutting down: nothing may be published any more
-            self._running = False
-            return
+        if not self._running or not self.context.ok():  # shutting down: nothing may be published any more,
+            self._running = False                        # and a command still running (a trajectory) ends now
+            raise _Stopping("sim_robot is shutting down")
         t = self.cell.sim_time
         stamp = seconds_to_time(t)
         if t - self._last_clock >= self._clock_period - 1e-9:
