@@ -127,3 +127,9 @@ def robot_cell():
         yield c
     finally:
         c.close()
+
+
+@pytest.fixture(scope="module")
+def cell():
+    """A module's robot cell (``robot_cell``), shared by its tests."""
+    yield from robot_cell()

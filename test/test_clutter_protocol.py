@@ -6,17 +6,11 @@ import json
 
 import numpy as np
 import pytest
-from conftest import robot_cell
 
 from gpnet_ros.eval.clutter_protocol import plan_scene, run_round, summarize
 from gpnet_ros.objects.procedural import generate_object
 from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
 from gpnet_ros.sim.clutter import ClutterScene
-
-
-@pytest.fixture(scope="module")
-def cell():
-    yield from robot_cell()
 
 
 @pytest.fixture(scope="module")

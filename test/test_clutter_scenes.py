@@ -7,17 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import robot_cell
 
 from gpnet_ros.objects.procedural import generate_object
 from gpnet_ros.segmentation.tabletop import segment_tabletop
 from gpnet_ros.sim.clutter import PILE_AREA, ClutterScene
 from gpnet_ros.sim.robot_world import RobotCell
-
-
-@pytest.fixture(scope="module")
-def cell():
-    yield from robot_cell()
 
 
 @pytest.fixture(scope="module")

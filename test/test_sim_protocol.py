@@ -3,17 +3,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import robot_cell
 
 from gpnet_ros.eval.grasp_protocol import run_trial
 from gpnet_ros.objects.procedural import generate_object
 from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
 from gpnet_ros.trajectories.grasp_execution import GraspExecutor
-
-
-@pytest.fixture(scope="module")
-def cell():
-    yield from robot_cell()
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from gpnet_ros.eval.grasp_protocol import DEFAULT_EXEC_CONFIG, camera_to_base
+from gpnet_ros.eval.grasp_protocol import DEFAULT_EXEC_CONFIG, CellRobot, camera_to_base
 from gpnet_ros.planning.registry import PlanRequest, plan_grasps
 from gpnet_ros.segmentation.tabletop import segment_tabletop
 from gpnet_ros.sim.clutter import ClutterScene
@@ -71,23 +71,15 @@ class Round:
         return d
 
 
-class _SceneRobot:
+class _SceneRobot(CellRobot):
     """The cell as the executor's Robot; "holding" is any scene object between both fingers."""
 
     def __init__(self, cell: RobotCell, scene: ClutterScene) -> None:
-        self.cell, self.scene = cell, scene
-
-    def joint_positions(self) -> np.ndarray:
-        return self.cell.joint_positions()
-
-    def set_gripper(self, width: float, force: float | None = None) -> float:
-        return self.cell.set_gripper(width, force)
+        super().__init__(cell, lambda traj, should_stop=None: cell.follow(traj, should_stop))
+        self.scene = scene
 
     def holding(self) -> bool:
         return self.scene.held() is not None
-
-    def follow(self, traj, should_stop=None):
-        return self.cell.follow(traj, should_stop)
 
 
 def plan_scene(planner, cloud: np.ndarray, seed: int, max_grasps: int = 10) -> tuple[list, int, str]:

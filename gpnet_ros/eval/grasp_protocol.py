@@ -81,7 +81,7 @@ def run_trial(cell: RobotCell, model, planner, trial: int, seed: int, success_he
             lift["max"] = max(lift["max"], measure())
         return cell.follow(traj, should_stop, on_sample)
 
-    executor = GraspExecutor(_CellRobot(cell, follow), exec_config)
+    executor = GraspExecutor(CellRobot(cell, follow), exec_config)
     t1, sim0 = time.perf_counter(), cell.sim_time
     res = executor.execute(cands, measure)
     rec.execution_s, rec.sim_time_s = time.perf_counter() - t1, cell.sim_time - sim0
@@ -94,7 +94,7 @@ def run_trial(cell: RobotCell, model, planner, trial: int, seed: int, success_he
     return rec, cloud
 
 
-class _CellRobot:
+class CellRobot:
     """The cell as the executor's Robot, with the trial's lift monitor in ``follow``."""
 
     def __init__(self, cell: RobotCell, follow) -> None:
