@@ -41,19 +41,17 @@ def round_objects(round_index: int, n: int, seed: int) -> list[tuple[str, int]]:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from gpnet_ros.cli.protocol_cmd import planner_factories
     from gpnet_ros.core.atomic_io import atomic_write_text
     from gpnet_ros.core.progress import Progress
     from gpnet_ros.eval.clutter_protocol import run_round, summarize
     from gpnet_ros.objects.procedural import generate_object
-    from gpnet_ros.planning.registry import available_planners
     from gpnet_ros.sim.robot_world import RobotCell
 
-    factories = available_planners(str(args.model) if args.model else None)
-    names = args.planner or ["gpnet", "antipodal"]
-    unknown = [n for n in names if n not in factories]
-    if unknown:
-        print(f"gpnet clutter: unknown planner(s) {unknown}; one of {sorted(factories)}")
+    planners = planner_factories(args, "clutter")
+    if planners is None:
         return 2
+    factories, names = planners
     cache = Path(tempfile.mkdtemp(prefix="gpnet_clutter_"))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

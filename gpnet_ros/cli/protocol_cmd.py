@@ -31,6 +31,20 @@ def add_protocol_arguments(p, out_default: Path) -> None:
     p.add_argument("--out", type=Path, default=out_default, help="where results.json, results.md and PNGs go")
 
 
+def planner_factories(args: argparse.Namespace, command: str) -> tuple[dict, list[str]] | None:
+    """(the planner factories with ``args.model``, the names ``args.planner`` asks for (default
+    gpnet and antipodal)); None, after a line saying which, when a name is unknown."""
+    from gpnet_ros.planning.registry import available_planners
+
+    factories = available_planners(str(args.model) if args.model else None)
+    names = args.planner or ["gpnet", "antipodal"]
+    unknown = [n for n in names if n not in factories]
+    if unknown:
+        print(f"gpnet {command}: unknown planner(s) {unknown}; one of {sorted(factories)}")
+        return None
+    return factories, names
+
+
 def add_parser(sub) -> None:
     p = sub.add_parser("protocol", help="the lift protocol in one process, without ROS (fast; many trials)")
     add_protocol_arguments(p, Path("out/protocol"))
@@ -45,16 +59,13 @@ def _run(args: argparse.Namespace) -> int:
     from gpnet_ros.eval.protocol_objects import DEFAULT_OBJECTS
     from gpnet_ros.eval.protocol_report import markdown_table, write_report
     from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
-    from gpnet_ros.planning.registry import available_planners
     from gpnet_ros.sim.robot_world import RobotCell
 
     specs = args.object or DEFAULT_OBJECTS
-    factories = available_planners(str(args.model) if args.model else None)
-    names = args.planner or ["gpnet", "antipodal"]
-    unknown = [n for n in names if n not in factories]
-    if unknown:
-        print(f"gpnet protocol: unknown planner(s) {unknown}; one of {sorted(factories)}")
+    planners = planner_factories(args, "protocol")
+    if planners is None:
         return 2
+    factories, names = planners
     cache = Path(tempfile.mkdtemp(prefix="gpnet_protocol_"))
     models = []
     for spec in specs:

@@ -184,12 +184,6 @@ def read_messages(path: Path, topics: list[str] | None = None) -> Iterator[BagMe
             yield BagMessage(conn.topic, conn.msgtype, int(stamp), bytes(data))
 
 
-def deserialize(msg: BagMessage, store: Typestore | None = None):
-    """A rosbags dataclass of ``msg`` (fields as in the .msg definition)."""
-    store = store or typestore_for([msg.msgtype])
-    return store.deserialize_cdr(msg.data, msg.msgtype)
-
-
 def _open_reader(path: Path) -> Reader:
     path = Path(path)
     if not (path / "metadata.yaml").is_file():

@@ -84,17 +84,20 @@ def compare_grasps(recorded: GraspArray, replayed: GraspArray) -> tuple[float, f
 def _recorded_pairs(bag: Path) -> tuple[list[tuple[bytes, GraspArray]], int]:
     """(cloud bytes, recorded answer) in recording order; the number of clouds without an answer."""
     answers: dict[tuple[int, int], GraspArray] = {}
-    for m in read_messages(bag, ["/grasps/scored"]):
-        msg = deserialize_message(m.data, GraspArray)
-        answers.setdefault(_stamp_key(msg.header), msg)
+    clouds: list[tuple[tuple[int, int], bytes]] = []
+    for m in read_messages(bag, ["/grasps/scored", "/camera/points"]):   # one pass over the bag
+        if m.topic == "/camera/points":
+            clouds.append((_stamp_key(deserialize_message(m.data, PointCloud2).header), m.data))
+        else:
+            msg = deserialize_message(m.data, GraspArray)
+            answers.setdefault(_stamp_key(msg.header), msg)
     pairs, unanswered = [], 0
-    for m in read_messages(bag, ["/camera/points"]):
-        cloud = deserialize_message(m.data, PointCloud2)
-        answer = answers.pop(_stamp_key(cloud.header), None)
+    for key, data in clouds:
+        answer = answers.pop(key, None)
         if answer is None:
             unanswered += 1
         else:
-            pairs.append((m.data, answer))
+            pairs.append((data, answer))
     return pairs, unanswered
 
 

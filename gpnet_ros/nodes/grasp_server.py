@@ -201,13 +201,11 @@ class GraspServer(Node):
         if not self.get_parameter("use_table_plane").value:
             return None, "table_height"
 
-        key = (header.frame_id, header.stamp.sec, header.stamp.nanosec)
-        timeout = float(self.get_parameter("table_wait").value)
-        if wait and timeout > 0 and self.count_publishers(self._table_topic) > 0:
-            with self._table_cond:  # segmentation publishes the plane just before the cloud
-                self._table_cond.wait_for(lambda: key in self._recent_tables, timeout)
-        with self._table_cond:  # this cloud's own plane, even when a newer one came in meanwhile
-            msg = self._recent_tables.get(key, self._table)
+        # this cloud's own plane, even when a newer one came in meanwhile; else the newest
+        msg = self._recent_for(self._recent_tables, self._table_topic, header, wait)
+        if msg is None:
+            with self._table_cond:
+                msg = self._table
         if msg is not None and msg.header.frame_id == header.frame_id:
             parsed = from_table_plane(msg)
             if parsed is not None:
@@ -218,12 +216,7 @@ class GraspServer(Node):
         """(the other objects' points (K, 3) for this cloud, or None; where they came from)."""
         if not self.get_parameter("avoid_obstacles").value:
             return None, "off"
-        key = (header.frame_id, header.stamp.sec, header.stamp.nanosec)
-        timeout = float(self.get_parameter("table_wait").value)
-        with self._table_cond:  # segmentation publishes them just before the object cloud
-            if wait and timeout > 0 and self.count_publishers(self._obstacle_topic) > 0:
-                self._table_cond.wait_for(lambda: key in self._recent_obstacles, timeout)
-            msg = self._recent_obstacles.get(key)
+        msg = self._recent_for(self._recent_obstacles, self._obstacle_topic, header, wait)
         if msg is None:
             return None, "none for this cloud"
         try:
@@ -233,11 +226,30 @@ class GraspServer(Node):
         return points, f"{len(points)} points"
 
     def _on_obstacles(self, msg: PointCloud2) -> None:
+        self._remember(self._recent_obstacles, msg)
+
+    @staticmethod
+    def _stamp_key(header: Header) -> tuple[str, int, int]:
+        return header.frame_id, header.stamp.sec, header.stamp.nanosec
+
+    def _remember(self, store: dict, msg) -> None:
+        """Keep ``msg`` in ``store`` by (frame, stamp), the 16 newest, and wake the waiters."""
         with self._table_cond:
-            self._recent_obstacles[(msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec)] = msg
-            while len(self._recent_obstacles) > 16:
-                self._recent_obstacles.pop(next(iter(self._recent_obstacles)))
+            store[self._stamp_key(msg.header)] = msg
+            while len(store) > 16:
+                store.pop(next(iter(store)))
             self._table_cond.notify_all()
+
+    def _recent_for(self, store: dict, topic: str, header: Header, wait: bool):
+        """The message of ``store`` with this cloud's frame and stamp, or None. With ``wait``
+        and a publisher on ``topic``, waited for up to ``table_wait`` s (segmentation_node
+        publishes the plane and the obstacles just before the object cloud)."""
+        key = self._stamp_key(header)
+        timeout = float(self.get_parameter("table_wait").value)
+        with self._table_cond:
+            if wait and timeout > 0 and self.count_publishers(topic) > 0:
+                self._table_cond.wait_for(lambda: key in store, timeout)
+            return store.get(key)
 
     def _to_target(self, grasps: GraspSet, cloud_frame: str):
         """(grasps in target_frame (or the cloud's when it is ''), "") or (empty, why)."""
@@ -299,12 +311,9 @@ class GraspServer(Node):
         self._worker.submit(cloud)
 
     def _on_table(self, msg: TablePlane) -> None:
-        with self._table_cond:
+        with self._table_cond:   # a re-entrant lock: _remember takes it too
             self._table = msg
-            self._recent_tables[(msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec)] = msg
-            while len(self._recent_tables) > 16:
-                self._recent_tables.pop(next(iter(self._recent_tables)))
-            self._table_cond.notify_all()
+            self._remember(self._recent_tables, msg)
 
     def _on_cloud_worker(self, cloud: PointCloud2) -> None:
         grasps, status, message, elapsed, name, timings, sources = self._plan(cloud, 0, wait=True)

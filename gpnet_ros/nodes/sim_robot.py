@@ -82,6 +82,19 @@ ARM_ACTION = "/scaled_joint_trajectory_controller/follow_joint_trajectory"
 GRIPPER_ACTION = "/robotiq_gripper_controller/gripper_cmd"
 
 
+class _Every:
+    """A sim-time rate: ``due(t)`` is true at most once per ``period`` s (the first call is)."""
+
+    def __init__(self, period: float) -> None:
+        self.period, self.last = float(period), -1e9
+
+    def due(self, t: float) -> bool:
+        if t - self.last >= self.period - 1e-9:
+            self.last = t
+            return True
+        return False
+
+
 class _Stopping(RuntimeError):
     """Raised in the physics thread when the node stops, to end a running command at once."""
 
@@ -117,9 +130,8 @@ class SimRobot(Node):
             ("goal_time_tolerance", 1.0, "default sim s after the trajectory's end to reach the goal tolerance",
              (0.0, 60.0)))])
         rtf, self._camera_period, self._noise = v["real_time_factor"], v["camera_period"], v["depth_noise"]
-        self._state_period = 1.0 / v["joint_state_rate"]
-        self._tf_period, self._last_tf = 1.0 / v["tf_rate"], -1e9
-        self._clock_period, self._last_clock = 1.0 / v["clock_rate"], -1e9
+        self._states, self._tf_rate = _Every(1.0 / v["joint_state_rate"]), _Every(1.0 / v["tf_rate"])
+        self._clock_rate, self._clouds = _Every(1.0 / v["clock_rate"]), _Every(self._camera_period)
         cam = [v[f"camera.{k}"] for k in ("distance", "elevation_deg", "azimuth_deg")]
         self._cache = Path(v["cache_dir"] or tempfile.mkdtemp(prefix="gpnet_sim_"))
         self._rtf = rtf
@@ -148,7 +160,6 @@ class SimRobot(Node):
                              seconds_to_time(0.0))
         self._commands: queue.Queue = queue.Queue()
         self._busy = threading.Lock()          # one trajectory at a time
-        self._last_state = self._last_cloud = -1e9
         self._running = True
         self._models: dict = {}
         self.cell.on_step = self._after_step
@@ -211,13 +222,11 @@ class SimRobot(Node):
             raise _Stopping("sim_robot is shutting down")
         t = self.cell.sim_time
         stamp = seconds_to_time(t)
-        if t - self._last_clock >= self._clock_period - 1e-9:
-            self._last_clock = t
+        if self._clock_rate.due(t):
             self._pub_clock.publish(Clock(clock=stamp))
-        if t - self._last_state >= self._state_period - 1e-9:
-            self._last_state = t
+        if self._states.due(t):
             self._publish_joints(stamp)
-        if self._camera_period > 0 and t - self._last_cloud >= self._camera_period - 1e-9:
+        if self._camera_period > 0 and self._clouds.due(t):
             self._publish_cloud()
         self._pace()
 
@@ -229,13 +238,11 @@ class SimRobot(Node):
         states = p.getJointStates(cell.robot, idx, physicsClientId=cell.client)
         self._pub_joints.publish(JointState(header=Header(stamp=stamp), name=list(JOINT_NAMES) + list(FINGER_NAMES),
                                             position=[s[0] for s in states], velocity=[s[1] for s in states]))
-        t = self.cell.sim_time
-        if t - self._last_tf >= self._tf_period - 1e-9:   # /tf costs every subscriber: at tf_rate only
-            self._last_tf = t
+        if self._tf_rate.due(self.cell.sim_time):   # /tf costs every subscriber: at tf_rate only
             self._tf.send(joint_transforms([s[0] for s in states[:len(JOINT_NAMES)]]), stamp)
 
     def _publish_cloud(self) -> None:
-        self._last_cloud = self.cell.sim_time
+        self._clouds.last = self.cell.sim_time   # the next periodic cloud a period after this one
         pts = self.cell.render_cloud(self._noise, self._rng)
         stamp = seconds_to_time(self.cell.sim_time)
         self._pub_cloud.publish(xyz_to_cloud(pts, Header(frame_id=CAMERA_FRAME, stamp=stamp)))

@@ -234,11 +234,11 @@ def backproject(depth: np.ndarray, intrinsics: CameraIntrinsics) -> Tuple[np.nda
     return pts, np.stack([v, u], axis=1)
 
 
-def render_depth(client: int, T_world_camera: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
-    """Noise-free ``(H, W)`` float32 depth of PyBullet client ``client`` seen from the optical
-    frame ``T_world_camera`` (optical-axis z, metres; ``NaN`` = no hit), TinyRenderer."""
+def _camera_image(client: int, T_world_camera: np.ndarray, intrinsics: CameraIntrinsics) -> tuple:
+    """PyBullet's ``getCameraImage`` (TinyRenderer, no shadows) of client ``client`` from the
+    optical frame ``T_world_camera``: (width, height, rgba, depth buffer, segmentation)."""
     c = intrinsics
-    _, _, _, d_buf, seg = p.getCameraImage(
+    return p.getCameraImage(
         c.width,
         c.height,
         viewMatrix=opengl_view_matrix(T_world_camera),
@@ -247,6 +247,13 @@ def render_depth(client: int, T_world_camera: np.ndarray, intrinsics: CameraIntr
         renderer=p.ER_TINY_RENDERER,
         physicsClientId=client,
     )
+
+
+def render_depth(client: int, T_world_camera: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
+    """Noise-free ``(H, W)`` float32 depth of PyBullet client ``client`` seen from the optical
+    frame ``T_world_camera`` (optical-axis z, metres; ``NaN`` = no hit), TinyRenderer."""
+    c = intrinsics
+    _, _, _, d_buf, seg = _camera_image(client, T_world_camera, c)
     d = np.asarray(d_buf, dtype=np.float64).reshape(c.height, c.width)
     seg = np.asarray(seg).reshape(c.height, c.width)
     depth = c.far * c.near / (c.far - (c.far - c.near) * d)
@@ -259,15 +266,7 @@ def render_rgb(client: int, T_world_camera: np.ndarray, intrinsics: CameraIntrin
     ``T_world_camera`` (TinyRenderer, its default light, no shadows): what a colour camera beside
     the depth camera sees, for pictures."""
     c = intrinsics
-    _, _, rgba, _, _ = p.getCameraImage(
-        c.width,
-        c.height,
-        viewMatrix=opengl_view_matrix(T_world_camera),
-        projectionMatrix=opengl_projection_matrix(c),
-        shadow=0,
-        renderer=p.ER_TINY_RENDERER,
-        physicsClientId=client,
-    )
+    _, _, rgba, _, _ = _camera_image(client, T_world_camera, c)
     return np.asarray(rgba, dtype=np.uint8).reshape(c.height, c.width, 4)[..., :3].copy()
 
 
