@@ -33,6 +33,7 @@ setup(
             f"sim_robot = {PACKAGE}.nodes.sim_robot:main",
             f"ur5_executor = {PACKAGE}.nodes.ur5_executor:main",
             f"grasp_trial = {PACKAGE}.nodes.grasp_trial:main",
+            f"clutter_trial = {PACKAGE}.nodes.clutter_trial:main",
             f"echo_grasps = {PACKAGE}.nodes.echo_grasps:main",
             f"viewer = {PACKAGE}.nodes.viewer:main",
             f"recorder = {PACKAGE}.nodes.recorder:main",

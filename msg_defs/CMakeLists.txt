@@ -18,6 +18,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/PlanGrasps.srv"
   "srv/ResetScene.srv"
   "srv/GetObjectState.srv"
+  "srv/ResetClutter.srv"
+  "srv/GetSceneState.srv"
   "action/ExecuteGrasp.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs trajectory_msgs
 )

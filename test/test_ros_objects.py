@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import box_surface, spin_until
+from geometry_msgs.msg import Point
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import qos_profile_sensor_data
@@ -132,6 +133,7 @@ def test_grasp_server_keeps_grasps_clear_of_the_other_objects(ros_node, ros_doma
         status = next(d.status[0] for d in diags if d.status[0].name == "grasp_server" and d.header.stamp.sec == 1)
         values = {kv.key: kv.value for kv in status.values}
         assert len(avoided.grasps) > 0 and not in_neighbour(avoided).any(), values["obstacles"]
+        assert {g.object_id for g in avoided.grasps} == {0}     # segmentation_node's target: the largest
         assert values["obstacles"].endswith("points") and int(values["obstacles"].split()[0]) > 1000
 
         client = ros_node.create_client(SetParameters, "grasp_server/set_parameters")
@@ -140,5 +142,67 @@ def test_grasp_server_keeps_grasps_clear_of_the_other_objects(ros_node, ros_doma
             name="avoid_obstacles", value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=False))]))
         assert spin_until(ros_node, future.done, 20) and future.result().results[0].successful
         assert in_neighbour(plan(2)).any()   # the check is what kept them out
+    finally:
+        assert seg.stop() == 0 and server.stop() == 0
+
+
+def test_grasp_server_plans_for_any_object_by_id_or_by_point(ros_node, ros_domain, tmp_path):
+    """plan_for 'any': the grasps of every object of /objects, best first, each with its object's
+    id (its centre inside that object's box); ~/plan_grasps for one id, the object nearest a
+    point, any object, and a refused unknown id."""
+    from gpnet_msgs.msg import GraspArray
+    from gpnet_msgs.srv import PlanGrasps
+
+    env = ros_environment(ros_domain)
+    seg = NodeProcess("segmentation_node", [], env=env, log_path=tmp_path / "segmentation_node.log").start()
+    server = NodeProcess("grasp_server", ["-p", "planner:=antipodal", "-p", "plan_for:=any", "-p", "max_grasps:=30"],
+                         env=env, log_path=tmp_path / "grasp_server.log").start()
+    try:
+        grasps: list[GraspArray] = []
+        arrays: list[SegmentedObjectArray] = []
+        ros_node.create_subscription(GraspArray, "grasps/scored", grasps.append, 10)
+        ros_node.create_subscription(SegmentedObjectArray, "objects", arrays.append, 10)
+        pub = ros_node.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
+        header = Header(frame_id="world")
+        header.stamp.sec = 4
+        cloud = xyz_to_cloud(_scene(), header, organised_shape=(100, 300))
+        assert spin_until(ros_node, lambda: (pub.publish(cloud), bool(grasps) and bool(arrays))[1], 90), \
+            seg.log_text() + server.log_text()
+        scene = next(a for a in arrays if a.header.stamp.sec == 4)
+        boxes = {o.id: o for o in scene.objects}
+
+        def inside(msg: GraspArray) -> bool:
+            for g in msg.grasps:
+                o, c = boxes[g.object_id], g.pose.position
+                if not (o.bbox_min.x - 0.01 <= c.x <= o.bbox_max.x + 0.01
+                        and o.bbox_min.y - 0.01 <= c.y <= o.bbox_max.y + 0.01):
+                    return False
+            return True
+
+        msg = grasps[0]
+        scores = [g.score for g in msg.grasps]
+        assert len({g.object_id for g in msg.grasps}) >= 2 and scores == sorted(scores, reverse=True)
+        assert inside(msg) and msg.header.stamp.sec == 4
+
+        client = ros_node.create_client(PlanGrasps, "grasp_server/plan_grasps")
+        assert client.wait_for_service(timeout_sec=20)
+
+        def ask(**fields) -> PlanGrasps.Response:
+            future = client.call_async(PlanGrasps.Request(**fields))
+            assert spin_until(ros_node, future.done, 60), server.log_text()
+            return future.result()
+
+        R = PlanGrasps.Request
+        one = ask(target=R.TARGET_ID, object_id=2)
+        assert one.status == PlanGrasps.Response.STATUS_OK and one.grasps.grasps
+        assert {g.object_id for g in one.grasps.grasps} == {2} and inside(one.grasps)
+        near = ask(target=R.TARGET_POINT, point=Point(x=0.19, y=0.01, z=0.02))
+        small = next(o.id for o in scene.objects if abs(o.base.x - 0.2) < 0.01)
+        assert {g.object_id for g in near.grasps.grasps} == {small} and inside(near.grasps)
+        every = ask(target=R.TARGET_ANY, max_grasps=40)
+        assert len({g.object_id for g in every.grasps.grasps}) >= 2 and inside(every.grasps)
+        missing = ask(target=R.TARGET_ID, object_id=7)
+        assert missing.status == PlanGrasps.Response.STATUS_EMPTY_INPUT and "no object with id 7" in missing.message
+        assert not missing.grasps.grasps
     finally:
         assert seg.stop() == 0 and server.stop() == 0

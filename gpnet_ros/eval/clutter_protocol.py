@@ -16,18 +16,39 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from gpnet_ros.eval.grasp_protocol import DEFAULT_EXEC_CONFIG, CellRobot, camera_to_base
-from gpnet_ros.planning.registry import PlanRequest, plan_grasps
+from gpnet_ros.objects.model import CATEGORIES
+from gpnet_ros.objects.procedural import generate_object
+from gpnet_ros.objects.scaling import fit_for_clutter
+from gpnet_ros.planning.scene import SceneObjectPoints
+from gpnet_ros.planning.scene import plan_scene as plan_objects
 from gpnet_ros.segmentation.tabletop import segment_tabletop
 from gpnet_ros.sim.clutter import ClutterScene
 from gpnet_ros.sim.robot_world import RobotCell
 from gpnet_ros.trajectories.grasp_execution import ExecutionConfig, GraspExecutor
 
-#: Layouts of :class:`ClutterScene`.
-LAYOUTS = ("pile", "packed")
+#: Seeds of the procedural objects of round r (seed s): ROUND_SEED_BASE + 100,000 (s mod 10) + 100 r + i,
+#: far from any dataset's (datasets use seed * 1000 + i with small seeds).
+ROUND_SEED_BASE = 7_000_000
+
+
+def round_objects(round_index: int, n: int, seed: int) -> list[tuple[str, int]]:
+    """(category, object seed) of the ``n`` objects of a round: categories drawn (seeded) from
+    the paper's procedural categories, object seeds unseen by any dataset."""
+    rng = np.random.default_rng([seed, round_index])
+    cats = rng.choice(sorted(CATEGORIES), size=n, replace=True)
+    return [(str(c), ROUND_SEED_BASE + 100_000 * (seed % 10) + 100 * round_index + i) for i, c in enumerate(cats)]
+
+
+def round_models(round_index: int, n: int, seed: int, out_dir: Path, fit: bool = True) -> list:
+    """The ObjectModels of :func:`round_objects`, written to ``out_dir``; with ``fit`` those
+    too wide for the gripper in some rest pose are shrunk (:func:`fit_for_clutter`)."""
+    models = [generate_object(c, s, out_dir) for c, s in round_objects(round_index, n, seed)]
+    return [fit_for_clutter(m, out_dir) for m in models] if fit else models
 
 
 @dataclass
@@ -54,6 +75,9 @@ class Round:
     placed: list[str]
     attempts: list[Attempt] = field(default_factory=list)
     end: str = ""
+    #: per attempt, what its picture shows: cloud_camera (N, 3), grasp_camera (4, 4), width, and
+    #: image_rgb / image_k when a colour image was taken (not written to results.json)
+    pictures: list[dict] = field(default_factory=list, repr=False)
 
     @property
     def successes(self) -> int:
@@ -65,6 +89,7 @@ class Round:
 
     def to_dict(self) -> dict:
         d = asdict(self)
+        d.pop("pictures")
         d.update(successes=self.successes, removed=self.removed,
                  grasp_success_rate=self.successes / max(len(self.attempts), 1),
                  declutter_rate=self.removed / max(len(self.placed), 1))
@@ -84,21 +109,15 @@ class _SceneRobot(CellRobot):
 
 def plan_scene(planner, cloud: np.ndarray, seed: int, max_grasps: int = 10) -> tuple[list, int, str]:
     """Grasps for every object of ``cloud`` (camera frame), each planned with the other objects
-    as obstacles, ranked together best first: ([(score, T_camera_grasp, width), ...], objects
-    seen, why there are none ('' when there are))."""
+    as obstacles, ranked together best first (gpnet_ros.planning.scene): ([(score,
+    T_camera_grasp, width), ...], objects seen, why there are none ('' when there are))."""
     seg = segment_tabletop(cloud)
     if not seg.ok:
         return [], 0, f"segmentation: {seg.reason}"
-    ranked = []
-    for obj in seg.objects:
-        others = [o.points for o in seg.objects if o.id != obj.id]
-        result = plan_grasps(planner, PlanRequest(points=obj.points, table_plane=seg.plane, max_grasps=max_grasps,
-                                                  frame="camera", seed=seed + obj.id,
-                                                  obstacles=np.concatenate(others) if others else None))
-        g = result.grasps
-        ranked += [(float(s), M, float(w)) for s, M, w in zip(g.scores, g.poses.matrices(), g.poses.widths,
-                                                             strict=True)]
-    ranked.sort(key=lambda c: -c[0])
+    plan = plan_objects(planner, [SceneObjectPoints(o.id, o.points) for o in seg.objects], seg.plane,
+                        frame="camera", max_grasps=max_grasps, seed=seed)
+    g = plan.grasps
+    ranked = [(float(s), M, float(w)) for s, M, w in zip(g.scores, g.poses.matrices(), g.poses.widths, strict=True)]
     return ranked, len(seg.objects), "" if ranked else "the planner found no grasp on any object"
 
 
@@ -107,13 +126,8 @@ def run_round(cell: RobotCell, models: list, planner, round_index: int, seed: in
               depth_noise_std: float = 0.001, on_attempt=None) -> Round:
     """One round of clutter removal (see the module docstring). ``on_attempt(round, attempt)``
     is called after every attempt (for progress lines)."""
-    if layout not in LAYOUTS:
-        raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
     scene = ClutterScene(cell)
-    (scene.pile if layout == "pile" else scene.packed)(models, seed)
-    rec = Round(round_index, seed, layout, [o.name for o in scene.on_table()])
-    for o in [o for o in scene.objects if o not in scene.on_table()]:
-        scene.remove(o)                              # fell off while the scene was built
+    rec = Round(round_index, seed, layout, [o.name for o in scene.build(layout, models, seed)])
     rng = np.random.default_rng(seed)
     T_bc = camera_to_base(cell)
     failures = 0
@@ -123,7 +137,8 @@ def run_round(cell: RobotCell, models: list, planner, round_index: int, seed: in
             rec.end = "table clear"
             break
         t0 = time.perf_counter()
-        cands, seen, why = plan_scene(planner, cell.render_cloud(depth_noise_std, rng), seed + len(rec.attempts))
+        cloud = cell.render_cloud(depth_noise_std, rng)
+        cands, seen, why = plan_scene(planner, cloud, seed + len(rec.attempts))
         attempt = Attempt(len(rec.attempts), False, why, objects_seen=seen, candidates=len(cands),
                           planning_s=time.perf_counter() - t0)
         if not cands:                                # not an attempt: nothing to try
@@ -132,6 +147,9 @@ def run_round(cell: RobotCell, models: list, planner, round_index: int, seed: in
         t1 = time.perf_counter()
         res = executor.execute([(T_bc @ M, w) for _, M, w in cands])
         attempt.execution_s = time.perf_counter() - t1
+        picture = {"cloud_camera": cloud}
+        if res.grasp_index >= 0:
+            picture.update(grasp_camera=cands[res.grasp_index][1], width=cands[res.grasp_index][2])
         held = scene.held()
         if res.success and held is not None:
             attempt.success, attempt.reason, attempt.removed = True, "", held.name
@@ -145,6 +163,7 @@ def run_round(cell: RobotCell, models: list, planner, round_index: int, seed: in
         for o in [o for o in scene.objects if o not in scene.on_table()]:
             scene.remove(o)                          # knocked off the table: gone, not removed
         rec.attempts.append(attempt)
+        rec.pictures.append(picture)
         if on_attempt is not None:
             on_attempt(rec, attempt)
         if failures >= max_failures:

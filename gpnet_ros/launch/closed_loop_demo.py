@@ -4,7 +4,9 @@ stopped by this project-owned launcher (``ros2 launch`` is not on PyPI):
   sim_robot -> /camera/points -> segmentation_node -> /object_points -> grasp_server -> /grasps/scored
   grasp_trial -> execute_grasp -> ur5_executor -> sim_robot (FollowJointTrajectory, GripperCommand actions)
 
-For each planner, grasp_trial runs the lift protocol (objects x trials) and exits; the other
+For each planner, grasp_trial runs the lift protocol (objects x trials) and exits (with
+``clutter``: clutter_trial runs rounds of clutter removal, grasp_server planning for any
+object, sim_robot building the scenes and taking grasped objects away); the other
 nodes stay up, and one that dies is respawned (at most ``max_restarts`` times each, as ROS
 launch's ``respawn``): the trial it interrupted is recorded as failed with the reason, and the
 run goes on. Then every node is stopped with SIGINT and the combined table is written to
@@ -16,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from gpnet_ros.eval.protocol_objects import DEFAULT_OBJECTS
@@ -26,13 +29,26 @@ def _yaml_list(items: list[str]) -> str:
     return "[" + ", ".join("'" + s.replace("'", "''") + "'" for s in items) + "]"
 
 
-class _TrialLines:
-    """Prints grasp_trial's per-trial log lines as they are written, each with the count, the
-    rate and the time left (plain lines: the demo's output is a log as often as a terminal)."""
+@dataclass(frozen=True)
+class ClutterRun:
+    """A clutter-removal run instead of the lift protocol: clutter_trial with these settings
+    (``gpnet demo --scene pile --objects 5 --rounds R``)."""
 
-    def __init__(self, path: Path, total: int) -> None:
+    scene: str = "pile"
+    objects: int = 5
+    rounds: int = 20
+    full_size: bool = False
+
+
+class _TrialLines:
+    """Prints the protocol node's per-trial (per-attempt) log lines as they are written, each with
+    the count, the rate and the time left (plain lines: the demo's output is a log as often as a
+    terminal). Lines with ``counted`` in them are the units counted (trials, or rounds)."""
+
+    def __init__(self, path: Path, total: int, counted: str = " trial ", unit: str = "trials") -> None:
         self._path, self._offset = path, 0
         self._total, self._done, self._t0 = total, 0, time.monotonic()
+        self._counted, self._unit = counted, unit
 
     def print_new(self) -> bool:
         """Print the complete new trial lines; always False (to chain in a predicate)."""
@@ -45,32 +61,57 @@ class _TrialLines:
         end = chunk.rfind(b"\n") + 1
         self._offset += end
         for line in chunk[:end].decode(errors="replace").splitlines():
-            if " trial " in line and ("SUCCESS" in line or "fail" in line):
+            text = line.split("]: ", 1)[-1]
+            if self._counted in line and ("SUCCESS" in line or "fail" in line or "ended" in line):
                 self._done += 1
                 per = (time.monotonic() - self._t0) / self._done
                 left = round(max(0, self._total - self._done) * per)
-                print(f"  [{self._done}/{self._total}, {60 / per:.1f} trials/min, {left // 60}:{left % 60:02d} "
-                      f"left] " + line.split("]: ", 1)[-1], flush=True)
+                print(f"  [{self._done}/{self._total}, {60 / per:.1f} {self._unit}/min, {left // 60}:{left % 60:02d} "
+                      f"left] " + text, flush=True)
+            elif " attempt " in line and ("SUCCESS" in line or "fail" in line):
+                print("    " + text, flush=True)
         return False
 
 
-def _read_trials(run_out: Path, planner: str) -> list[dict] | None:
-    """The records grasp_trial wrote for ``planner`` (all of them, or those of a run cut short)."""
+def _read_trials(run_out: Path, planner: str, clutter: bool = False) -> list[dict] | dict | None:
+    """What the protocol node wrote for ``planner`` (all of it, or that of a run cut short):
+    grasp_trial's trial records, or clutter_trial's {summary, rounds}."""
     path = run_out / "results.json"
     if not path.is_file():
         return None
     try:
-        return json.loads(path.read_text())["trials"][planner]
+        doc = json.loads(path.read_text())
+        return doc["planners"][planner] if clutter else doc["trials"][planner]
     except (ValueError, KeyError):
         return None
+
+
+def _protocol_node(clutter: ClutterRun | None, objects: list[str], trials: int, seed: int, planner: str,
+                   run_out: Path, env: dict, logs: Path) -> tuple[NodeProcess, _TrialLines]:
+    """The protocol node of one planner's run (grasp_trial, or clutter_trial), started, and the
+    follower of its log."""
+    common = ["-p", "use_sim_time:=true", "-p", f"seed:={seed}", "-p", f"planner:={planner}",
+              "-p", f"out_dir:={run_out}"]
+    if clutter is None:
+        node = NodeProcess("grasp_trial", [*common, "-p", f"objects:={_yaml_list(objects)}", "-p", f"trials:={trials}"],
+                           env=env, log_path=logs / f"grasp_trial_{planner}.log").start()
+        return node, _TrialLines(node.log_path, len(objects) * trials)
+    node = NodeProcess("clutter_trial", [*common, "-p", f"scene:={clutter.scene}", "-p", f"objects:={clutter.objects}",
+                                         "-p", f"rounds:={clutter.rounds}",
+                                         "-p", f"full_size:={'true' if clutter.full_size else 'false'}"],
+                       env=env, log_path=logs / f"clutter_trial_{planner}.log").start()
+    return node, _TrialLines(node.log_path, clutter.rounds, counted="attempts; ended", unit="rounds")
 
 
 def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, planners: list[str] | None = None,
                          out_dir: Path = Path("out/demo"), domain_id: int | None = None, seed: int = 0,
                          real_time_factor: float = 10.0, gui: bool = False, max_restarts: int = 3,
-                         record: Path | None = None, view: bool = False, view_port: int = 8765) -> int:
+                         record: Path | None = None, view: bool = False, view_port: int = 8765,
+                         clutter: ClutterRun | None = None) -> int:
     """Run the demo (see the module docstring). ``record``: a rosbag2 bag folder to create (the
-    recorder node, its default topics); ``view``: also run the Foxglove viewer on ``view_port``."""
+    recorder node, its default topics); ``view``: also run the Foxglove viewer on ``view_port``;
+    ``clutter``: clutter removal (clutter_trial, grasp_server planning for any object) instead of
+    the lift protocol."""
     from gpnet_ros.eval.protocol_report import markdown_table, write_report
 
     objects = list(objects or DEFAULT_OBJECTS)
@@ -85,7 +126,9 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
                                   "-p", f"gui:={'true' if gui else 'false'}"],
                     env=env, log_path=logs / "sim_robot.log"),
         NodeProcess("segmentation_node", [], env=env, log_path=logs / "segmentation_node.log"),
-        NodeProcess("grasp_server", ["-p", f"planner:={planners[0]}"], env=env, log_path=logs / "grasp_server.log"),
+        NodeProcess("grasp_server", ["-p", f"planner:={planners[0]}",
+                                     *(["-p", "plan_for:=any"] if clutter is not None else [])],
+                    env=env, log_path=logs / "grasp_server.log"),
         # no use_sim_time: ur5_executor keeps no time of its own (its timeouts are wall time), and
         # every /clock message would wake its executor for nothing
         NodeProcess("ur5_executor", [], env=env, log_path=logs / "ur5_executor.log"),
@@ -121,28 +164,28 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
                 print("[demo] the recorder has not subscribed to /camera/points after 60 s; going on", flush=True)
             time.sleep(1.0)      # its subscription matched on both sides (best-effort clouds)
         for planner in planners:
-            print(f"[demo] protocol with planner '{planner}': {len(objects)} objects x {trials} trials", flush=True)
+            print(f"[demo] protocol with planner '{planner}': " + (
+                f"{len(objects)} objects x {trials} trials" if clutter is None else
+                f"clutter removal, {clutter.rounds} rounds of a {clutter.scene} of {clutter.objects} objects"),
+                flush=True)
             run_out = out_dir / planner
-            trial = NodeProcess("grasp_trial", ["-p", "use_sim_time:=true", "-p", f"objects:={_yaml_list(objects)}",
-                                                "-p", f"trials:={trials}", "-p", f"seed:={seed}",
-                                                "-p", f"planner:={planner}", "-p", f"out_dir:={run_out}"],
-                                env=env, log_path=logs / f"grasp_trial_{planner}.log").start()
-            follower = _TrialLines(trial.log_path, len(objects) * trials)
+            trial, follower = _protocol_node(clutter, objects, trials, seed, planner, run_out, env, logs)
             finished = supervisor.wait_while(
-                lambda follower=follower, trial=trial: follower.print_new() or trial.alive(), 3600.0)
+                lambda follower=follower, trial=trial: follower.print_new() or trial.alive(), 3600.0 * 4)
             if not finished:
                 trial.stop()
             follower.print_new()
-            partial = _read_trials(run_out, planner)
+            partial = _read_trials(run_out, planner, clutter is not None)
             if partial is not None:
                 results[planner] = partial
             if not finished:
+                kept = len(partial or []) if clutter is None else len((partial or {}).get("rounds", []))
                 print(f"[demo] stopped during the '{planner}' run: "
                       + (f"{', '.join(supervisor.given_up)} kept dying" if supervisor.given_up else "time limit")
-                      + f"; {len(partial or [])} finished trials kept; see {logs}", flush=True)
+                      + f"; {kept} finished {'trials' if clutter is None else 'rounds'} kept; see {logs}", flush=True)
                 break
             if trial.process.returncode != 0 or partial is None:
-                print(f"[demo] grasp_trial failed for '{planner}':\n{trial.log_text()[-3000:]}", flush=True)
+                print(f"[demo] {trial.name} failed for '{planner}':\n{trial.log_text()[-3000:]}", flush=True)
                 break
         else:
             complete = True
@@ -152,6 +195,8 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
         respawned = {k: v for k, v in supervisor.restarts.items() if v}
         print(f"[demo] nodes stopped, exit codes {codes}"
               + (f"; respawned {respawned}" if respawned else ""), flush=True)
+    if clutter is not None:
+        return _clutter_report(results, clutter, out_dir, complete, t_start) or int(any(codes))
     if not complete:
         if results:
             write_report(results, out_dir, "Lift protocol in simulation (UR5 + 2F-85, PyBullet), incomplete")
@@ -169,3 +214,21 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
               f"{s['median_planning_s']:.2f} s")
     print(f"[demo] {time.monotonic() - t_start:.0f} s in all; results in {out_dir}/results.md")
     return int(any(codes))
+
+
+def _clutter_report(results: dict[str, dict], clutter: ClutterRun, out_dir: Path, complete: bool,
+                    t_start: float) -> int:
+    """The planners' clutter results side by side in out_dir (results.json, results.md); the
+    strips stay in each planner's folder. Returns 1 when the run is incomplete, else 0."""
+    from gpnet_ros.core.atomic_io import atomic_write_text
+    from gpnet_ros.eval.clutter_report import markdown
+
+    doc = {"scene": clutter.scene, "objects": clutter.objects, "full_size": clutter.full_size,
+           "complete": complete, "planners": results}
+    atomic_write_text(out_dir / "results.json", json.dumps(doc, indent=1))
+    table = markdown(results, clutter.scene, clutter.objects)
+    atomic_write_text(out_dir / "results.md", table)
+    print("\n" + table)
+    print(f"[demo] {time.monotonic() - t_start:.0f} s in all; results in {out_dir}/results.md, a picture per round "
+          f"in {out_dir}/<planner>/round_NN_<planner>.png", flush=True)
+    return 0 if complete else 1

@@ -10,7 +10,14 @@ grasps transformed with tf, /tf and /tf_static) or, when that is '', in the clou
   ~/stats          diagnostic_msgs/DiagnosticArray (counts, latency percentiles; 1 Hz)
   /diagnostics     diagnostic_msgs/DiagnosticArray per cloud (status, reason, stage timings in ms;
                    header = the cloud's)
-and serves ~/plan_grasps (gpnet_msgs/srv/PlanGrasps) on demand.
+and serves ~/plan_grasps (gpnet_msgs/srv/PlanGrasps) on demand: for a given object cloud, or in
+the newest scene from segmentation_node (/objects) for the object with an id, the object nearest
+a point, or any object.
+
+``plan_for`` 'target' (the default) plans for /object_points, segmentation_node's target; 'any'
+plans for every object of each /objects message (gpnet_msgs/SegmentedObjectArray), each with
+the other objects as obstacles, and publishes the best grasps over all of them. Every grasp
+carries the id of its object (Grasp.object_id; -1 when no /objects message of that stamp came).
 
 The object frame is built from the latest /table_plane (gpnet_msgs/TablePlane, latched, from
 segmentation_node) when it is in the cloud's frame, else from the ``table_height`` parameter
@@ -34,6 +41,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -47,13 +55,14 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-from gpnet_msgs.msg import GraspArray, TablePlane
+from gpnet_msgs.msg import GraspArray, SegmentedObjectArray, TablePlane
 from gpnet_msgs.srv import PlanGrasps
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.core.latency_stats import LatencyStats
 from gpnet_ros.core.latest_worker import LatestWorker
 from gpnet_ros.nodes.node_runner import LATCHED, StartupError, run_node
 from gpnet_ros.planning.registry import PlanRequest, PlanStatus, available_planners, plan_grasps
+from gpnet_ros.planning.scene import SceneObjectPoints, plan_scene
 from gpnet_ros.ros.grasp_messages import (
     APPROACH_DISTANCE,
     TCP_OFFSET,
@@ -77,6 +86,22 @@ _STATUS_CODES = {
     PlanStatus.NO_TRANSFORM: PlanGrasps.Response.STATUS_NO_TRANSFORM,
 }
 DEVICES = ("cpu", "cuda", "auto")
+PLAN_FOR = ("target", "any")
+
+
+@dataclass
+class _Planned:
+    """One planning answer: grasps in the output frame with their object ids, status, message,
+    seconds, planner name, stage timings (ms), where the table and the obstacles came from."""
+
+    grasps: GraspSet
+    status: PlanStatus
+    message: str
+    elapsed: float = 0.0
+    name: str = ""
+    timings: dict = field(default_factory=dict)
+    sources: dict = field(default_factory=dict)
+    object_ids: np.ndarray | int = -1
 
 
 class GraspServer(Node):
@@ -99,6 +124,8 @@ class GraspServer(Node):
             Param("avoid_obstacles", True, "drop grasps whose gripper would hit /obstacle_points (the other "
                   "objects of the scene, with the cloud's stamp; waited for up to table_wait s when that topic has "
                   "a publisher)"),
+            Param("plan_for", "target", "'target': plan for /object_points (segmentation_node's target); 'any': "
+                  "for every object of /objects, the best grasps over all of them"),
             Param("target_frame", "", "publish grasps in this frame (e.g. base_link), transformed with tf; '' = the "
                   "cloud's frame"),
             Param("tf_timeout", 0.5, "seconds to wait for the transform to target_frame", (0.0, 30.0)),
@@ -119,6 +146,11 @@ class GraspServer(Node):
         self._recent_tables: dict[tuple[str, int, int], TablePlane] = {}   # by (frame, stamp)
         self._table_cond = threading.Condition()   # guards the tables and the obstacles
         self._recent_obstacles: dict[tuple[str, int, int], PointCloud2] = {}   # by (frame, stamp)
+        self._recent_objects: dict[tuple[str, int, int], SegmentedObjectArray] = {}   # by (frame, stamp)
+        self._objects: SegmentedObjectArray | None = None   # the newest scene
+        if self.get_parameter("plan_for").value not in PLAN_FOR:
+            raise StartupError(f"grasp_server: plan_for must be one of {PLAN_FOR}, "
+                               f"got '{self.get_parameter('plan_for').value}'")
         self._stats = LatencyStats()
 
         self._pub_poses = self.create_publisher(PoseArray, "grasps", 10)
@@ -138,6 +170,7 @@ class GraspServer(Node):
         self._table_topic = self.resolve_topic_name("table_plane")
         self.create_subscription(PointCloud2, "obstacle_points", self._on_obstacles, 10, callback_group=group)
         self._obstacle_topic = self.resolve_topic_name("obstacle_points")
+        self.create_subscription(SegmentedObjectArray, "objects", self._on_objects, 10, callback_group=group)
         self.create_service(PlanGrasps, "~/plan_grasps", self._on_service, callback_group=group)
         self.create_timer(float(self.get_parameter("stats_period").value), self._publish_stats,
                           callback_group=MutuallyExclusiveCallbackGroup())
@@ -157,6 +190,9 @@ class GraspServer(Node):
     def _on_set_parameters(self, params) -> SetParametersResult:
         """A new planner and/or model_path is loaded first and swapped in only when it loaded:
         a refused change leaves the running planner serving."""
+        for p in params:
+            if p.name == "plan_for" and p.value not in PLAN_FOR:
+                return SetParametersResult(successful=False, reason=f"plan_for must be one of {PLAN_FOR}")
         changes = {p.name: p.value for p in params if p.name in ("planner", "model_path")}
         if not changes:
             return SetParametersResult(successful=True)
@@ -269,19 +305,20 @@ class GraspServer(Node):
         target = str(self.get_parameter("target_frame").value).lstrip("/")
         return Header(stamp=cloud_header.stamp, frame_id=target or cloud_header.frame_id)
 
-    def _messages(self, grasps: GraspSet, header: Header, name: str, elapsed: float) -> GraspArray:
-        return to_grasp_array(grasps, header, name, elapsed, float(self.get_parameter("tcp_offset").value),
-                              float(self.get_parameter("approach_distance").value))
+    def _messages(self, planned: _Planned, header: Header) -> GraspArray:
+        return to_grasp_array(planned.grasps, header, planned.name, planned.elapsed,
+                              float(self.get_parameter("tcp_offset").value),
+                              float(self.get_parameter("approach_distance").value), planned.object_ids)
 
-    def _plan(self, cloud: PointCloud2, max_grasps: int, table: TablePlane | None = None, wait: bool = False):
-        """(grasps in the output frame, status, message, seconds, planner name, timings in ms,
-        where the table plane and the obstacles came from)."""
+    def _plan(self, cloud: PointCloud2, max_grasps: int, table: TablePlane | None = None,
+              wait: bool = False) -> _Planned:
+        """Grasps for one object cloud (the object's id from the /objects of its stamp)."""
         t0 = time.perf_counter()
         try:
             points = cloud_to_xyz(cloud)
         except CloudFormatError as exc:
-            elapsed = time.perf_counter() - t0
-            return GraspSet.empty(cloud.header.frame_id), PlanStatus.BAD_FORMAT, str(exc), elapsed, "", {}, ""
+            return _Planned(GraspSet.empty(cloud.header.frame_id), PlanStatus.BAD_FORMAT, str(exc),
+                            time.perf_counter() - t0)
         t1 = time.perf_counter()
         plane, table_source = self._table_for(cloud.header, table, wait)
         obstacles, obstacle_source = self._obstacles_for(cloud.header, wait)
@@ -293,46 +330,97 @@ class GraspServer(Node):
         with self._plan_lock:
             name = self._planner_name
             result = plan_grasps(self._planner, request)
-        grasps, status, message = result.grasps, result.status, result.message
-        if status is PlanStatus.OK:
-            grasps, why = self._to_target(grasps, cloud.header.frame_id)
+        # a topic cloud is segmentation_node's target of the /objects with its stamp (published before it)
+        scene = self._recent_for(self._recent_objects, "", cloud.header, False) if wait else None
+        planned = _Planned(result.grasps, result.status, result.message, name=name,
+                           object_ids=scene.target_id if scene is not None else -1,
+                           sources={"table": table_source, "obstacles": obstacle_source})
+        return self._finish(planned, cloud.header.frame_id, t0,
+                            {"decode_ms": (t1 - t0) * 1e3, "table_wait_ms": (t2 - t1) * 1e3,
+                             **{f"{k}_ms": v * 1e3 for k, v in result.timings_s.items()},
+                             **{f"planner_{k}_ms": v * 1e3 for k, v in result.planner_stats.items()
+                                if isinstance(v, float)}})
+
+    def _plan_in_scene(self, scene: SegmentedObjectArray, max_grasps: int, ids: list[int] | None = None,
+                       wait: bool = False) -> _Planned:
+        """Grasps for the objects ``ids`` of ``scene`` (default: all), each with the other
+        objects as obstacles, best first over all of them."""
+        t0 = time.perf_counter()
+        frame = scene.header.frame_id
+        try:
+            objects = [SceneObjectPoints(int(o.id), cloud_to_xyz(o.points)) for o in scene.objects]
+        except CloudFormatError as exc:
+            return _Planned(GraspSet.empty(frame), PlanStatus.BAD_FORMAT, f"object points: {exc}",
+                            time.perf_counter() - t0)
+        if not objects:
+            return _Planned(GraspSet.empty(frame), PlanStatus.EMPTY_INPUT, "segmentation found no object in the "
+                            "scene", time.perf_counter() - t0, self._planner_name)
+        t1 = time.perf_counter()
+        plane, table_source = self._table_for(scene.header, None, wait)
+        with self._plan_lock:
+            name = self._planner_name
+            plan = plan_scene(self._planner, objects, plane, frame,
+                              max_grasps or int(self.get_parameter("max_grasps").value),
+                              int(self.get_parameter("seed").value),
+                              float(self.get_parameter("table_height").value), ids)
+        k = max_grasps or int(self.get_parameter("max_grasps").value)
+        planned = _Planned(plan.grasps.top(k), plan.status, plan.message, name=name, object_ids=plan.object_ids[:k],
+                           sources={"table": table_source, "obstacles": f"{len(objects) - 1} other objects",
+                                    "objects": len(objects)})
+        return self._finish(planned, frame, t0, {"decode_ms": (t1 - t0) * 1e3})
+
+    def _finish(self, planned: _Planned, frame: str, t0: float, timings: dict) -> _Planned:
+        """Move OK grasps to target_frame, count, time."""
+        if planned.status is PlanStatus.OK:
+            planned.grasps, why = self._to_target(planned.grasps, frame)
             if why:
-                status, message = PlanStatus.NO_TRANSFORM, why
-        elapsed = time.perf_counter() - t0
-        self._stats.record(elapsed)
-        self._stats.count("plans_ok" if status is PlanStatus.OK else "plans_empty")
-        timings = {"decode_ms": (t1 - t0) * 1e3, "table_wait_ms": (t2 - t1) * 1e3,
-                   **{f"{k}_ms": v * 1e3 for k, v in result.timings_s.items()},
-                   **{f"planner_{k}_ms": v * 1e3 for k, v in result.planner_stats.items() if isinstance(v, float)},
-                   "total_ms": elapsed * 1e3}
-        return grasps, status, message, elapsed, name, timings, {"table": table_source, "obstacles": obstacle_source}
+                planned.status, planned.message = PlanStatus.NO_TRANSFORM, why
+        planned.elapsed = time.perf_counter() - t0
+        self._stats.record(planned.elapsed)
+        self._stats.count("plans_ok" if planned.status is PlanStatus.OK else "plans_empty")
+        planned.timings = {**timings, "total_ms": planned.elapsed * 1e3}
+        return planned
 
     def _on_cloud(self, cloud: PointCloud2) -> None:
-        self._worker.submit(cloud)
+        if self.get_parameter("plan_for").value == "target":
+            self._worker.submit(cloud)
+
+    def _on_objects(self, msg: SegmentedObjectArray) -> None:
+        with self._table_cond:
+            self._objects = msg
+        self._remember(self._recent_objects, msg)
+        if self.get_parameter("plan_for").value == "any":
+            self._worker.submit(msg)
 
     def _on_table(self, msg: TablePlane) -> None:
         with self._table_cond:   # a re-entrant lock: _remember takes it too
             self._table = msg
             self._remember(self._recent_tables, msg)
 
-    def _on_cloud_worker(self, cloud: PointCloud2) -> None:
-        grasps, status, message, elapsed, name, timings, sources = self._plan(cloud, 0, wait=True)
-        stamp = f"{cloud.header.stamp.sec}.{cloud.header.stamp.nanosec:09d}"
+    def _on_cloud_worker(self, msg) -> None:
+        """Plan for one /object_points cloud or one /objects scene and publish the answer."""
+        if isinstance(msg, SegmentedObjectArray):
+            planned = self._plan_in_scene(msg, 0, wait=True)
+        else:
+            planned = self._plan(msg, 0, wait=True)
+        grasps, status = planned.grasps, planned.status
+        stamp = f"{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}"
         if status is not PlanStatus.OK:
-            self.get_logger().warning(f"no grasps for cloud at {stamp}: {message}")
-        self.get_logger().info(f"{len(grasps)} grasps in {elapsed * 1e3:.0f} ms ({name})")
-        header = self.out_header(cloud.header)
+            self.get_logger().warning(f"no grasps for cloud at {stamp}: {planned.message}")
+        self.get_logger().info(f"{len(grasps)} grasps in {planned.elapsed * 1e3:.0f} ms ({planned.name})")
+        header = self.out_header(msg.header)
         tcp = float(self.get_parameter("tcp_offset").value)
         self._pub_poses.publish(to_pose_array(grasps, header))
         self._pub_tool0.publish(to_tool0_pose_array(grasps, header, tcp))
         self._pub_pre.publish(to_tool0_pose_array(grasps, header, tcp,
                                                   float(self.get_parameter("approach_distance").value)))
-        self._pub_scored.publish(self._messages(grasps, header, name, elapsed))
+        self._pub_scored.publish(self._messages(planned, header))
         self._pub_markers.publish(to_markers(grasps, header))
-        values = {"planner": name, "status": status.value, "grasps": len(grasps), **sources,
-                  **{k: round(v, 2) for k, v in timings.items()}}
+        values = {"planner": planned.name, "status": status.value, "grasps": len(grasps), **planned.sources,
+                  **{k: round(v, 2) for k, v in planned.timings.items()}}
         level = "ok" if status is PlanStatus.OK else "warn"
-        self._pub_diag.publish(diagnostics(self.get_name(), level, message or "grasps planned", values, cloud.header))
+        self._pub_diag.publish(diagnostics(self.get_name(), level, planned.message or "grasps planned", values,
+                                           msg.header))
 
     @staticmethod
     def table_problem(table: TablePlane, frame: str) -> str:
@@ -345,23 +433,52 @@ class GraspServer(Node):
             return f"table plane must be 4 finite coefficients with a non-zero normal, got {coefficients}"
         return ""
 
+    def _service_scene(self, request: PlanGrasps.Request) -> tuple[_Planned | None, Header]:
+        """For a request by object id, point or any object: the answer from the newest scene
+        (None when the request is for its cloud), and the header to answer with."""
+        req = PlanGrasps.Request
+        if request.target == req.TARGET_CLOUD:
+            return None, request.cloud.header
+        with self._table_cond:
+            scene = self._objects
+        if request.target not in (req.TARGET_ID, req.TARGET_POINT, req.TARGET_ANY):
+            why = f"unknown target {request.target} (0 cloud, 1 id, 2 point, 3 any)"
+        elif scene is None:
+            why = "no scene yet: plan by id, point or any object needs /objects from segmentation_node"
+        else:
+            why = ""
+        if why:
+            return _Planned(GraspSet.empty(request.cloud.header.frame_id), PlanStatus.BAD_FORMAT, why), \
+                request.cloud.header
+        ids = None
+        if request.target == req.TARGET_ID:
+            ids = [int(request.object_id)]
+            if ids[0] not in [o.id for o in scene.objects]:
+                return _Planned(GraspSet.empty(scene.header.frame_id), PlanStatus.EMPTY_INPUT,
+                                f"no object with id {ids[0]} in the scene (ids: {[o.id for o in scene.objects]})"), \
+                    scene.header
+        elif request.target == req.TARGET_POINT and scene.objects:
+            p = np.array([request.point.x, request.point.y, request.point.z])
+            centroids = np.array([[o.centroid.x, o.centroid.y, o.centroid.z] for o in scene.objects])
+            ids = [int(scene.objects[int(np.argmin(np.linalg.norm(centroids - p, axis=1)))].id)]
+        return self._plan_in_scene(scene, int(request.max_grasps), ids), scene.header
+
     def _on_service(self, request: PlanGrasps.Request, response: PlanGrasps.Response) -> PlanGrasps.Response:
         self._stats.count("service_calls")
-        table = request.table if request.table.valid else None
-        frame = request.cloud.header.frame_id
-        why = self.table_problem(table, frame) if table is not None else ""
+        header = request.cloud.header
         try:
-            if why:
-                grasps, status, message, elapsed, name = GraspSet.empty(frame), PlanStatus.BAD_FORMAT, why, 0.0, ""
-            else:
-                grasps, status, message, elapsed, name, _, _ = self._plan(request.cloud, int(request.max_grasps), table)
+            planned, header = self._service_scene(request)
+            if planned is None:
+                table = request.table if request.table.valid else None
+                why = self.table_problem(table, header.frame_id) if table is not None else ""
+                planned = (_Planned(GraspSet.empty(header.frame_id), PlanStatus.BAD_FORMAT, why) if why
+                           else self._plan(request.cloud, int(request.max_grasps), table))
         except Exception as exc:  # an unexpected failure answers the caller; the node keeps serving
             self.get_logger().error(f"plan_grasps failed: {exc!r}")
-            grasps, status, message, elapsed, name = GraspSet.empty(frame), PlanStatus.INTERNAL_ERROR, \
-                f"internal error: {exc!r}", 0.0, ""
-        response.status = _STATUS_CODES[status]
-        response.message = message
-        response.grasps = self._messages(grasps, self.out_header(request.cloud.header), name, elapsed)
+            planned = _Planned(GraspSet.empty(header.frame_id), PlanStatus.INTERNAL_ERROR, f"internal error: {exc!r}")
+        response.status = _STATUS_CODES[planned.status]
+        response.message = planned.message
+        response.grasps = self._messages(planned, self.out_header(header))
         return response
 
     def _publish_stats(self) -> None:

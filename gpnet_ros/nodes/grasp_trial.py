@@ -53,28 +53,31 @@ from gpnet_ros.ros.robot_messages import pose_to_matrix, time_to_seconds
 #: face can only be held across a horizontal side (skipped seeds: docs/DESIGN_NOTES.md).
 
 
-class GraspTrial(Node):
-    def __init__(self) -> None:
-        super().__init__("grasp_trial")
+class TrialNode(Node):
+    """What the protocol nodes share (grasp_trial, clutter_trial): sim_robot's services, the
+    planner switch, the latest grasps, clouds and colour images, one grasp execution. The
+    protocol itself (``_protocol``, returning the exit code) runs on a thread of its own and
+    shuts the node down when it ends; a subclass starts it with ``start_protocol``."""
+
+    def __init__(self, name: str, params: list[Param]) -> None:
+        super().__init__(name)
         declare_parameters(self, [
-            Param("objects", DEFAULT_OBJECTS, "objects: 'category:seed', a mesh/URDF path, or 'pybullet_data/<path>'"),
-            Param("trials", 3, "trials per object"),
-            Param("seed", 0, "seed of the resting poses"),
+            *params,
+            Param("seed", 0, "seed of the scenes"),
             Param("planner", "", "if set, grasp_server's planner is switched to this first (and named in the results)"),
             Param("out_dir", "protocol_results", "where results go"),
-            Param("success_height", 0.30, "lift the object this high, m"),
             Param("lift_height", 0.32, "TCP lift sent to the executor, m"),
             Param("grasps_timeout", 60.0, "wall s to wait for grasps"),
             Param("execute_timeout", 600.0, "wall s to wait for execute_grasp's result"),
         ])
         group = ReentrantCallbackGroup()
+        self._group = group
         self._reset = self.create_client(ResetScene, "sim_robot/reset_scene", callback_group=group)
         self._state = self.create_client(GetObjectState, "sim_robot/object_state", callback_group=group)
         self._capture = self.create_client(Trigger, "sim_robot/capture", callback_group=group)
         self._params = self.create_client(SetParameters, "grasp_server/set_parameters", callback_group=group)
         self._exec = ThreadSafeActionClient(self, ExecuteGrasp, "execute_grasp", callback_group=group)
         self._grasps: list[GraspArray] = []
-        self._names: dict[str, str] = {}   # object spec -> the name sim_robot gave it
         self._planner_seen = ""
         self._clouds: dict = {}
         self._lock = threading.Lock()
@@ -91,13 +94,101 @@ class GraspTrial(Node):
         self.create_subscription(CameraInfo, "camera/color/camera_info", self._on_camera_info, 5,
                                  callback_group=group)
         self.exit_code = 1
-        self._thread = threading.Thread(target=self._protocol_thread, name="grasp_trial", daemon=True)
+
+    def start_protocol(self) -> None:
+        """Start the protocol thread (the last step of a subclass's ``__init__``)."""
+        self._thread = threading.Thread(target=self._protocol_thread, name=self.get_name(), daemon=True)
         self._thread.start()
+
+    def _protocol(self) -> int:
+        raise NotImplementedError
+
+    @property
+    def planner_name(self) -> str:
+        return str(self.get_parameter("planner").value) or self._planner_seen or "planner"
+
+    def _set_planner(self) -> None:
+        """Switch grasp_server to the ``planner`` parameter (when set), then wait for its grasps topic."""
+        planner = str(self.get_parameter("planner").value)
+        if planner:
+            res = self._call(self._params, SetParameters.Request(parameters=[Parameter(
+                name="planner", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=planner))]))
+            if not res.results[0].successful:
+                raise RuntimeError(f"grasp_server refused planner '{planner}': {res.results[0].reason}")
+        if not self._wait_for_publisher("grasps/scored", 60.0):
+            self.get_logger().warning("no publisher of grasps/scored (is grasp_server running?); waiting per trial")
+
+    def _wait_grasps(self, ready: float, rec: dict) -> GraspArray | None:
+        """The first /grasps/scored computed from a cloud stamped at or after sim time ``ready``
+        (a new camera cloud is asked for every 5 s: one may be lost on best-effort QoS), and
+        the camera cloud and planning time in ``rec``; None with ``rec['reason']`` when none came."""
+        t0 = time.monotonic()
+        timeout = float(self.get_parameter("grasps_timeout").value)
+        planner = EndpointWatch(self, "grasps/scored")
+        msg, asked = None, time.monotonic()
+        while time.monotonic() - t0 < timeout and msg is None:
+            with self._lock:
+                msg = next((g for g in self._grasps if time_to_seconds(g.header.stamp) >= ready - 1e-6), None)
+            if msg is None and (lost := planner.lost()):
+                rec["reason"] = f"{lost.lstrip('/')} while planning"
+                return None
+            if msg is None and time.monotonic() - asked > 5.0:  # a cloud may be lost (best-effort QoS)
+                self._call(self._capture, Trigger.Request())
+                asked = time.monotonic()
+            time.sleep(0.01)
+        if msg is None:
+            rec["reason"] = "no grasps arrived for the new scene"
+            return None
+        with self._lock:
+            newer = time_to_seconds(msg.header.stamp)
+            self._grasps = [g for g in self._grasps if time_to_seconds(g.header.stamp) > newer]
+        cloud = self._scene_cloud(msg.header.stamp, ready)
+        if cloud is not None:
+            rec["cloud_camera"] = cloud_to_xyz(cloud)
+        rec["planning_s"] = float(msg.planning_time)
+        return msg
+
+    def _execute(self, msg: GraspArray, rec: dict, ready: float):
+        """Send ``msg``'s candidates to execute_grasp (lift, back to the start) and wait: the
+        ExecuteGrasp result, with times, the colour image and the executed grasp in ``rec``;
+        None with ``rec['reason']`` when it did not run to the end."""
+        if not self._exec.wait_for_server(timeout_sec=60.0):
+            raise RuntimeError("execute_grasp action not available")
+        goal = ExecuteGrasp.Goal(grasps=msg, lift_height=float(self.get_parameter("lift_height").value),
+                                 return_to_start=True)
+        t1 = time.monotonic()
+        sim0 = self.get_clock().now().nanoseconds * 1e-9
+        executor = EndpointWatch(self, "execute_grasp/_action/status")
+        handle = send_goal(self._exec, goal, 30.0)
+        if handle is None:
+            rec["reason"] = "execute_grasp rejected the goal"
+            return None
+        result_future = handle.get_result_async()
+        end = t1 + float(self.get_parameter("execute_timeout").value)
+        while not wait_future(result_future, 0.25):
+            if lost := executor.lost():
+                rec["reason"] = f"{lost.lstrip('/')} while executing"
+                return None
+            if time.monotonic() > end:
+                rec["reason"] = "execute_grasp timed out"
+                return None
+        result = result_future.result().result
+        rec["execution_s"] = time.monotonic() - t1
+        if (image := self._grasp_image(ready)) is not None:
+            rec["image_rgb"], rec["image_k"] = image
+        rec["sim_time_s"] = max(0.0, self.get_clock().now().nanoseconds * 1e-9 - sim0)  # < 0: sim_robot restarted
+        rec.update(grasp_index=int(result.grasp_index), skipped=len(result.skipped_indices),
+                   candidates=len(msg.grasps))
+        if result.grasp_index >= 0:
+            g = msg.grasps[result.grasp_index]
+            rec["grasp_camera"] = pose_to_matrix(g.pose).tolist()
+            rec["width"] = float(g.width)
+        return result
 
     def _on_grasps(self, msg: GraspArray) -> None:
         with self._lock:
             self._grasps.append(msg)
-            self._planner_seen = msg.planner
+            self._planner_seen = msg.planner or self._planner_seen
 
     def _on_cloud(self, msg: PointCloud2) -> None:
         self._keep(self._clouds, msg)
@@ -146,35 +237,6 @@ class GraspTrial(Node):
         finally:
             self.context.try_shutdown()
 
-    def _protocol(self) -> int:
-        planner = str(self.get_parameter("planner").value)
-        if planner:
-            res = self._call(self._params, SetParameters.Request(parameters=[Parameter(
-                name="planner", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=planner))]))
-            if not res.results[0].successful:
-                raise RuntimeError(f"grasp_server refused planner '{planner}': {res.results[0].reason}")
-        if not self._wait_for_publisher("grasps/scored", 60.0):
-            self.get_logger().warning("no publisher of grasps/scored (is grasp_server running?); waiting per trial")
-        objects = list(self.get_parameter("objects").value)
-        trials, seed = int(self.get_parameter("trials").value), int(self.get_parameter("seed").value)
-        records = []
-        out = Path(str(self.get_parameter("out_dir").value))
-        for i, spec in enumerate(objects):
-            for t in range(trials):
-                pose_seed = seed * 1000 + i * 10 + t
-                try:
-                    rec = self._trial(spec, i, t, pose_seed)
-                except RuntimeError as exc:  # a node gone for good (respawned ones are retried): this trial fails
-                    rec = _failed_record(self._names.get(spec, spec), t, pose_seed, f"error: {exc}")
-                records.append(rec)  # on disk before the line that reports it
-                write_results_json({planner or self._planner_seen or "planner": records}, out, complete=False)
-                self.get_logger().info(f"{rec['object']} trial {t + 1}/{trials}: " + trial_outcome(rec))
-        name = planner or self._planner_seen or "planner"
-        write_report({name: records}, out)
-        print(markdown_table({name: records}), flush=True)
-        self.get_logger().info(f"results in {out}/results.md")
-        return 0
-
     def _wait_for_publisher(self, topic: str, timeout: float) -> bool:
         end = time.monotonic() + timeout
         while self.count_publishers(self.resolve_topic_name(topic)) == 0 and time.monotonic() < end:
@@ -202,6 +264,39 @@ class GraspTrial(Node):
                 cloud = find()
         return cloud
 
+class GraspTrial(TrialNode):
+    """The lift protocol: one object at a time (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("grasp_trial", [
+            Param("objects", DEFAULT_OBJECTS, "objects: 'category:seed', a mesh/URDF path, or 'pybullet_data/<path>'"),
+            Param("trials", 3, "trials per object"),
+            Param("success_height", 0.30, "lift the object this high, m"),
+        ])
+        self._names: dict[str, str] = {}   # object spec -> the name sim_robot gave it
+        self.start_protocol()
+
+    def _protocol(self) -> int:
+        self._set_planner()
+        objects = list(self.get_parameter("objects").value)
+        trials, seed = int(self.get_parameter("trials").value), int(self.get_parameter("seed").value)
+        records = []
+        out = Path(str(self.get_parameter("out_dir").value))
+        for i, spec in enumerate(objects):
+            for t in range(trials):
+                pose_seed = seed * 1000 + i * 10 + t
+                try:
+                    rec = self._trial(spec, i, t, pose_seed)
+                except RuntimeError as exc:  # a node gone for good (respawned ones are retried): this trial fails
+                    rec = _failed_record(self._names.get(spec, spec), t, pose_seed, f"error: {exc}")
+                records.append(rec)  # on disk before the line that reports it
+                write_results_json({self.planner_name: records}, out, complete=False)
+                self.get_logger().info(f"{rec['object']} trial {t + 1}/{trials}: " + trial_outcome(rec))
+        write_report({self.planner_name: records}, out)
+        print(markdown_table({self.planner_name: records}), flush=True)
+        self.get_logger().info(f"results in {out}/results.md")
+        return 0
+
     def _trial(self, spec: str, index: int, trial: int, pose_seed: int) -> dict:
         category, seed, path = parse_object_spec(spec)
         with self._lock:  # grasps of earlier scenes (a respawned sim_robot's clock starts again at 0)
@@ -214,65 +309,17 @@ class GraspTrial(Node):
             rec["reason"] = f"reset: {res.message}"
             return rec
         ready = time_to_seconds(res.stamp)
-        t0 = time.monotonic()
-        timeout = float(self.get_parameter("grasps_timeout").value)
-        planner = EndpointWatch(self, "grasps/scored")
-        msg, asked = None, time.monotonic()
-        while time.monotonic() - t0 < timeout and msg is None:
-            with self._lock:
-                msg = next((g for g in self._grasps if time_to_seconds(g.header.stamp) >= ready - 1e-6), None)
-            if msg is None and (lost := planner.lost()):
-                rec["reason"] = f"{lost.lstrip('/')} while planning"
-                return rec
-            if msg is None and time.monotonic() - asked > 5.0:  # a cloud may be lost (best-effort QoS)
-                self._call(self._capture, Trigger.Request())
-                asked = time.monotonic()
-            time.sleep(0.01)
+        msg = self._wait_grasps(ready, rec)
         if msg is None:
-            rec["reason"] = "no grasps arrived for the new scene"
             return rec
-        with self._lock:
-            newer = time_to_seconds(msg.header.stamp)
-            self._grasps = [g for g in self._grasps if time_to_seconds(g.header.stamp) > newer]
-        cloud = self._scene_cloud(msg.header.stamp, ready)
-        if cloud is not None:
-            rec["cloud_camera"] = cloud_to_xyz(cloud)
-        rec["planning_s"] = float(msg.planning_time)
         if not msg.grasps:
             rec["reason"] = "planner returned no grasps"
             return rec
-        if not self._exec.wait_for_server(timeout_sec=60.0):
-            raise RuntimeError("execute_grasp action not available")
-        goal = ExecuteGrasp.Goal(grasps=msg, lift_height=float(self.get_parameter("lift_height").value),
-                                 return_to_start=True)
-        t1 = time.monotonic()
-        sim0 = self.get_clock().now().nanoseconds * 1e-9
-        executor = EndpointWatch(self, "execute_grasp/_action/status")
-        handle = send_goal(self._exec, goal, 30.0)
-        if handle is None:
-            rec["reason"] = "execute_grasp rejected the goal"
+        result = self._execute(msg, rec, ready)
+        if result is None:
             return rec
-        result_future = handle.get_result_async()
-        end = t1 + float(self.get_parameter("execute_timeout").value)
-        while not wait_future(result_future, 0.25):
-            if lost := executor.lost():
-                rec["reason"] = f"{lost.lstrip('/')} while executing"
-                return rec
-            if time.monotonic() > end:
-                rec["reason"] = "execute_grasp timed out"
-                return rec
-        result = result_future.result().result
-        rec["execution_s"] = time.monotonic() - t1
-        if (image := self._grasp_image(ready)) is not None:
-            rec["image_rgb"], rec["image_k"] = image
-        rec["sim_time_s"] = max(0.0, self.get_clock().now().nanoseconds * 1e-9 - sim0)  # < 0: sim_robot restarted
         state = self._call(self._state, GetObjectState.Request())
-        rec.update(grasp_index=int(result.grasp_index), object_held=bool(state.held), rise=float(state.rise_max),
-                   skipped=len(result.skipped_indices), candidates=len(msg.grasps))
-        if result.grasp_index >= 0:
-            g = msg.grasps[result.grasp_index]
-            rec["grasp_camera"] = pose_to_matrix(g.pose).tolist()
-            rec["width"] = float(g.width)
+        rec.update(object_held=bool(state.held), rise=float(state.rise_max))
         height = float(self.get_parameter("success_height").value)
         rec["success"] = bool(result.success and state.held and state.rise_max >= height)
         if rec["success"]:

@@ -6,7 +6,8 @@ first; clouds arriving while one is processed replace each other) it runs the RO
 stamp:
   /object_points  sensor_msgs/PointCloud2   the target object's points (empty when none)
   /objects        gpnet_msgs/SegmentedObjectArray  every object found (id, centroid, box, height,
-                  the indices of its points in the input cloud) and which one is the target
+                  its points, and their indices in the input cloud) and which one is the target;
+                  published first (grasp_server's "any object" mode plans on it)
   /obstacle_points sensor_msgs/PointCloud2  the other objects' points (empty when the target is
                   alone), published just before /object_points: grasp_server keeps its grasps clear
                   of them
@@ -132,18 +133,18 @@ class SegmentationNode(Node):
             points = cloud_to_xyz(cloud, drop_nan=False)   # row-major: /objects' indices are cloud indices
         except CloudFormatError as exc:
             self._report(header, "error", f"bad cloud: {exc}", {})
+            self._pub_objects.publish(to_object_array([], -1, self._config.target, header))
             self._pub_obstacles.publish(xyz_to_cloud(np.zeros((0, 3)), header))
             self._pub_object.publish(xyz_to_cloud(np.zeros((0, 3)), header))
-            self._pub_objects.publish(to_object_array([], -1, self._config.target, header))
             return
         with self._lock:
             config = self._config
         seg = segment_tabletop(points, config)
         self._pub_table.publish(to_table_plane(seg.plane, seg.object_base, header))
         others = [o.points for o in seg.objects if o.id != seg.target_id]
+        self._pub_objects.publish(to_object_array(seg.objects, seg.target_id, config.target, header))
         self._pub_obstacles.publish(xyz_to_cloud(np.concatenate(others) if others else np.zeros((0, 3)), header))
         self._pub_object.publish(xyz_to_cloud(seg.object_points, header))
-        self._pub_objects.publish(to_object_array(seg.objects, seg.target_id, config.target, header))
         elapsed = time.perf_counter() - t0
         self._stats.record(elapsed)
         self._stats.count("objects_found" if seg.ok else "empty_scenes")

@@ -22,6 +22,14 @@ Serves (as ur_robot_driver and a Robotiq 2F-85 driver on Jazzy do):
                       by an object, reached_goal)
   ~/reset_scene       gpnet_msgs/srv/ResetScene (procedural category + seed, or a mesh/URDF path)
   ~/object_state      gpnet_msgs/srv/GetObjectState (for judging only, never for planning)
+  ~/reset_clutter     gpnet_msgs/srv/ResetClutter: several objects, a pile or a packed row (seeded;
+                      gpnet_ros.sim.clutter), in place of the single object
+  ~/scene_state       gpnet_msgs/srv/GetSceneState: every object's pose, on the table or not, held
+                      or not (for judging only)
+  ~/remove_held       std_srvs/srv/Trigger: take away the object both fingers hold (the clutter
+                      protocol's "drop it outside the table"); fails when none is held
+  ~/remove_fallen     std_srvs/srv/Trigger: take away the objects that left the table (knocked off),
+                      except one held; the message names them
   ~/capture           std_srvs/srv/Trigger: publish a camera cloud now
 
 Bad requests are answered with success = false and the reason, and change nothing (the scene,
@@ -53,12 +61,13 @@ from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from gpnet_msgs.srv import GetObjectState, ResetScene
+from gpnet_msgs.srv import GetObjectState, GetSceneState, ResetClutter, ResetScene
 from gpnet_ros.core.request_checks import gripper_command_problem, pose_problem, seed_problem
 from gpnet_ros.kinematics.ur5 import JOINT_NAMES, tcp_transform
 from gpnet_ros.kinematics.ur_frames import BASE_LINK, FIXED_JOINTS, T_BASE_LINK_BASE, TOOL0, joint_transforms
 from gpnet_ros.nodes.node_runner import StartupError, run_node
 from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
+from gpnet_ros.objects.scaling import fit_for_clutter
 from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
 from gpnet_ros.ros.robot_messages import (
@@ -70,6 +79,7 @@ from gpnet_ros.ros.robot_messages import (
     seconds_to_time,
 )
 from gpnet_ros.ros.tf_buffer import TfBroadcaster
+from gpnet_ros.sim.clutter import LAYOUTS, ClutterScene
 from gpnet_ros.sim.robot_world import CellConfig, RobotCell
 from gpnet_ros.sim.scene_camera import CameraPose
 from gpnet_ros.trajectories.resample import resample
@@ -162,6 +172,7 @@ class SimRobot(Node):
         self._busy = threading.Lock()          # one trajectory at a time
         self._running = True
         self._models: dict = {}
+        self._scene = ClutterScene(self.cell)   # a cluttered table's objects (empty: the single object)
         self.cell.on_step = self._after_step
         group = ReentrantCallbackGroup()
         self._action = ActionServer(self, FollowJointTrajectory, str(v["arm_action"]), self._execute_trajectory,
@@ -172,6 +183,10 @@ class SimRobot(Node):
         self.create_service(ResetScene, "~/reset_scene", self._on_reset, callback_group=group)
         self.create_service(GetObjectState, "~/object_state", self._on_object_state, callback_group=group)
         self.create_service(Trigger, "~/capture", self._on_capture, callback_group=group)
+        self.create_service(ResetClutter, "~/reset_clutter", self._on_reset_clutter, callback_group=group)
+        self.create_service(GetSceneState, "~/scene_state", self._on_scene_state, callback_group=group)
+        self.create_service(Trigger, "~/remove_held", self._on_remove_held, callback_group=group)
+        self.create_service(Trigger, "~/remove_fallen", self._on_remove_fallen, callback_group=group)
         start = str(v["object"])
         ok, message = self._run(lambda: self._reset(*parse_object_spec(start), None, 0))
         if not ok:
@@ -298,6 +313,7 @@ class SimRobot(Node):
     def _reset(self, category: str, seed: int, path: str, pose, pose_seed: int):
         model = self._model(category, seed, path)
         self._image_due = True   # a new scene: its first grasp gets an image
+        self._scene.clear()
         T = self.cell.place_object(model, pose) if pose is not None else self.cell.reset_scene(model, pose_seed)
         self._publish_joints(seconds_to_time(self.cell.sim_time))
         self._publish_cloud()
@@ -330,6 +346,99 @@ class SimRobot(Node):
         else:  # the model is loaded before the scene changes: a bad file leaves the old scene
             res.message = value
             self.get_logger().warning(f"reset_scene failed: {value}")
+        return res
+
+    def _on_reset_clutter(self, req: ResetClutter.Request, res: ResetClutter.Response) -> ResetClutter.Response:
+        why = clutter_problem(req)
+        if not why:
+            try:   # every model loads before the scene changes: a bad file leaves the old scene
+                models = [self._model(c, int(k), "") for c, k in zip(req.categories, req.seeds, strict=True)]
+                models += [self._model("", 0, path) for path in req.paths]
+                if req.fit_gripper:
+                    models = [fit_for_clutter(m, self._cache / "objects") for m in models]
+            except Exception as exc:
+                why = f"could not load the objects: {exc}"
+        if why:
+            res.success, res.message = False, why
+            self.get_logger().warning(f"reset_clutter refused: {why}")
+            return res
+
+        def build():
+            self._image_due = True
+            placed = self._scene.build(req.layout, models, int(req.seed))
+            self._publish_joints(seconds_to_time(self.cell.sim_time))
+            self._publish_cloud()
+            return [(o.name, self._scene.pose(o)) for o in placed], self.cell.sim_time
+
+        ok, value = self._run(build)
+        res.success = ok
+        if ok:
+            placed, t = value
+            res.object_names = [n for n, _ in placed]
+            res.poses = [matrix_to_pose(T) for _, T in placed]
+            res.stamp = seconds_to_time(t)
+            res.message = f"{len(placed)} of {len(models)} objects on the table ({req.layout})"
+        else:
+            res.message = value
+            self.get_logger().warning(f"reset_clutter failed: {value}")
+        return res
+
+    def _on_scene_state(self, _req, res: GetSceneState.Response) -> GetSceneState.Response:
+        def read():
+            if self._scene.objects:
+                on_table, held = self._scene.on_table(), self._scene.held()
+                return [(o.name, self._scene.pose(o), o in on_table, held is not None and o.body == held.body)
+                        for o in self._scene.objects], self.cell.sim_time
+            if self.cell.world.object_name is None:
+                return [], self.cell.sim_time
+            T = self.cell.object_pose()
+            return [(self.cell.world.object_name, T, self._scene.within_table(T[:3, 3]), self._holding())], \
+                self.cell.sim_time
+
+        ok, value = self._run(read)
+        res.valid = ok
+        if ok:
+            value, t = value
+            res.stamp = seconds_to_time(t)
+            res.object_names = [v[0] for v in value]
+            res.poses = [matrix_to_pose(v[1]) for v in value]
+            res.on_table = [bool(v[2]) for v in value]
+            res.held = [bool(v[3]) for v in value]
+        return res
+
+    def _holding(self) -> bool:
+        """Both fingers touch an object (of the cluttered scene, or the single object)."""
+        if self._scene.objects:
+            return self._scene.held() is not None
+        return self.cell.world.object_name is not None and self.cell.holding()
+
+    def _on_remove_held(self, _req, res: Trigger.Response) -> Trigger.Response:
+        def remove():
+            held = self._scene.held()
+            if held is not None:
+                self._scene.remove(held)
+                return held.name
+            if self._holding():
+                name = self.cell.world.object_name
+                self.cell.clear_object()
+                return name
+            return ""
+
+        ok, value = self._run(remove)
+        res.success = bool(ok and value)
+        res.message = (f"removed {value}" if value else "no object is held") if ok else str(value)
+        return res
+
+    def _on_remove_fallen(self, _req, res: Trigger.Response) -> Trigger.Response:
+        def remove():
+            gone = [o for o in self._scene.objects if o not in self._scene.on_table() and o != self._scene.held()]
+            for o in gone:
+                self._scene.remove(o)
+            return [o.name for o in gone]
+
+        ok, value = self._run(remove)
+        res.success = ok
+        res.message = (("took away " + ", ".join(value)) if value else "none had left the table") if ok else str(value)
         return res
 
     def _on_capture(self, _req, res: Trigger.Response) -> Trigger.Response:
@@ -370,7 +479,7 @@ class SimRobot(Node):
                     self._image_due = False
                 elif opening:
                     self._image_due = True
-            return self.cell.gripper_width(), self.cell.holding()
+            return self.cell.gripper_width(), self._holding()
 
         ok, value = self._run(move)
         result = GripperCommand.Result()
@@ -486,6 +595,18 @@ class SimRobot(Node):
         self._gripper_action.destroy()
         self.cell.close()
         super().destroy_node()
+
+
+def clutter_problem(req: ResetClutter.Request) -> str:
+    """Why a reset_clutter request is refused before anything is loaded, or ""."""
+    if req.layout not in LAYOUTS:
+        return f"layout must be one of {LAYOUTS}, got '{req.layout}'"
+    if len(req.categories) != len(req.seeds):
+        return f"give one seed per category ({len(req.categories)} categories, {len(req.seeds)} seeds)"
+    if not req.categories and not req.paths:
+        return "give at least one object (categories + seeds, or paths)"
+    return next((why for k in req.seeds if (why := seed_problem("seed", int(k)))), "") or \
+        seed_problem("layout seed", int(req.seed))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -60,9 +60,11 @@ def to_tool0_pose_array(grasps: GraspSet, header: Header, tcp_offset: float = TC
 
 
 def to_grasp_array(grasps: GraspSet, header: Header, planner: str = "", planning_time: float = 0.0,
-                   tcp_offset: float = TCP_OFFSET, approach_distance: float = APPROACH_DISTANCE) -> GraspArray:
-    """gpnet_msgs/GraspArray with scores, widths, contacts, pitch and the tool0 / pre-grasp
-    poses, in ``header.frame_id``."""
+                   tcp_offset: float = TCP_OFFSET, approach_distance: float = APPROACH_DISTANCE,
+                   object_ids=None) -> GraspArray:
+    """gpnet_msgs/GraspArray with scores, widths, contacts, pitch, the tool0 / pre-grasp poses
+    and each grasp's object id (``object_ids`` (N,) or one int for all; -1 = not known), in
+    ``header.frame_id``."""
     msg = GraspArray(header=header, planner=planner, planning_time=float(planning_time))
     if len(grasps) == 0:
         return msg
@@ -70,6 +72,7 @@ def to_grasp_array(grasps: GraspSet, header: Header, planner: str = "", planning
     c1, c2, phi = grasps.contacts()
     tool0 = tool0_centres(grasps, tcp_offset)
     pre = tool0_centres(grasps, tcp_offset, approach_distance)
+    ids = np.broadcast_to(np.asarray(-1 if object_ids is None else object_ids, dtype=int), (len(grasps),))
     for i in range(len(grasps)):
         msg.grasps.append(
             Grasp(
@@ -82,6 +85,7 @@ def to_grasp_array(grasps: GraspSet, header: Header, planner: str = "", planning
                 contact_2=_point(c2[i]),
                 pitch=float(phi[i]),
                 antipodal_score=float("nan"),
+                object_id=int(ids[i]),
             )
         )
     return msg

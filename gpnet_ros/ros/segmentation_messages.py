@@ -11,6 +11,7 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import Header
 
 from gpnet_msgs.msg import SegmentedObject, SegmentedObjectArray, TablePlane
+from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
 
 LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
 
@@ -40,15 +41,16 @@ def _point(xyz) -> Point:
 
 
 def to_object_array(objects: list, target_id: int, target_rule: str, header: Header) -> SegmentedObjectArray:
-    """SegmentedObjectArray of gpnet_ros.segmentation.tabletop.SegmentedObject's (indices that
-    are -1, the voxel-grid case, are left out)."""
+    """SegmentedObjectArray of gpnet_ros.segmentation.tabletop.SegmentedObject's, each with its
+    points as a PointCloud2 (indices that are -1, the voxel-grid case, are left out)."""
     out = SegmentedObjectArray(header=header, target_id=int(target_id), target_rule=target_rule)
     for o in objects:
         idx = np.asarray(o.indices)
         out.objects.append(SegmentedObject(
             id=int(o.id), centroid=_point(o.centroid), bbox_min=_point(o.bbox_min), bbox_max=_point(o.bbox_max),
             base=_point(o.base), height=float(o.height), num_points=len(o.points),
-            indices=idx.astype(np.uint32).tolist() if len(idx) and idx.min() >= 0 else []))
+            indices=idx.astype(np.uint32).tolist() if len(idx) and idx.min() >= 0 else [],
+            points=xyz_to_cloud(np.asarray(o.points, dtype=float).reshape(-1, 3), header)))
     return out
 
 

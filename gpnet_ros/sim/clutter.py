@@ -27,6 +27,9 @@ from gpnet_ros.sim.world import SettleConfig, create_object_body
 #: Side of the square the pile is dropped into, metres (the benchmark's 30 x 30 cm).
 PILE_AREA = 0.30
 
+#: Layouts of :meth:`ClutterScene.build`.
+LAYOUTS = ("pile", "packed")
+
 
 @dataclass
 class SceneObject:
@@ -56,6 +59,22 @@ class ClutterScene:
             p.removeBody(o.body, physicsClientId=self.client)
         self.objects = []
 
+    def _start(self) -> None:
+        """An empty table (no scene objects, not the cell's single object), the arm at home."""
+        self.clear()
+        self.cell.clear_object()
+        self.cell.reset_robot(self.cell.q_home)
+
+    def build(self, layout: str, models: list, seed: int) -> list[SceneObject]:
+        """A ``layout`` ('pile' or 'packed') of ``models``; objects that fell off the table while
+        it settled are taken away. Returns the objects on the table."""
+        if layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+        (self.pile if layout == "pile" else self.packed)(models, seed)
+        for o in [o for o in self.objects if o not in self.on_table()]:
+            self.remove(o)
+        return list(self.objects)
+
     def _add(self, model) -> SceneObject:
         body, vertices = create_object_body(self.client, model, self.cell.world.cache_dir)
         obj = SceneObject(model.name, body, model, vertices)
@@ -65,8 +84,7 @@ class ClutterScene:
     def pile(self, models: list, seed: int, area: float = PILE_AREA, clearance: float = 0.02,
              max_steps: int = 2000) -> list[SceneObject]:
         """A pile of ``models`` (see the module docstring); returns the objects in drop order."""
-        self.clear()
-        self.cell.reset_robot(self.cell.q_home)
+        self._start()
         rng = np.random.default_rng(seed)
         for model in models:
             obj = self._add(model)
@@ -80,8 +98,7 @@ class ClutterScene:
 
     def packed(self, models: list, seed: int, gap: float = 0.01, max_steps: int = 2000) -> list[SceneObject]:
         """The ``models`` upright side by side (see the module docstring)."""
-        self.clear()
-        self.cell.reset_robot(self.cell.q_home)
+        self._start()
         rng = np.random.default_rng(seed)
         objs = [self._add(m) for m in models]
         cols = max(1, math.ceil(math.sqrt(len(objs))))
@@ -151,12 +168,13 @@ class ClutterScene:
     def on_table(self, area: float = PILE_AREA, margin: float = 0.10, max_height: float = 0.20) -> list[SceneObject]:
         """The objects still on the table: centre within ``area`` / 2 + ``margin`` of the
         table's centre and below ``max_height``."""
-        out = []
-        for o in self.objects:
-            t = self.pose(o)[:3, 3]
-            if abs(t[0]) <= area / 2 + margin and abs(t[1]) <= area / 2 + margin and t[2] < max_height:
-                out.append(o)
-        return out
+        return [o for o in self.objects if self.within_table(self.pose(o)[:3, 3], area, margin, max_height)]
+
+    @staticmethod
+    def within_table(t: np.ndarray, area: float = PILE_AREA, margin: float = 0.10, max_height: float = 0.20) -> bool:
+        """World point ``t`` (3,) lies within ``area`` / 2 + ``margin`` of the table's centre,
+        below ``max_height``."""
+        return bool(abs(t[0]) <= area / 2 + margin and abs(t[1]) <= area / 2 + margin and t[2] < max_height)
 
     def held(self) -> SceneObject | None:
         """The object both fingers of the gripper touch, or None."""

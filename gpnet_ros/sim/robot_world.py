@@ -164,6 +164,12 @@ class RobotCell:
                 break
         return self._ready(self.world.object_pose())
 
+    def clear_object(self) -> None:
+        """Take the single object away (a cluttered scene keeps its own bodies:
+        gpnet_ros.sim.clutter); the rise monitor stops."""
+        self.world.unload_object()
+        self.rest_z, self.rise_max = None, 0.0
+
     def _ready(self, T_world_model: np.ndarray) -> np.ndarray:
         self.reset_robot(self.q_home)
         self.world.set_physics(self.config.timestep, self.config.solver_iterations)

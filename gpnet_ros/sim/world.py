@@ -284,15 +284,19 @@ class TrialWorld:
         if self._object is not None and self._object.name == model.name:
             return self._object.body
         cid = self.client
-        if self._object is not None:
-            p.removeBody(self._object.body, physicsClientId=cid)
-            p.removeState(self._object.clean_state, physicsClientId=cid)
-            self._object = None
+        self.unload_object()
         body, vertices = create_object_body(cid, model, self.cache_dir)
         self.park_gripper()
         state = p.saveState(physicsClientId=cid)
         self._object = _LoadedObject(model.name, body, float(model.friction), vertices, state)
         return body
+
+    def unload_object(self) -> None:
+        """Remove the loaded object, if any (the table is then empty)."""
+        if self._object is not None:
+            p.removeBody(self._object.body, physicsClientId=self.client)
+            p.removeState(self._object.clean_state, physicsClientId=self.client)
+            self._object = None
 
     def park_gripper(self) -> None:
         """Move the gripper out of the way (open, at PARKED_POSITION, held there)."""

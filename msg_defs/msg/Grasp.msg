@@ -37,3 +37,7 @@ float64 pitch
 
 # Planner-specific extra score (GPNet: antipodal validity in [0, 1]); NaN when not provided.
 float64 antipodal_score
+
+# id of the object this grasp is for: SegmentedObject.id in the /objects message of the same
+# stamp (segmentation_node); -1 when not known (a cloud given without a scene).
+int32 object_id

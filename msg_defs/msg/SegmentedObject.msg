@@ -24,3 +24,8 @@ uint32 num_points
 # cloud is r * width + c). Empty when segmentation_node's full_resolution is off (the object is
 # then made of voxel centres, not input points).
 uint32[] indices
+
+# The object's points (x, y, z float32) in the header frame: what grasp_server plans on for
+# this object (segmentation_node: the input's resolution, or the voxel grid when
+# full_resolution is off).
+sensor_msgs/PointCloud2 points

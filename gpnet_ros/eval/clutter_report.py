@@ -1,0 +1,54 @@
+"""Clutter-removal results on disk: results.json, results.md (planners side by side) and one
+PNG strip per round (the camera view of every attempt with its executed grasp), for the
+in-process protocol (``gpnet clutter``) and the one over ROS (clutter_trial, ``gpnet demo
+--scene pile``) alike."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from gpnet_ros.core.atomic_io import atomic_write_text
+from gpnet_ros.eval.clutter_protocol import Round, summarize
+from gpnet_ros.eval.protocol_report import trial_grid
+
+
+def markdown(results: dict[str, dict], scene: str, objects: int) -> str:
+    """The planners side by side: grasp success rate and declutter rate, with their counts, and
+    how the rounds ended."""
+    lines = [f"# Clutter removal in simulation: {scene} of {objects} objects\n",
+             "| planner | rounds | grasp success | declutter |", "|---|---|---|---|"]
+    for name, r in results.items():
+        s = r["summary"]
+        lines.append(f"| {name} | {s['rounds']} | {100 * s['grasp_success_rate']:.1f}% ({s['successes']}/"
+                     f"{s['attempts']}) | {100 * s['declutter_rate']:.1f}% ({s['removed']}/{s['placed']}) |")
+    for name, r in results.items():
+        ends: dict[str, int] = {}
+        for rd in r["rounds"]:
+            ends[rd["end"]] = ends.get(rd["end"], 0) + 1
+        lines.append(f"\n{name}: rounds ended: " + ", ".join(f"{k} ({v})" for k, v in sorted(ends.items())))
+    return "\n".join(lines) + "\n"
+
+
+def write_results(rounds: dict[str, list[Round]], out_dir: Path, scene: str, objects: int, complete: bool = True,
+                  **extra) -> dict[str, dict]:
+    """results.json (summaries, rounds, ``complete``, ``extra`` keys) and results.md in
+    ``out_dir``, written atomically after every round; returns {planner: {summary, rounds}}."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    results = {name: {"summary": summarize(rs), "rounds": [r.to_dict() for r in rs]} for name, rs in rounds.items()}
+    doc = {"scene": scene, "objects": objects, **extra, "complete": complete, "planners": results}
+    atomic_write_text(out_dir / "results.json", json.dumps(doc, indent=1))
+    atomic_write_text(out_dir / "results.md", markdown(results, scene, objects))
+    return results
+
+
+def round_strip(rec: Round, planner: str, out_dir: Path) -> Path | None:
+    """``out_dir/round_<NN>_<planner>.png``: one panel per attempt of ``rec`` (its pictures:
+    the camera cloud and the executed grasp), or None when it has none."""
+    if not rec.pictures:
+        return None
+    panels = [{**pic, "object": f"round {rec.round + 1}", "trial": a.attempt + 1, "success": a.success}
+              for pic, a in zip(rec.pictures, rec.attempts, strict=True)]
+    return trial_grid(panels, Path(out_dir) / f"round_{rec.round + 1:02d}_{planner}.png",
+                      f"{planner}, {rec.layout} round {rec.round + 1}: removed {rec.removed}/{len(rec.placed)}; "
+                      f"ended: {rec.end}")

@@ -1,0 +1,87 @@
+"""Planning in a scene of several objects (gpnet_ros.planning.scene) and the clutter size rule
+(gpnet_ros.objects.scaling)."""
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+import pytest
+import trimesh
+from conftest import box_surface
+
+from gpnet_ros.objects.procedural import generate_object
+from gpnet_ros.objects.scaling import CLUTTER_MIDDLE_SIDE, fit_for_clutter, middle_side, scaled_copy
+from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
+from gpnet_ros.planning.registry import PlanStatus
+from gpnet_ros.planning.scene import SceneObjectPoints, plan_scene
+
+PLANE = np.array([0.0, 0.0, 1.0, 0.0])   # the table z = 0, z up (world frame)
+
+
+def _objects() -> list[SceneObjectPoints]:
+    rng = np.random.default_rng(3)
+    return [SceneObjectPoints(0, box_surface((0.0, 0.0, 0.0), (0.05, 0.05, 0.10), 3000, rng)),
+            SceneObjectPoints(1, box_surface((0.2, 0.0, 0.0), (0.04, 0.04, 0.06), 2000, rng)),
+            SceneObjectPoints(2, box_surface((0.0, 0.2, 0.0), (0.20, 0.20, 0.02), 3000, rng))]   # too wide
+
+
+def test_grasps_of_every_object_ranked_together_with_their_ids():
+    objs = _objects()
+    plan = plan_scene(AntipodalPlanner(), objs, PLANE, max_grasps=8, seed=1)
+    g = plan.grasps
+    assert len(g) == len(plan.object_ids) > 0 and plan.status is PlanStatus.OK and plan.message == ""
+    assert np.all(np.diff(g.scores) <= 0)                          # best first over all objects
+    assert set(plan.object_ids.tolist()) == {0, 1}                 # the flat plate fits no gripper
+    assert plan.results[2].status is PlanStatus.NO_GRASPS
+    for c, i in zip(g.centres, plan.object_ids, strict=True):      # each grasp sits on its object
+        pts = objs[i].points
+        assert np.all(c[:2] >= pts[:, :2].min(0) - 0.01) and np.all(c[:2] <= pts[:, :2].max(0) + 0.01)
+    assert np.sum(plan.object_ids == 0) <= 8 and np.sum(plan.object_ids == 1) <= 8
+
+    only = plan_scene(AntipodalPlanner(), objs, PLANE, max_grasps=8, seed=1, plan_ids=[1])
+    assert set(only.object_ids.tolist()) == {1} and np.allclose(only.grasps.scores, g.scores[plan.object_ids == 1])
+
+    none = plan_scene(AntipodalPlanner(), objs, PLANE, plan_ids=[2])
+    assert len(none.grasps) == 0 and none.message.startswith("object 2: ") and none.status is PlanStatus.NO_GRASPS
+
+
+def test_the_other_objects_are_obstacles():
+    """A wall 1 cm beside a box 3 cm thin along x: alone, the box is grasped across x (the open
+    finger then stands where the wall is); in the scene no grasp closes along x."""
+    rng = np.random.default_rng(4)
+    small = SceneObjectPoints(0, box_surface((0.0, 0.0, 0.0), (0.03, 0.06, 0.08), 3000, rng))
+    wall = SceneObjectPoints(1, box_surface((0.04, 0.0, 0.0), (0.03, 0.20, 0.12), 3000, rng))
+    alone = plan_scene(AntipodalPlanner(), [small], PLANE, max_grasps=30, seed=2)
+    among = plan_scene(AntipodalPlanner(), [small, wall], PLANE, max_grasps=30, seed=2, plan_ids=[0])
+
+    def along_x(plan) -> np.ndarray:
+        return np.abs(plan.grasps.rotations[:, 0, 0]) > 0.9          # closing axis along world x
+
+    assert along_x(alone).any() and len(among.grasps) > 0 and not along_x(among).any()
+    assert among.results[0].planner_stats["obstacle_rejected"] > 0
+
+
+def test_objects_too_wide_for_the_gripper_are_shrunk_for_clutter(tmp_path):
+    big = generate_object("tissue_box", 7000303, tmp_path)
+    assert middle_side(big) > CLUTTER_MIDDLE_SIDE
+    fit = fit_for_clutter(big, tmp_path)
+    s = CLUTTER_MIDDLE_SIDE / middle_side(big)
+    assert fit.name != big.name and middle_side(fit) == pytest.approx(CLUTTER_MIDDLE_SIDE, abs=1e-6)
+    assert np.allclose(fit.extents, np.asarray(big.extents) * s, atol=1e-6)
+    assert fit.mass == pytest.approx(big.mass * s ** 3) and fit.friction == big.friction
+    mesh = trimesh.load(str(fit.mesh_path), force="mesh")
+    assert np.allclose(mesh.center_mass, 0.0, atol=1e-4)            # still the centre-of-mass frame
+    assert len(fit.collision_paths) == len(big.collision_paths) and all(f.is_file() for f in fit.collision_paths)
+    small = generate_object("soda_can", 7000001, tmp_path)
+    assert middle_side(small) <= CLUTTER_MIDDLE_SIDE and fit_for_clutter(small, tmp_path) is small
+    with pytest.raises(ValueError, match="positive"):
+        scaled_copy(big, 0.0, tmp_path)
+
+    from gpnet_ros.sim.world import create_object_body
+    cid = p.connect(p.DIRECT)
+    try:
+        body, vertices = create_object_body(cid, fit, tmp_path)
+        lo, hi = p.getAABB(body, physicsClientId=cid)
+        assert np.allclose(np.subtract(hi, lo), fit.extents, atol=0.004)   # the collision parts scaled too
+        assert np.allclose(np.ptp(vertices, axis=0), fit.extents, atol=1e-6)
+    finally:
+        p.disconnect(cid)
