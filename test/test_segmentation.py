@@ -126,3 +126,64 @@ def test_every_object_is_reported_with_indices_and_boxes():
     near = segment_tabletop(from_camera, SegmentationConfig(target="nearest_camera"))
     assert np.linalg.norm(near.object_base[:2]) < 0.01
     assert np.array_equal(near.object_points, near.objects[near.target_id].points)
+
+
+def _camera_scene(boxes, seed: int = 0, per_m2: float = 4e5) -> tuple[np.ndarray, np.ndarray]:
+    """A table and axis-aligned boxes ((x, y) of the foot centre, (sx, sy, sz)) as a camera at
+    0.6 m, 55 deg elevation, sees them: points on the faces turned to the camera, outside every
+    other box, in the camera's optical frame. Returns (points (N, 3), body label per point)."""
+    from gpnet_ros.sim.scene_camera import CameraPose
+
+    rng = np.random.default_rng(seed)
+    T = CameraPose(distance=0.6, elevation_deg=55.0, azimuth_deg=-90.0).matrix()
+    eye = T[:3, 3]
+    pts, labels = [np.c_[rng.uniform(-0.3, 0.3, (30000, 2)), np.zeros(30000)]], [np.full(30000, -1)]
+    lows = [np.array([x - sx / 2, y - sy / 2, 0.0]) for (x, y), (sx, sy, sz) in boxes]
+    highs = [np.array([x + sx / 2, y + sy / 2, sz]) for (x, y), (sx, sy, sz) in boxes]
+    for k, (lo, hi) in enumerate(zip(lows, highs, strict=True)):
+        for axis in range(3):
+            for side, value in ((-1, lo[axis]), (1, hi[axis])):
+                if axis == 2 and side < 0:
+                    continue                                  # the bottom stands on the table
+                other = [a for a in range(3) if a != axis]
+                area = np.prod(hi[other] - lo[other])
+                face = rng.uniform(lo, hi, (int(area * per_m2), 3))
+                face[:, axis] = value
+                normal = np.zeros(3)
+                normal[axis] = side
+                view = eye - face
+                facing = (view @ normal) / np.linalg.norm(view, axis=1)
+                face = face[rng.random(len(face)) < facing]        # as a depth camera samples a face
+                inside = np.zeros(len(face), bool)
+                for j, (lo2, hi2) in enumerate(zip(lows, highs, strict=True)):
+                    if j != k:
+                        inside |= np.all((face >= lo2 - 1e-4) & (face <= hi2 + 1e-4), axis=1)
+                pts.append(face[~inside])
+                labels.append(np.full(int((~inside).sum()), k))
+    world = np.concatenate(pts)
+    return (world - T[:3, 3]) @ T[:3, :3], np.concatenate(labels)
+
+
+def test_touching_objects_are_split_at_their_concave_crease():
+    """A tall and a low box touching side by side are one DBSCAN cluster; the concave crease
+    where the low one's top meets the tall one's side splits them. A lone box (convex edges) and
+    a box of another size stay whole; without splitting the pair is one object."""
+    pts, truth = _camera_scene([((0.0, -0.03), (0.06, 0.06, 0.10)), ((0.0, 0.03), (0.06, 0.06, 0.05)),
+                                ((0.15, 0.0), (0.04, 0.05, 0.07))])
+    seg = segment_tabletop(pts)
+    assert seg.ok and len(seg.objects) == 3, [len(o.points) for o in seg.objects]
+    for o in seg.objects:                    # each object is (nearly) one box
+        ids, counts = np.unique(truth[np.asarray(o.indices)], return_counts=True)
+        assert counts.max() >= 0.95 * counts.sum() and ids[np.argmax(counts)] >= 0
+    assert len({int(np.bincount(truth[np.asarray(o.indices)] + 1).argmax()) for o in seg.objects}) == 3
+    whole = segment_tabletop(pts, SegmentationConfig(split_touching=False))
+    assert len(whole.objects) == 2 and not whole.warnings
+
+
+def test_a_merged_pile_too_wide_for_one_object_is_reported():
+    """Two boxes of one height touching: no crease tells them apart (their tops are one plane);
+    the one object found is 20 cm long, and a warning says it may be several."""
+    pts, _ = _camera_scene([((0.0, -0.05), (0.06, 0.10, 0.06)), ((0.0, 0.05), (0.06, 0.10, 0.06))])
+    seg = segment_tabletop(pts)
+    assert seg.ok and len(seg.objects) == 1
+    assert seg.warnings and "perhaps several touching objects" in seg.warnings[0]

@@ -173,3 +173,37 @@ def test_trial_picture_shows_the_colour_image_of_the_grasp(cell, can, tmp_path):
     write_results_json({"antipodal": [with_image]}, tmp_path)
     text = (tmp_path / "results.json").read_text()
     assert "image_rgb" not in text and "cloud_camera" not in text and '"width": 0.066' in text
+
+
+@pytest.mark.parametrize("margin", [None, 0.01])
+def test_the_gripper_opens_before_the_approach(cell, can, margin):
+    """Fingers left closed (an earlier grasp) are opened before the approach: to the full stroke,
+    or to the grasp's width plus open_margin; the grasp then succeeds."""
+    from dataclasses import replace
+
+    from gpnet_ros.eval.grasp_protocol import DEFAULT_EXEC_CONFIG, camera_to_base
+    from gpnet_ros.planning.registry import PlanRequest, plan_grasps
+    from gpnet_ros.segmentation.tabletop import segment_tabletop
+
+    cell.reset_scene(can, 0)
+    seg = segment_tabletop(cell.render_cloud())
+    result = plan_grasps(AntipodalPlanner(), PlanRequest(points=seg.object_points, frame="camera",
+                                                         table_plane=seg.plane, max_grasps=10))
+    T_bc = camera_to_base(cell)
+    cands = [(T_bc @ M, float(w)) for M, w in zip(result.grasps.poses.matrices(), result.grasps.widths, strict=True)]
+    cell.reset_robot(cell.q_home, width=0.0)                 # closed
+    widths, set_gripper = [], cell.set_gripper
+
+    def record(width, force=None, **kw):
+        widths.append(width)
+        return set_gripper(width, force, **kw)
+
+    cell.set_gripper = record
+    try:
+        res = GraspExecutor(cell, replace(DEFAULT_EXEC_CONFIG, open_margin=margin)).execute(cands)
+    finally:
+        del cell.set_gripper
+    w = cands[res.grasp_index][1]
+    full = cell.config.gripper.max_width
+    assert widths[0] == pytest.approx(full if margin is None else min(full, w + margin))
+    assert widths[1] == 0.0 and res.success, res

@@ -18,6 +18,21 @@ def add_parser(sub) -> None:
     p.add_argument("--planner", action="append", default=None, help="planner name (repeatable; default all)")
     p.add_argument("--repeats", type=int, default=3)
     p.set_defaults(func=_planners)
+    p = bsub.add_parser("widths", help="grasp width minus the object's width at the contacts, per planner")
+    p.add_argument("--planner", action="append", default=None, help="planner (repeatable; default gpnet, antipodal)")
+    p.add_argument("--per-category", type=int, default=3, help="objects per procedural category")
+    p.add_argument("--poses", type=int, default=2, help="resting poses (views) per object")
+    p.add_argument("--model", type=Path, default=None, help="GPNet checkpoint (default: the shipped model)")
+    p.add_argument("--seed-base", type=int, default=7_500_000, help="object seeds: seed-base + i per category")
+    p.add_argument("--gpnet-width-bias", type=float, default=None,
+                   help="metres added to GPNet's widths (default: the planner's width_bias)")
+    p.set_defaults(func=_widths)
+    p = bsub.add_parser("segmentation", help="how often segmentation isolates, merges or splits objects of "
+                                             "cluttered scenes (PyBullet body ids as ground truth)")
+    p.add_argument("--scene", choices=("pile", "packed"), default="pile")
+    p.add_argument("--objects", type=int, default=5)
+    p.add_argument("--rounds", type=int, default=20)
+    p.set_defaults(func=_segmentation)
     p = bsub.add_parser("predict", help="GPNet prediction latency (median, p95) and peak memory")
     p.add_argument("--model", type=Path, default=None, help="checkpoint (default: the shipped model)")
     p.add_argument("--naive", action="store_true", help="the shipped GPNet-Naive model")
@@ -54,6 +69,22 @@ def _planners(args: argparse.Namespace) -> int:
     from gpnet_ros.bench.planner_bench import print_planner_bench, run_planner_bench
 
     print_planner_bench(run_planner_bench(args.planner, repeats=args.repeats))
+    return 0
+
+
+def _widths(args: argparse.Namespace) -> int:
+    from gpnet_ros.bench.width_bench import print_width_bench, run_width_bench
+
+    print_width_bench(run_width_bench(args.planner, args.per_category, args.poses,
+                                      model_path=str(args.model) if args.model else None, seed_base=args.seed_base,
+                                      gpnet_width_bias=args.gpnet_width_bias))
+    return 0
+
+
+def _segmentation(args: argparse.Namespace) -> int:
+    from gpnet_ros.bench.segmentation_bench import print_segmentation_bench, run_segmentation_bench
+
+    print_segmentation_bench(run_segmentation_bench(args.scene, args.objects, args.rounds), args.scene)
     return 0
 
 

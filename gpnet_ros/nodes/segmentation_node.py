@@ -12,7 +12,8 @@ stamp:
                   alone), published just before /object_points: grasp_server keeps its grasps clear
                   of them
   /table_plane    gpnet_msgs/TablePlane     latched; valid = false when no plane was found
-  /diagnostics    diagnostic_msgs/DiagnosticArray  WARN with the reason for empty scenes
+  /diagnostics    diagnostic_msgs/DiagnosticArray  WARN with the reason for empty scenes, and for
+                  objects that may be several touching ones (wider than one graspable object)
   ~/stats         diagnostic_msgs/DiagnosticArray  counts and latency percentiles (1 Hz)
 Every segmentation parameter may be changed at run time (rejected with a reason when invalid).
 """
@@ -58,6 +59,10 @@ _PARAMS = {
                "'nearest_camera' (to the frame origin: the sensor) or 'highest' (above the table)", None),
     "target_point": ("[x, y, z] in the cloud frame for target 'nearest', m", None),
     "full_resolution": ("publish the object at the input's resolution (else the voxel grid)", None),
+    "split_touching": ("split clusters at sharply concave creases (touching objects; "
+                       "gpnet_ros.segmentation.concave_split)", None),
+    "split_concave_deg": ("a crease whose normals turn towards each other by more than this splits, degrees",
+                          (1.0, 90.0)),
     "seed": ("RANSAC seed", (0, 2**31 - 1)),
 }
 
@@ -151,7 +156,10 @@ class SegmentationNode(Node):
         values = {"input_points": seg.input_points, "object_points": len(seg.object_points), "clusters": seg.clusters,
                   "objects": len(seg.objects), "target_id": seg.target_id,
                   **{f"{k}_ms": round(v * 1e3, 1) for k, v in seg.timings_s.items()}}
-        if seg.ok:
+        if seg.ok and seg.warnings:   # objects found, but some may be several touching ones
+            self._report(header, "warn", "; ".join(seg.warnings), values)
+            self.get_logger().warning("; ".join(seg.warnings), throttle_duration_sec=10.0)
+        elif seg.ok:
             self._report(header, "ok", "object found", values)
             self.get_logger().debug(f"object of {len(seg.object_points)} points in {elapsed * 1e3:.0f} ms")
         else:

@@ -185,7 +185,10 @@ class UR5Executor(Node):
             ("table_clearance", 0.0, "how far the arm links and the open gripper's bounding points stay above the "
              "table, m", (0.0, 0.2)),
             ("max_tracking_error", 0.15, "rad of tracking error before a motion fails", (0.001, 1.0)),
-            ("grasp_force", 40.0, "finger force, N", (1.0, 200.0)))])
+            ("grasp_force", 40.0, "finger force, N", (1.0, 200.0)),
+            ("open_to_width", False, "open the gripper only to the grasp's width plus open_margin before the approach "
+             "(else to the full stroke): in clutter the fingers then touch fewer neighbours", None),
+            ("open_margin", 0.02, "with open_to_width: opening beyond the grasp's width, m", (0.0, 0.085)))])
         self.transform_timeout, self.robot_timeout = v["transform_timeout"], v["robot_timeout"]
         self.joint_names = [str(n) for n in v["joint_names"]]
         if len(self.joint_names) != len(JOINT_NAMES) or len(set(self.joint_names)) != len(JOINT_NAMES):
@@ -200,7 +203,7 @@ class UR5Executor(Node):
                              (v["max_acceleration"],) * 6, (v["max_jerk"],) * 6)
         self._config = ExecutionConfig(limits=limits, **{k: v[k] for k in (
             "pre_grasp_distance", "approach_speed", "lift_speed", "table_z", "table_clearance", "max_tracking_error",
-            "grasp_force")})
+            "grasp_force")}, open_margin=float(v["open_margin"]) if v["open_to_width"] else None)
         self._joints: np.ndarray | None = None
         self._joints_seq = 0
         self._busy = threading.Lock()

@@ -17,6 +17,8 @@ from gpnet_ros.model.proposals import anchor_grid, proposal_pairs, prune_anchors
 from gpnet_ros.model.training_data import crop, resample
 
 MAX_WIDTH = 0.085
+#: GPNetPlanner.width_bias default, metres (see its docstring).
+WIDTH_BIAS = 0.006
 #: GPNetPlanner.checks values.
 CHECKS = ("cloud", "table", "none")
 
@@ -63,7 +65,12 @@ class GPNetPlanner:
       "table": only the table (object frame z = 0), which needs no cloud; without it bowls
         were grasped by their foot, through the table;
       "none": the network's grasps as they are.
-    A check that removes every grasp leaves the view without grasps (NO_GRASPS)."""
+    A check that removes every grasp leaves the view without grasps (NO_GRASPS).
+
+    width_bias: metres added to every regressed width (the contacts pushed apart symmetrically
+    about the centre, at most to the stroke). The shipped model's widths fall short of the
+    object's width at the contacts by a median 6.6 mm (``gpnet bench widths``, objects with seeds
+    from 7,500,000; docs/DESIGN_NOTES.md), so the default adds 6 mm."""
 
     model: GPNet
     num_contacts: int = 256
@@ -75,6 +82,7 @@ class GPNetPlanner:
     check_block: int = 256
     enough_checked: int = 300
     device: str = "cpu"
+    width_bias: float = WIDTH_BIAS
     name: str = "gpnet"
     info: dict = field(default_factory=dict)
     gripper_checks: GripperChecks = field(default_factory=GripperChecks)
@@ -138,6 +146,7 @@ class GPNetPlanner:
         keep = _threshold_or_top(score, self.score_threshold, self.min_keep)
         c1 = contact[keep].double().cpu().numpy()
         c2 = (2.0 * centre[keep] - contact[keep]).double().cpu().numpy()
+        c1, c2 = _widened(c1, c2, self.width_bias)
         phi = torch.atan2(pitch[keep, 1], pitch[keep, 0]).double().cpu().numpy()
         t3 = time.perf_counter()
         final = score[keep] if self.rank == "score" else score[keep] * ap[keep]
@@ -168,6 +177,18 @@ class GPNetPlanner:
                     following >= len(ranked) or ranked.scores[following] <= kept[self.enough_checked - 1]):
                 break
         return GraspSet.concatenate(parts, grasps.frame).sorted() if parts else ranked
+
+
+def _widened(c1: np.ndarray, c2: np.ndarray, bias: float) -> tuple[np.ndarray, np.ndarray]:
+    """Contacts (N, 3) each moved ``bias`` / 2 apart along their line (the width grows by
+    ``bias``, at most to MAX_WIDTH, never below 2 mm); the midpoint stays."""
+    if bias == 0 or len(c1) == 0:
+        return c1, c2
+    d = c2 - c1
+    w = np.linalg.norm(d, axis=1, keepdims=True)
+    new = np.clip(w + bias, 0.002, MAX_WIDTH * (1 - 1e-9))   # the norm of the new span may round up
+    mid, u = 0.5 * (c1 + c2), d / np.maximum(w, 1e-12)
+    return mid - 0.5 * new * u, mid + 0.5 * new * u
 
 
 def _threshold_or_top(values: torch.Tensor, threshold: float, min_keep: int) -> torch.Tensor:

@@ -11,7 +11,10 @@ Steps (all in the cloud's own frame, metres):
   4. points within ``plane_distance`` of the plane or under it removed, and those higher than
      ``max_object_height`` above it;
   5. statistical outlier removal;
-  6. DBSCAN clusters: every cluster is an object (``Segmentation.objects``, ids 0, 1, ... from
+  6. DBSCAN clusters, each split where touching objects meet in a sharply concave crease
+     (``split_touching``, camera frames only: gpnet_ros.segmentation.concave_split); objects
+     wider along the table than one graspable object are reported in ``warnings``. Every
+     segment is an object (``Segmentation.objects``, ids 0, 1, ... from
      the largest); the target is chosen by ``target``: the largest, the one nearest
      ``target_point`` ("nearest"), nearest the frame origin ("nearest_camera": the sensor, for
      camera frames) or the highest above the table ("highest");
@@ -30,6 +33,8 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
+
+from gpnet_ros.segmentation.concave_split import SplitConfig, normals_towards, split_cluster, suspect
 
 
 class SegmentationStatus(enum.Enum):
@@ -82,6 +87,8 @@ class SegmentationConfig:
     target_point: tuple[float, float, float] = (0.0, 0.0, 0.0)
     full_resolution: bool = True
     seed: int = 0
+    split_touching: bool = True
+    split_concave_deg: float = 10.0
 
     def __post_init__(self) -> None:
         if self.target not in TARGETS:
@@ -102,7 +109,8 @@ class Segmentation:
     """object_points (M,3) float64 in the input frame; plane (4,) a,b,c,d with a unit normal
     pointing away from the table; object_base (3,) the cluster centroid projected onto the plane;
     clusters: how many clusters were found; objects: every object found (ids from the largest),
-    target_id: the id of the target among them (-1 when none); timings_s per step."""
+    target_id: the id of the target among them (-1 when none); timings_s per step; warnings:
+    objects that may be several touching ones (wider than one graspable object)."""
 
     status: SegmentationStatus
     reason: str = ""
@@ -114,6 +122,7 @@ class Segmentation:
     target_id: int = -1
     input_points: int = 0
     timings_s: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -180,6 +189,10 @@ def segment_tabletop(points: np.ndarray, config: SegmentationConfig = Segmentati
     cand = np.asarray(obj.points)
     labels = np.asarray(obj.cluster_dbscan(config.cluster_eps, config.cluster_min_points, print_progress=False))
     t["cluster"] = time.perf_counter()
+    clusters = len([c for c in np.unique(labels) if c >= 0])
+    if config.split_touching and abs(plane[3]) > 0.02:   # a camera frame (the sensor at the origin)
+        labels = _split_touching(cand, labels, config)
+        t["split"] = time.perf_counter()
     ids = [c for c in np.unique(labels) if c >= 0]
     if not ids:
         return done(SegmentationStatus.NO_OBJECT,
@@ -187,8 +200,27 @@ def segment_tabletop(points: np.ndarray, config: SegmentationConfig = Segmentati
                     plane=plane)
     objects = _objects(pts, index, cand, labels, ids, plane, config)
     target = choose_target(objects, config.target, config.target_point)
+    warnings = [f"object {o.id} spans more than {100 * SplitConfig.max_footprint:.0f} cm along the table: perhaps "
+                "several touching objects" for o in objects if suspect(o.points, plane)]
     return done(SegmentationStatus.OK, object_points=target.points, plane=plane, object_base=target.base,
-                clusters=len(ids), objects=objects, target_id=target.id)
+                clusters=clusters, objects=objects, target_id=target.id, warnings=warnings)
+
+
+def _split_touching(cand: np.ndarray, labels: np.ndarray, config: SegmentationConfig) -> np.ndarray:
+    """DBSCAN ``labels`` (N,) of ``cand`` (N, 3, a camera frame) with each cluster split at its
+    concave creases as the sensor at the origin sees them (gpnet_ros.segmentation.concave_split);
+    -1 (noise) kept."""
+    split = SplitConfig(max_concave_deg=config.split_concave_deg, min_points=config.cluster_min_points)
+    viewpoint = np.zeros(3)
+    normals = normals_towards(cand, viewpoint, split.normal_neighbours)
+    out = np.full(len(labels), -1)
+    next_id = 0
+    for c in [c for c in np.unique(labels) if c >= 0]:
+        m = labels == c
+        parts = split_cluster(cand[m], normals[m], viewpoint, split)
+        out[m] = parts + next_id
+        next_id += int(parts.max()) + 1
+    return out
 
 
 def _objects(pts: np.ndarray, index: np.ndarray, cand: np.ndarray, labels: np.ndarray, ids: list,

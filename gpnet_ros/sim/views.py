@@ -261,6 +261,14 @@ def render_depth(client: int, T_world_camera: np.ndarray, intrinsics: CameraIntr
     return depth.astype(np.float32)
 
 
+def render_labels(client: int, T_world_camera: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
+    """``(H, W)`` int body id seen at each pixel (-1 = none) of PyBullet client ``client`` from the
+    optical frame ``T_world_camera``: the ground truth a segmentation is measured against."""
+    c = intrinsics
+    seg = np.asarray(_camera_image(client, T_world_camera, c)[4]).reshape(c.height, c.width)
+    return np.where(seg < 0, -1, seg & ((1 << 24) - 1)).astype(int)
+
+
 def render_rgb(client: int, T_world_camera: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
     """``(H, W, 3)`` uint8 colour image of PyBullet client ``client`` seen from the optical frame
     ``T_world_camera`` (TinyRenderer, its default light, no shadows): what a colour camera beside

@@ -52,7 +52,9 @@ class ExecutionConfig:
     """pre_grasp_distance: back-off along the approach axis, m; lift_height: TCP rise, m;
     approach_speed / lift_speed: fractions of the joint limits for the slow moves;
     table_z: table height in the base frame, m; table_clearance: how far every arm link and the
-    open gripper must stay above it, m; max_tracking_error: rad before a motion is called failed.
+    open gripper must stay above it, m; max_tracking_error: rad before a motion is called failed;
+    open_margin: None opens the gripper to the full stroke before the approach, a number to the
+    grasp's width plus that margin (in clutter, fingers opened less wide touch fewer neighbours).
     Speeds are fractions of the joint limits (velocity, acceleration and jerk alike)."""
 
     pre_grasp_distance: float = 0.10
@@ -67,6 +69,8 @@ class ExecutionConfig:
     max_tracking_error: float = 0.15  # rad; contact in the final approach deflects the arm (see README)
     max_line_deviation: float = 0.01
     grasp_force: float = 40.0
+    open_margin: float | None = None   # None: open to the full stroke before the approach; else to the
+                                       # planned width plus this margin (m), at most the stroke
     return_to_start: bool = True
     limits: JointLimits = JointLimits()
     gripper: GripperSpec = GripperSpec()
@@ -162,6 +166,12 @@ class GraspExecutor:
             return None, "no IK solution for the lift pose"
         return GraspPlan(index, q_pre, q_grasp, q_lift, float(width)), ""
 
+    def opening(self, width: float) -> float:
+        """How wide the gripper opens before the approach to a grasp of ``width`` (m)."""
+        full = self.config.gripper.max_width
+        margin = self.config.open_margin
+        return full if margin is None else float(min(full, max(0.0, width) + margin))
+
     # -- execution -----------------------------------------------------------------------------
     def cancel(self) -> None:
         self._cancel = True
@@ -222,6 +232,8 @@ class GraspExecutor:
             return res
         res.grasp_index = plan.index
         t0 = time.perf_counter()
+        # open before the approach: after an earlier grasp the fingers may still be closed
+        self.robot.set_gripper(self.opening(plan.width))
         steps = [(plan.q_pre, Phase.APPROACH, 1.0), (plan.q_grasp, Phase.GRASP, self.config.approach_speed)]
         for q, phase, speed in steps:
             ok, why = self._move(q, phase, plan.index, speed)
