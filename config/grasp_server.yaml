@@ -9,6 +9,9 @@ grasp_server:
     table_height: 0.0      # table surface z in a z-up cloud frame, m (when no /table_plane in that frame)
     use_table_plane: true  # object frame from /table_plane (segmentation_node) when in the cloud's frame
     seed: 0                # seed of sampling planners
+    table_wait: 0.5        # seconds a cloud waits for its own /table_plane and /obstacle_points
+    avoid_obstacles: true  # drop grasps whose open gripper would hit /obstacle_points (the other objects)
+    plan_for: target       # target: /object_points (segmentation_node's target) | any: every object of /objects
     stats_period: 1.0      # seconds between ~/stats messages
     target_frame: ""       # publish grasps in this frame (e.g. base_link), via tf; "" = the cloud's frame
     tf_timeout: 0.5        # seconds to wait for the transform to target_frame

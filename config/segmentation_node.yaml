@@ -15,7 +15,9 @@ segmentation_node:
     outlier_std_ratio: 2.0
     cluster_eps: 0.015         # DBSCAN radius, m
     cluster_min_points: 30
-    target: largest            # largest | nearest (to target_point)
+    target: largest            # largest | nearest (to target_point) | nearest_camera | highest
     target_point: [0.0, 0.0, 0.0]
     full_resolution: true      # publish the object at the camera's resolution
+    split_touching: true       # split clusters at sharply concave creases (touching objects; camera frames)
+    split_concave_deg: 10.0    # how sharply, degrees
     seed: 0

@@ -27,9 +27,10 @@ Serves (as ur_robot_driver and a Robotiq 2F-85 driver on Jazzy do):
   ~/scene_state       gpnet_msgs/srv/GetSceneState: every object's pose, on the table or not, held
                       or not (for judging only)
   ~/remove_held       std_srvs/srv/Trigger: take away the object both fingers hold (the clutter
-                      protocol's "drop it outside the table"); fails when none is held
-  ~/remove_fallen     std_srvs/srv/Trigger: take away the objects that left the table (knocked off),
-                      except one held; the message names them
+                      protocol's "drop it outside the table") and let the rest settle; fails when
+                      none is held
+  ~/remove_fallen     std_srvs/srv/Trigger: let the scene settle, then take away the objects that
+                      left the table (knocked off), except one held; the message names them
   ~/capture           std_srvs/srv/Trigger: publish a camera cloud now
 
 Bad requests are answered with success = false and the reason, and change nothing (the scene,
@@ -417,6 +418,7 @@ class SimRobot(Node):
             held = self._scene.held()
             if held is not None:
                 self._scene.remove(held)
+                self._scene.settle(SETTLE_STEPS)     # what leaned on it comes to rest
                 return held.name
             if self._holding():
                 name = self.cell.world.object_name
@@ -431,6 +433,8 @@ class SimRobot(Node):
 
     def _on_remove_fallen(self, _req, res: Trigger.Response) -> Trigger.Response:
         def remove():
+            if self._scene.objects:
+                self._scene.settle(SETTLE_STEPS)     # what the attempt pushed comes to rest first
             gone = [o for o in self._scene.objects if o not in self._scene.on_table() and o != self._scene.held()]
             for o in gone:
                 self._scene.remove(o)
@@ -595,6 +599,11 @@ class SimRobot(Node):
         self._gripper_action.destroy()
         self.cell.close()
         super().destroy_node()
+
+
+#: Physics steps a cluttered scene may take to come to rest after an object is taken away or an
+#: attempt pushed it (as the in-process clutter protocol allows).
+SETTLE_STEPS = 600
 
 
 def clutter_problem(req: ResetClutter.Request) -> str:
