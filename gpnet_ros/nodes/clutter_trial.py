@@ -20,6 +20,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from std_srvs.srv import Trigger
 
 from gpnet_msgs.msg import GraspArray, SegmentedObjectArray
@@ -79,6 +81,7 @@ class ClutterTrial(TrialNode):
         objs = round_objects(r, int(v["objects"]), int(v["seed"]))
         with self._lock:
             self._grasps.clear()
+        self._set_server_seed(seed)             # the first cloud goes out with the reset
         res = self._call(self._reset_clutter, ResetClutter.Request(
             categories=[c for c, _ in objs], seeds=[k for _, k in objs], layout=str(v["scene"]), seed=seed,
             fit_gripper=not v["full_size"]))
@@ -88,7 +91,7 @@ class ClutterTrial(TrialNode):
             return rec
         ready, failures = time_to_seconds(res.stamp), 0
         while True:
-            attempt, picture, ready = self._attempt(len(rec.attempts), ready)
+            attempt, picture, ready = self._attempt(len(rec.attempts), ready, seed)
             if attempt is None:
                 rec.end = picture["why"]
                 break
@@ -106,10 +109,20 @@ class ClutterTrial(TrialNode):
                 break
         return rec
 
-    def _attempt(self, index: int, ready: float) -> tuple[Attempt | None, dict, float]:
+    def _set_server_seed(self, seed: int) -> None:
+        """grasp_server's sampling seed for the next cloud: as in the in-process protocol, each
+        attempt samples anew (with one seed a grasp that missed would come back on the same
+        scene, attempt after attempt)."""
+        res = self._call(self._params, SetParameters.Request(parameters=[Parameter(
+            name="seed", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=int(seed)))]))
+        if not res.results[0].successful:
+            raise RuntimeError(f"grasp_server refused seed {seed}: {res.results[0].reason}")
+
+    def _attempt(self, index: int, ready: float, seed: int) -> tuple[Attempt | None, dict, float]:
         """One attempt on the scene as it is since sim time ``ready``: (the attempt, its picture
         with the objects left on the table, the time the next attempt's cloud must follow), or
-        (None, {"why": ...}, ready) when there was nothing to try."""
+        (None, {"why": ...}, ready) when there was nothing to try. The next cloud is planned
+        with seed ``seed + index + 1``."""
         rec: dict = {}
         msg = self._wait_grasps(ready, rec)
         if msg is None:
@@ -136,6 +149,7 @@ class ClutterTrial(TrialNode):
         after = self._call(self._scene_state, GetSceneState.Request())
         picture = {k: rec[k] for k in ("cloud_camera", "grasp_camera", "width", "image_rgb", "image_k") if k in rec}
         picture["left"] = sum(after.on_table)
+        self._set_server_seed(seed + index + 1)
         self._call(self._capture, Trigger.Request())            # a cloud of the scene as it is now
         return attempt, picture, time_to_seconds(after.stamp)
 
