@@ -30,6 +30,13 @@ def _scene() -> np.ndarray:
     return pts
 
 
+def _scene_cloud(sec: int) -> PointCloud2:
+    """``_scene()`` as an organised world-frame cloud stamped ``sec`` s."""
+    header = Header(frame_id="world")
+    header.stamp.sec = sec
+    return xyz_to_cloud(_scene(), header, organised_shape=(100, 300))
+
+
 def test_every_object_is_published_and_the_target_follows_the_rule(ros_node, ros_domain, tmp_path):
     node = NodeProcess("segmentation_node", [], env=ros_environment(ros_domain),
                        log_path=tmp_path / "segmentation_node.log").start()
@@ -39,10 +46,7 @@ def test_every_object_is_published_and_the_target_follows_the_rule(ros_node, ros
         ros_node.create_subscription(SegmentedObjectArray, "objects", arrays.append, 10)
         ros_node.create_subscription(PointCloud2, "object_points", targets.append, 10)
         pub = ros_node.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
-        header = Header(frame_id="world")
-        header.stamp.sec = 3
-        pts = _scene()
-        cloud = xyz_to_cloud(pts, header, organised_shape=(100, 300))
+        cloud = _scene_cloud(3)
         assert spin_until(ros_node, lambda: (pub.publish(cloud), bool(arrays) and bool(targets))[1], 60), \
             node.log_text()
         msg = arrays[0]
@@ -163,9 +167,7 @@ def test_grasp_server_plans_for_any_object_by_id_or_by_point(ros_node, ros_domai
         ros_node.create_subscription(GraspArray, "grasps/scored", grasps.append, 10)
         ros_node.create_subscription(SegmentedObjectArray, "objects", arrays.append, 10)
         pub = ros_node.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
-        header = Header(frame_id="world")
-        header.stamp.sec = 4
-        cloud = xyz_to_cloud(_scene(), header, organised_shape=(100, 300))
+        cloud = _scene_cloud(4)
         assert spin_until(ros_node, lambda: (pub.publish(cloud), bool(grasps) and bool(arrays))[1], 90), \
             seg.log_text() + server.log_text()
         scene = next(a for a in arrays if a.header.stamp.sec == 4)

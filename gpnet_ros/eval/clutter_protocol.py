@@ -160,8 +160,7 @@ def run_round(cell: RobotCell, models: list, planner, round_index: int, seed: in
             failures += 1
         cell.reset_robot(cell.q_home)               # open, at the start, for the next attempt
         scene.settle(max_steps=600)
-        for o in [o for o in scene.objects if o not in scene.on_table()]:
-            scene.remove(o)                          # knocked off the table: gone, not removed
+        scene.remove_fallen()                        # knocked off the table: gone, not removed
         rec.attempts.append(attempt)
         rec.pictures.append(picture)
         if on_attempt is not None:

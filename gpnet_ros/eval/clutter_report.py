@@ -33,13 +33,22 @@ def write_results(rounds: dict[str, list[Round]], out_dir: Path, scene: str, obj
                   **extra) -> dict[str, dict]:
     """results.json (summaries, rounds, ``complete``, ``extra`` keys) and results.md in
     ``out_dir``, written atomically after every round; returns {planner: {summary, rounds}}."""
+    results = {name: {"summary": summarize(rs), "rounds": [r.to_dict() for r in rs]} for name, rs in rounds.items()}
+    write_summaries(results, out_dir, scene, objects, complete, **extra)
+    return results
+
+
+def write_summaries(results: dict[str, dict], out_dir: Path, scene: str, objects: int, complete: bool = True,
+                    **extra) -> str:
+    """results.json and results.md in ``out_dir`` (atomically) from {planner: {summary, rounds}}
+    as :func:`write_results` makes them (or as read back from runs); returns the markdown."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    results = {name: {"summary": summarize(rs), "rounds": [r.to_dict() for r in rs]} for name, rs in rounds.items()}
     doc = {"scene": scene, "objects": objects, **extra, "complete": complete, "planners": results}
     atomic_write_text(out_dir / "results.json", json.dumps(doc, indent=1))
-    atomic_write_text(out_dir / "results.md", markdown(results, scene, objects))
-    return results
+    table = markdown(results, scene, objects)
+    atomic_write_text(out_dir / "results.md", table)
+    return table
 
 
 def round_strip(rec: Round, planner: str, out_dir: Path) -> Path | None:

@@ -220,14 +220,9 @@ def _clutter_report(results: dict[str, dict], clutter: ClutterRun, out_dir: Path
                     t_start: float) -> int:
     """The planners' clutter results side by side in out_dir (results.json, results.md); the
     strips stay in each planner's folder. Returns 1 when the run is incomplete, else 0."""
-    from gpnet_ros.core.atomic_io import atomic_write_text
-    from gpnet_ros.eval.clutter_report import markdown
+    from gpnet_ros.eval.clutter_report import write_summaries
 
-    doc = {"scene": clutter.scene, "objects": clutter.objects, "full_size": clutter.full_size,
-           "complete": complete, "planners": results}
-    atomic_write_text(out_dir / "results.json", json.dumps(doc, indent=1))
-    table = markdown(results, clutter.scene, clutter.objects)
-    atomic_write_text(out_dir / "results.md", table)
+    table = write_summaries(results, out_dir, clutter.scene, clutter.objects, complete, full_size=clutter.full_size)
     print("\n" + table)
     print(f"[demo] {time.monotonic() - t_start:.0f} s in all; results in {out_dir}/results.md, a picture per round "
           f"in {out_dir}/<planner>/round_NN_<planner>.png", flush=True)

@@ -20,16 +20,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.msg import ParameterType, ParameterValue
 from std_srvs.srv import Trigger
 
 from gpnet_msgs.msg import GraspArray, SegmentedObjectArray
 from gpnet_msgs.srv import GetSceneState, ResetClutter
 from gpnet_ros.eval.clutter_protocol import Attempt, Round, round_objects, summarize
 from gpnet_ros.eval.clutter_report import round_strip, write_results
-from gpnet_ros.nodes.grasp_trial import TrialNode
-from gpnet_ros.nodes.node_runner import run_node
+from gpnet_ros.nodes.grasp_trial import TrialNode, run_protocol_node
 from gpnet_ros.ros.parameters import Param
 from gpnet_ros.ros.robot_messages import time_to_seconds
 
@@ -113,10 +111,8 @@ class ClutterTrial(TrialNode):
         """grasp_server's sampling seed for the next cloud: as in the in-process protocol, each
         attempt samples anew (with one seed a grasp that missed would come back on the same
         scene, attempt after attempt)."""
-        res = self._call(self._params, SetParameters.Request(parameters=[Parameter(
-            name="seed", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=int(seed)))]))
-        if not res.results[0].successful:
-            raise RuntimeError(f"grasp_server refused seed {seed}: {res.results[0].reason}")
+        self._set_server_parameter("seed", ParameterValue(type=ParameterType.PARAMETER_INTEGER,
+                                                          integer_value=int(seed)))
 
     def _attempt(self, index: int, ready: float, seed: int) -> tuple[Attempt | None, dict, float]:
         """One attempt on the scene as it is since sim time ``ready``: (the attempt, its picture
@@ -162,15 +158,7 @@ class ClutterTrial(TrialNode):
 
 
 def main(args: list[str] | None = None) -> int:
-    holder = {}
-
-    def make() -> ClutterTrial:
-        holder["node"] = ClutterTrial()
-        return holder["node"]
-
-    code = run_node(make, args, threads=4)
-    node = holder.get("node")
-    return code if code else (node.exit_code if node is not None else 1)
+    return run_protocol_node(ClutterTrial, args)
 
 
 if __name__ == "__main__":

@@ -357,13 +357,11 @@ class GraspServer(Node):
                             "scene", time.perf_counter() - t0, self._planner_name)
         t1 = time.perf_counter()
         plane, table_source = self._table_for(scene.header, None, wait)
+        k = max_grasps or int(self.get_parameter("max_grasps").value)
         with self._plan_lock:
             name = self._planner_name
-            plan = plan_scene(self._planner, objects, plane, frame,
-                              max_grasps or int(self.get_parameter("max_grasps").value),
-                              int(self.get_parameter("seed").value),
+            plan = plan_scene(self._planner, objects, plane, frame, k, int(self.get_parameter("seed").value),
                               float(self.get_parameter("table_height").value), ids)
-        k = max_grasps or int(self.get_parameter("max_grasps").value)
         planned = _Planned(plan.grasps.top(k), plan.status, plan.message, name=name, object_ids=plan.object_ids[:k],
                            sources={"table": table_source, "obstacles": f"{len(objects) - 1} other objects",
                                     "objects": len(objects)})

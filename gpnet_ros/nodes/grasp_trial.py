@@ -111,12 +111,16 @@ class TrialNode(Node):
         """Switch grasp_server to the ``planner`` parameter (when set), then wait for its grasps topic."""
         planner = str(self.get_parameter("planner").value)
         if planner:
-            res = self._call(self._params, SetParameters.Request(parameters=[Parameter(
-                name="planner", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=planner))]))
-            if not res.results[0].successful:
-                raise RuntimeError(f"grasp_server refused planner '{planner}': {res.results[0].reason}")
+            self._set_server_parameter("planner", ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                                 string_value=planner))
         if not self._wait_for_publisher("grasps/scored", 60.0):
             self.get_logger().warning("no publisher of grasps/scored (is grasp_server running?); waiting per trial")
+
+    def _set_server_parameter(self, name: str, value: ParameterValue) -> None:
+        """Set one of grasp_server's parameters (RuntimeError with its reason when refused)."""
+        res = self._call(self._params, SetParameters.Request(parameters=[Parameter(name=name, value=value)]))
+        if not res.results[0].successful:
+            raise RuntimeError(f"grasp_server refused {name}: {res.results[0].reason}")
 
     def _wait_grasps(self, ready: float, rec: dict) -> GraspArray | None:
         """The first /grasps/scored computed from a cloud stamped at or after sim time ``ready``
@@ -349,16 +353,22 @@ def _failed_record(name: str, trial: int, pose_seed: int, reason: str = "") -> d
             "grasp_index": -1, "planning_s": 0.0, "execution_s": 0.0, "sim_time_s": 0.0}
 
 
-def main(args: list[str] | None = None) -> int:
+def run_protocol_node(node_class: type[TrialNode], args: list[str] | None = None) -> int:
+    """Run a protocol node until its protocol ends: the process exit code (the node's own, or
+    run_node's when the node did not start or was stopped from outside)."""
     holder = {}
 
-    def make() -> GraspTrial:
-        holder["node"] = GraspTrial()
+    def make() -> TrialNode:
+        holder["node"] = node_class()
         return holder["node"]
 
     code = run_node(make, args, threads=4)
     node = holder.get("node")
     return code if code else (node.exit_code if node is not None else 1)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_protocol_node(GraspTrial, args)
 
 
 if __name__ == "__main__":

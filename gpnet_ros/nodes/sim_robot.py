@@ -433,12 +433,10 @@ class SimRobot(Node):
 
     def _on_remove_fallen(self, _req, res: Trigger.Response) -> Trigger.Response:
         def remove():
-            if self._scene.objects:
-                self._scene.settle(SETTLE_STEPS)     # what the attempt pushed comes to rest first
-            gone = [o for o in self._scene.objects if o not in self._scene.on_table() and o != self._scene.held()]
-            for o in gone:
-                self._scene.remove(o)
-            return [o.name for o in gone]
+            if not self._scene.objects:
+                return []
+            self._scene.settle(SETTLE_STEPS)         # what the attempt pushed comes to rest first
+            return [o.name for o in self._scene.remove_fallen(keep=self._scene.held())]
 
         ok, value = self._run(remove)
         res.success = ok

@@ -31,9 +31,10 @@ PILE_AREA = 0.30
 LAYOUTS = ("pile", "packed")
 
 
-@dataclass
+@dataclass(eq=False)
 class SceneObject:
-    """One object of a cluttered scene: its model (gpnet_ros.objects ObjectModel) and body."""
+    """One object of a cluttered scene: its model (gpnet_ros.objects ObjectModel) and body; two
+    are equal only when they are the same object."""
 
     name: str
     body: int
@@ -71,8 +72,7 @@ class ClutterScene:
         if layout not in LAYOUTS:
             raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
         (self.pile if layout == "pile" else self.packed)(models, seed)
-        for o in [o for o in self.objects if o not in self.on_table()]:
-            self.remove(o)
+        self.remove_fallen()
         return list(self.objects)
 
     def _add(self, model) -> SceneObject:
@@ -184,6 +184,15 @@ class ClutterScene:
                    for link in cell.finger_links):
                 return o
         return None
+
+    def remove_fallen(self, keep: SceneObject | None = None) -> list[SceneObject]:
+        """Take away the objects no longer on the table (knocked off, fallen off), except
+        ``keep``; returns them."""
+        on_table = self.on_table()
+        gone = [o for o in self.objects if o not in on_table and o is not keep]
+        for o in gone:
+            self.remove(o)
+        return gone
 
     def remove(self, obj: SceneObject) -> None:
         """Take ``obj`` out of the scene (the protocol drops it outside the table area)."""
