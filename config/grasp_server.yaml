@@ -6,6 +6,8 @@ grasp_server:
     model_path: ""         # GPNet checkpoint ("" = the installed shipped model)
     device: cpu            # cpu | cuda | auto
     max_grasps: 20         # publish at most this many grasps, best first
+    nms_distance: 0.04     # NMS distance, m (the paper's; clutter removal: 0.02)
+    nms_angle_deg: 60.0    # NMS angle, deg (the paper's; clutter removal: 30)
     table_height: 0.0      # table surface z in a z-up cloud frame, m (when no /table_plane in that frame)
     use_table_plane: true  # object frame from /table_plane (segmentation_node) when in the cloud's frame
     seed: 0                # seed of sampling planners

@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from gpnet_ros.eval.clutter_protocol import plan_scene, run_round, summarize
+from gpnet_ros.eval.clutter_protocol import category_of, plan_scene, run_round, summarize
+from gpnet_ros.eval.clutter_report import markdown
 from gpnet_ros.objects.procedural import generate_object
 from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
 from gpnet_ros.sim.clutter import ClutterScene
@@ -33,6 +34,20 @@ def test_one_round_removes_objects_or_says_why(cell, models):
     assert s["attempts"] == len(rec.attempts) and s["declutter_rate"] == rec.removed / 3
     assert json.loads(json.dumps(rec.to_dict()))["grasp_success_rate"] == rec.successes / len(rec.attempts)
     assert ClutterScene(cell).objects == [] and cell.render_cloud().size   # the scene was cleared
+    # the object each executed grasp went for, and the success rate by its category
+    executed = [a for a in rec.attempts if "no candidate" not in a.reason]
+    assert executed and all(a.target in rec.placed for a in executed)
+    assert all(a.removed == a.target for a in rec.attempts if a.success)
+    cats = s["by_category"]
+    assert sum(v[1] for v in cats.values()) == len(executed) and sum(v[0] for v in cats.values()) == rec.successes
+    assert set(cats) <= {"soda_can", "cuboid", "mug"}
+    table = markdown({"antipodal": {"summary": s, "rounds": [rec.to_dict()]}}, "pile", 3)
+    assert "by the category" in table and all(f"{v[0]}/{v[1]}" in table for v in cats.values())
+
+
+def test_categories_come_from_procedural_names():
+    assert category_of("soda_can_7001203") == "soda_can" and category_of("bowl_7001202_x0.650") == "bowl"
+    assert category_of("duck_vhacd") == "duck_vhacd" and category_of("") == ""
 
 
 def test_scene_planning_ranks_every_objects_grasps_together(cell, models):

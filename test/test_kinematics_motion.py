@@ -11,7 +11,7 @@ import pytest
 
 from gpnet_ros.kinematics.ur5 import JointLimits, forward_kinematics, ik_nearest, inverse_kinematics
 from gpnet_ros.sim.robot_model import write_ur5_urdf
-from gpnet_ros.trajectories.ruckig_motion import MotionError, plan_motion, plan_stop
+from gpnet_ros.trajectories.ruckig_motion import MotionError, plan_motion, plan_path, plan_stop
 
 LIMITS = JointLimits()
 
@@ -100,6 +100,32 @@ def test_stop_from_mid_motion_reaches_rest_within_limits():
     np.testing.assert_allclose(stop.positions[0], traj.positions[k], atol=1e-9)
     np.testing.assert_allclose(stop.velocities[0], traj.velocities[k], atol=1e-6)
     assert stop.duration >= (np.abs(traj.velocities[k]) / np.asarray(LIMITS.acceleration)).max() - 0.005
+
+
+def test_a_path_motion_stays_on_its_path_and_within_the_velocity_limits():
+    """Waypoints of a straight TCP line (IK every centimetre): the samples stay on the TCP
+    line, start and end at rest on the path's ends, and move no joint faster than its limit."""
+    q = np.array([0.3, -1.4, 1.6, -1.8, -1.57, 0.2])
+    T0 = forward_kinematics(q)
+    path = [q]
+    for z in np.linspace(0.0, 0.25, 26)[1:]:
+        T = T0.copy()
+        T[2, 3] += z
+        path.append(ik_nearest(T, path[-1], LIMITS))
+    path = np.array(path)
+    period = 0.005
+    traj = plan_path(path, LIMITS.scaled(0.5, 0.5, 0.5), period)
+    assert np.allclose(traj.positions[0], path[0]) and np.allclose(traj.final, path[-1])
+    assert np.allclose(traj.velocities[[0, -1]], 0.0, atol=1e-9)
+    assert np.all(np.abs(traj.velocities) <= np.asarray(LIMITS.velocity) * 0.5 + 1e-6)
+    sideways = [np.linalg.norm(forward_kinematics(x)[:2, 3] - T0[:2, 3]) for x in traj.positions]
+    assert max(sideways) < 1e-3                                  # a joint-space move swings ~3 cm
+    joint = plan_motion(path[0], path[-1], LIMITS.scaled(0.5, 0.5, 0.5), period)
+    assert max(np.linalg.norm(forward_kinematics(x)[:2, 3] - T0[:2, 3]) for x in joint.positions) > 5e-3
+    with pytest.raises(MotionError, match="at least 2"):
+        plan_path(path[:1], LIMITS)
+    with pytest.raises(MotionError, match="joint limits"):
+        plan_path(np.vstack([path, np.full(6, 7.0)]), LIMITS)
 
 
 def test_bad_motion_requests_are_clear_errors():

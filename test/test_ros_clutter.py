@@ -13,7 +13,9 @@ from sensor_msgs.msg import PointCloud2
 from std_srvs.srv import Trigger
 
 from gpnet_msgs.srv import GetObjectState, GetSceneState, ResetClutter, ResetScene
+from gpnet_ros.launch.closed_loop_demo import clutter_server_arguments
 from gpnet_ros.launch.processes import NodeProcess, ros_environment
+from gpnet_ros.nodes.sim_robot import gripper_outcome
 from gpnet_ros.ros.robot_messages import time_to_seconds
 
 pytestmark = pytest.mark.ros
@@ -21,6 +23,16 @@ pytestmark = pytest.mark.ros
 
 def _start(name, args, env, tmp_path):
     return NodeProcess(name, args, env=env, log_path=tmp_path / f"{name}.log").start()
+
+
+def test_an_object_between_the_fingers_stalls_the_gripper_even_when_thin():
+    """A thin wall held 1.6 mm from closed stalls the fingers (the executor goes on to lift);
+    over ROS such grasps were once judged "closed on nothing" and abandoned."""
+    assert gripper_outcome(0.0, 0.0016, held=True) == (False, True)
+    assert gripper_outcome(0.0, 0.030, held=True) == (False, True)
+    assert gripper_outcome(0.0, 0.0003, held=False) == (True, False)      # closed on nothing
+    assert gripper_outcome(0.085, 0.0849, held=False) == (True, False)    # opened
+    assert gripper_outcome(0.0, 0.010, held=False) == (False, False)      # stopped short, nothing held
 
 
 def test_sim_robot_builds_clutter_reports_it_and_goes_back_to_one_object(ros_node, ros_domain, tmp_path):
@@ -77,7 +89,7 @@ def test_one_round_of_clutter_removal_over_ros(ros_domain, tmp_path):
     env = ros_environment(ros_domain)
     nodes = [_start("sim_robot", ["-p", "camera_period:=0.0"], env, tmp_path),
              _start("segmentation_node", [], env, tmp_path),
-             _start("grasp_server", ["-p", "planner:=antipodal", "-p", "plan_for:=any"], env, tmp_path),
+             _start("grasp_server", ["-p", "planner:=antipodal", *clutter_server_arguments()], env, tmp_path),
              _start("ur5_executor", [], env, tmp_path)]
     try:
         trial = _start("clutter_trial", ["-p", "use_sim_time:=true", "-p", "objects:=3", "-p", "rounds:=1",
@@ -94,6 +106,9 @@ def test_one_round_of_clutter_removal_over_ros(ros_domain, tmp_path):
     for a in rnd["attempts"]:
         assert a["success"] == bool(a["removed"]) and (a["success"] or a["reason"]), a
         assert a["objects_seen"] >= 1 and a["candidates"] >= 1 and a["planning_s"] > 0
+        if "no candidate" not in a["reason"]:   # an executed grasp: the object it went for is named
+            assert a["target"] in rnd["placed"], a
+    assert all(a["target"] == a["removed"] for a in rnd["attempts"] if a["success"])
     removed = [a["removed"] for a in rnd["attempts"] if a["success"]]
     assert len(set(removed)) == len(removed) and set(removed) <= set(rnd["placed"])
     assert rnd["removed"] >= 1, rnd     # a seeded pile the baseline clears at least partly

@@ -8,11 +8,11 @@ import pytest
 import trimesh
 from conftest import box_surface
 
-from gpnet_ros.objects.procedural import generate_object
+from gpnet_ros.objects.procedural import MASS_RANGE, generate_object
 from gpnet_ros.objects.scaling import CLUTTER_MIDDLE_SIDE, fit_for_clutter, middle_side, scaled_copy
 from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
 from gpnet_ros.planning.registry import PlanStatus
-from gpnet_ros.planning.scene import SceneObjectPoints, plan_scene
+from gpnet_ros.planning.scene import CLUTTER_NMS, SceneObjectPoints, plan_scene
 
 PLANE = np.array([0.0, 0.0, 1.0, 0.0])   # the table z = 0, z up (world frame)
 
@@ -44,6 +44,24 @@ def test_grasps_of_every_object_ranked_together_with_their_ids():
     assert len(none.grasps) == 0 and none.message.startswith("object 2: ") and none.status is PlanStatus.NO_GRASPS
 
 
+def test_clutter_nms_leaves_the_executor_alternatives_on_a_small_object():
+    """On a 6 cm box the paper's NMS (4 cm / 60 deg) leaves a handful of grasps; CLUTTER_NMS
+    keeps more, the best one first in both, and none two within its distance and angle."""
+    rng = np.random.default_rng(5)
+    box = [SceneObjectPoints(0, box_surface((0.0, 0.0, 0.0), (0.06, 0.05, 0.06), 3000, rng))]
+    paper = plan_scene(AntipodalPlanner(), box, PLANE, max_grasps=30, seed=3)
+    clutter = plan_scene(AntipodalPlanner(), box, PLANE, max_grasps=30, seed=3, nms_distance=CLUTTER_NMS[0],
+                         nms_angle=CLUTTER_NMS[1])
+    assert 0 < len(paper.grasps) < len(clutter.grasps) <= 30
+    assert clutter.grasps.scores[0] == paper.grasps.scores[0]
+    c, R = clutter.grasps.centres, clutter.grasps.rotations
+    for i in range(len(c)):
+        for j in range(i):
+            near = np.linalg.norm(c[i] - c[j]) < CLUTTER_NMS[0]
+            angle = np.arccos(np.clip((np.trace(R[i].T @ R[j]) - 1) / 2, -1, 1))
+            assert not (near and angle < CLUTTER_NMS[1] * 0.5)
+
+
 def test_the_other_objects_are_obstacles():
     """A wall 1 cm beside a box 3 cm thin along x: alone, the box is grasped across x (the open
     finger then stands where the wall is); in the scene no grasp closes along x."""
@@ -67,7 +85,10 @@ def test_objects_too_wide_for_the_gripper_are_shrunk_for_clutter(tmp_path):
     s = CLUTTER_MIDDLE_SIDE / middle_side(big)
     assert fit.name != big.name and middle_side(fit) == pytest.approx(CLUTTER_MIDDLE_SIDE, abs=1e-6)
     assert np.allclose(fit.extents, np.asarray(big.extents) * s, atol=1e-6)
-    assert fit.mass == pytest.approx(big.mass * s ** 3) and fit.friction == big.friction
+    assert fit.mass == pytest.approx(max(big.mass * s ** 3, MASS_RANGE[0])) and fit.friction == big.friction
+    bowl = generate_object("bowl", 7000403, tmp_path)                # 75 mm at its density: 12 g
+    light = fit_for_clutter(bowl, tmp_path)
+    assert bowl.mass * (light.extents[0] / bowl.extents[0]) ** 3 < 0.02 and light.mass == MASS_RANGE[0]
     mesh = trimesh.load(str(fit.mesh_path), force="mesh")
     assert np.allclose(mesh.center_mass, 0.0, atol=1e-4)            # still the centre-of-mass frame
     assert len(fit.collision_paths) == len(big.collision_paths) and all(f.is_file() for f in fit.collision_paths)

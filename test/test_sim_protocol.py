@@ -207,3 +207,44 @@ def test_the_gripper_opens_before_the_approach(cell, can, margin):
     full = cell.config.gripper.max_width
     assert widths[0] == pytest.approx(full if margin is None else min(full, w + margin))
     assert widths[1] == 0.0 and res.success, res
+
+
+@pytest.mark.parametrize("straight", [True, False])
+def test_approach_and_lift_follow_straight_tcp_lines(cell, can, straight):
+    """With straight_lines (the default) the approach and the lift sent to the robot keep the
+    TCP on the straight lines pre-grasp -> grasp -> lift (within 1 mm); joint-space moves
+    (straight_lines False) swing the lift sideways by centimetres. Both lift the can."""
+    from dataclasses import replace
+
+    from gpnet_ros.eval.grasp_protocol import DEFAULT_EXEC_CONFIG
+    from gpnet_ros.kinematics.ur5 import forward_kinematics, tcp_transform
+
+    T_world = cell.reset_scene(can, 0)
+    T = np.linalg.inv(cell.config.T_world_base) @ T_world
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])                  # from above, closing along base x
+    T[2, 3] += 0.01
+    sent, follow = [], cell.follow
+
+    def record(traj, should_stop=None, on_sample=None):
+        sent.append(traj)
+        return follow(traj, should_stop, on_sample)
+
+    cell.follow = record
+    try:
+        ex = GraspExecutor(cell, replace(DEFAULT_EXEC_CONFIG, straight_lines=straight))
+        plan, why = ex.plan_grasp(0, T, 0.07, cell.joint_positions())
+        assert (plan.lift_path is not None) == straight and (plan.approach_path is not None) == straight, why
+        res = ex.execute([(T, 0.07)])
+    finally:
+        del cell.follow
+    assert res.success, res
+    T_tcp = tcp_transform(DEFAULT_EXEC_CONFIG.gripper.tcp_depth)
+
+    def sideways(traj) -> float:   # the TCP's largest distance from the vertical through the grasp
+        return max(np.linalg.norm((forward_kinematics(q) @ T_tcp)[:2, 3] - T[:2, 3]) for q in traj.positions)
+
+    approach, lift = sent[1], sent[2]                        # home -> pre-grasp, approach, lift, return
+    if straight:
+        assert sideways(approach) < 1e-3 and sideways(lift) < 1e-3
+    else:
+        assert sideways(lift) > 5e-3

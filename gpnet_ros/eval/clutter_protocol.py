@@ -14,6 +14,7 @@ objects removed / objects placed (those that came to rest on the table).
 """
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -24,7 +25,7 @@ from gpnet_ros.eval.grasp_protocol import DEFAULT_EXEC_CONFIG, CellRobot, camera
 from gpnet_ros.objects.model import CATEGORIES
 from gpnet_ros.objects.procedural import generate_object
 from gpnet_ros.objects.scaling import fit_for_clutter
-from gpnet_ros.planning.scene import SceneObjectPoints
+from gpnet_ros.planning.scene import CLUTTER_NMS, SceneObjectPoints
 from gpnet_ros.planning.scene import plan_scene as plan_objects
 from gpnet_ros.segmentation.tabletop import segment_tabletop
 from gpnet_ros.sim.clutter import ClutterScene
@@ -53,12 +54,15 @@ def round_models(round_index: int, n: int, seed: int, out_dir: Path, fit: bool =
 
 @dataclass
 class Attempt:
-    """One grasp attempt: the object removed ('' when none), outcome, reason, times (s)."""
+    """One grasp attempt: the object removed ('' when none), outcome, reason, times (s), and
+    the object the executed grasp went for (``target``: the one whose centre of mass was nearest
+    the grasp centre; '' when none was executed or, over ROS, not known)."""
 
     attempt: int
     success: bool
     reason: str
     removed: str = ""
+    target: str = ""
     objects_seen: int = 0
     candidates: int = 0
     planning_s: float = 0.0
@@ -109,13 +113,14 @@ class _SceneRobot(CellRobot):
 
 def plan_scene(planner, cloud: np.ndarray, seed: int, max_grasps: int = 10) -> tuple[list, int, str]:
     """Grasps for every object of ``cloud`` (camera frame), each planned with the other objects
-    as obstacles, ranked together best first (gpnet_ros.planning.scene): ([(score,
-    T_camera_grasp, width), ...], objects seen, why there are none ('' when there are))."""
+    as obstacles, ranked together best first (gpnet_ros.planning.scene, with CLUTTER_NMS):
+    ([(score, T_camera_grasp, width), ...], objects seen, why there are none ('' when there are))."""
     seg = segment_tabletop(cloud)
     if not seg.ok:
         return [], 0, f"segmentation: {seg.reason}"
     plan = plan_objects(planner, [SceneObjectPoints(o.id, o.points) for o in seg.objects], seg.plane,
-                        frame="camera", max_grasps=max_grasps, seed=seed)
+                        frame="camera", max_grasps=max_grasps, seed=seed, nms_distance=CLUTTER_NMS[0],
+                        nms_angle=CLUTTER_NMS[1])
     g = plan.grasps
     ranked = [(float(s), M, float(w)) for s, M, w in zip(g.scores, g.poses.matrices(), g.poses.widths, strict=True)]
     return ranked, len(seg.objects), "" if ranked else "the planner found no grasp on any object"
@@ -130,6 +135,7 @@ def run_round(cell: RobotCell, models: list, planner, round_index: int, seed: in
     rec = Round(round_index, seed, layout, [o.name for o in scene.build(layout, models, seed)])
     rng = np.random.default_rng(seed)
     T_bc = camera_to_base(cell)
+    T_wc = cell.config.T_world_base @ T_bc
     failures = 0
     executor = GraspExecutor(_SceneRobot(cell, scene), exec_config)
     while True:
@@ -145,11 +151,13 @@ def run_round(cell: RobotCell, models: list, planner, round_index: int, seed: in
             rec.end = why
             break
         t1 = time.perf_counter()
+        centres = {o.name: scene.pose(o)[:3, 3] for o in scene.objects}
         res = executor.execute([(T_bc @ M, w) for _, M, w in cands])
         attempt.execution_s = time.perf_counter() - t1
         picture = {"cloud_camera": cloud}
         if res.grasp_index >= 0:
             picture.update(grasp_camera=cands[res.grasp_index][1], width=cands[res.grasp_index][2])
+            attempt.target = nearest_object(centres, (T_wc @ cands[res.grasp_index][1])[:3, 3])
         held = scene.held()
         if res.success and held is not None:
             attempt.success, attempt.reason, attempt.removed = True, "", held.name
@@ -172,12 +180,38 @@ def run_round(cell: RobotCell, models: list, planner, round_index: int, seed: in
     return rec
 
 
+def nearest_object(centres: dict[str, np.ndarray], point: np.ndarray) -> str:
+    """The name whose centre (world, m) is nearest ``point``; '' when there are none."""
+    return min(centres, key=lambda n: float(np.linalg.norm(centres[n] - point)), default="")
+
+
+def category_of(name: str) -> str:
+    """A procedural object's category from its name ('soda_can_7001203' and
+    'bowl_7001202_x0.650' -> 'soda_can', 'bowl'); other names as they are."""
+    m = re.match(r"^(.*?)_\d+(_x[\d.]+)?$", name)
+    return m.group(1) if m else name
+
+
+def by_category(rounds: list[Round]) -> dict[str, tuple[int, int]]:
+    """{category: (successes, attempts)} over the attempts whose target is known."""
+    out: dict[str, list[int]] = {}
+    for r in rounds:
+        for a in r.attempts:
+            if a.target:
+                c = out.setdefault(category_of(a.target), [0, 0])
+                c[0] += int(a.success)
+                c[1] += 1
+    return {k: (v[0], v[1]) for k, v in sorted(out.items())}
+
+
 def summarize(rounds: list[Round]) -> dict:
-    """Overall figures: attempts, successes, grasp success rate, placed, removed, declutter rate."""
+    """Overall figures: attempts, successes, grasp success rate, placed, removed, declutter rate,
+    and [successes, attempts] by the category of the attempts' targets (where known)."""
     attempts = sum(len(r.attempts) for r in rounds)
     successes = sum(r.successes for r in rounds)
     placed = sum(len(r.placed) for r in rounds)
     removed = sum(r.removed for r in rounds)
     return {"rounds": len(rounds), "attempts": attempts, "successes": successes,
             "grasp_success_rate": successes / max(attempts, 1), "placed": placed, "removed": removed,
-            "declutter_rate": removed / max(placed, 1)}
+            "declutter_rate": removed / max(placed, 1),
+            "by_category": {k: list(v) for k, v in by_category(rounds).items()}}

@@ -21,6 +21,14 @@ def markdown(results: dict[str, dict], scene: str, objects: int) -> str:
         s = r["summary"]
         lines.append(f"| {name} | {s['rounds']} | {100 * s['grasp_success_rate']:.1f}% ({s['successes']}/"
                      f"{s['attempts']}) | {100 * s['declutter_rate']:.1f}% ({s['removed']}/{s['placed']}) |")
+    cats = sorted({c for r in results.values() for c in r["summary"].get("by_category", {})})
+    if cats:
+        lines += ["\nGrasp success by the category of the object each attempt went for:\n",
+                  "| planner | " + " | ".join(cats) + " |", "|---|" + "---|" * len(cats)]
+        for name, r in results.items():
+            got = r["summary"].get("by_category", {})
+            lines.append(f"| {name} | " + " | ".join(f"{got[c][0]}/{got[c][1]}" if c in got else "-" for c in cats)
+                         + " |")
     for name, r in results.items():
         ends: dict[str, int] = {}
         for rd in r["rounds"]:

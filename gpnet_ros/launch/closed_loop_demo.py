@@ -21,8 +21,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from gpnet_ros.eval.protocol_objects import DEFAULT_OBJECTS
 from gpnet_ros.launch.processes import NodeProcess, Supervisor, ros_environment
+from gpnet_ros.planning.scene import CLUTTER_NMS
 
 
 def _yaml_list(items: list[str]) -> str:
@@ -103,6 +106,13 @@ def _protocol_node(clutter: ClutterRun | None, objects: list[str], trials: int, 
     return node, _TrialLines(node.log_path, clutter.rounds, counted="attempts; ended", unit="rounds")
 
 
+def clutter_server_arguments() -> list[str]:
+    """grasp_server's arguments for clutter removal: plan for any object of /objects, with the
+    NMS that leaves the executor alternatives (gpnet_ros.planning.scene.CLUTTER_NMS)."""
+    return ["-p", "plan_for:=any", "-p", f"nms_distance:={CLUTTER_NMS[0]:.4f}",
+            "-p", f"nms_angle_deg:={float(np.rad2deg(CLUTTER_NMS[1])):.1f}"]
+
+
 def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, planners: list[str] | None = None,
                          out_dir: Path = Path("out/demo"), domain_id: int | None = None, seed: int = 0,
                          real_time_factor: float = 10.0, gui: bool = False, max_restarts: int = 3,
@@ -127,7 +137,7 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
                     env=env, log_path=logs / "sim_robot.log"),
         NodeProcess("segmentation_node", [], env=env, log_path=logs / "segmentation_node.log"),
         NodeProcess("grasp_server", ["-p", f"planner:={planners[0]}",
-                                     *(["-p", "plan_for:=any"] if clutter is not None else [])],
+                                     *(clutter_server_arguments() if clutter is not None else [])],
                     env=env, log_path=logs / "grasp_server.log"),
         # no use_sim_time: ur5_executor keeps no time of its own (its timeouts are wall time), and
         # every /clock message would wake its executor for nothing

@@ -20,16 +20,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from std_srvs.srv import Trigger
 
 from gpnet_msgs.msg import GraspArray, SegmentedObjectArray
 from gpnet_msgs.srv import GetSceneState, ResetClutter
-from gpnet_ros.eval.clutter_protocol import Attempt, Round, round_objects, summarize
+from gpnet_ros.eval.clutter_protocol import Attempt, Round, nearest_object, round_objects, summarize
 from gpnet_ros.eval.clutter_report import round_strip, write_results
 from gpnet_ros.nodes.grasp_trial import TrialNode, run_protocol_node
 from gpnet_ros.ros.parameters import Param
-from gpnet_ros.ros.robot_messages import time_to_seconds
+from gpnet_ros.ros.robot_messages import pose_to_matrix, time_to_seconds
+from gpnet_ros.ros.tf_buffer import TfBuffer, TransformLookupError
 
 
 class ClutterTrial(TrialNode):
@@ -48,6 +50,7 @@ class ClutterTrial(TrialNode):
         self._remove_held = self.create_client(Trigger, "sim_robot/remove_held", callback_group=self._group)
         self._remove_fallen = self.create_client(Trigger, "sim_robot/remove_fallen", callback_group=self._group)
         self.create_subscription(SegmentedObjectArray, "objects", self._on_scene, 10, callback_group=self._group)
+        self._tf = TfBuffer(self, callback_group=self._group)   # where the executed grasp was, in sim_robot's world
         self.start_protocol()
 
     def _on_scene(self, msg: SegmentedObjectArray) -> None:
@@ -127,8 +130,10 @@ class ClutterTrial(TrialNode):
             return None, {"why": "the planner found no grasp on any object"}, ready
         attempt = Attempt(index, False, "", objects_seen=self._objects_seen(msg), candidates=len(msg.grasps),
                           planning_s=rec["planning_s"])
+        before = self._call(self._scene_state, GetSceneState.Request())
         result = self._execute(msg, rec, ready)
         attempt.execution_s = float(rec.get("execution_s", 0.0))
+        attempt.target = self._target(before, msg.header.frame_id, rec)
         state = self._call(self._scene_state, GetSceneState.Request())
         held = [n for n, h in zip(state.object_names, state.held, strict=True) if h]
         if result is None or not result.success:
@@ -148,6 +153,19 @@ class ClutterTrial(TrialNode):
         self._set_server_seed(seed + index + 1)
         self._call(self._capture, Trigger.Request())            # a cloud of the scene as it is now
         return attempt, picture, time_to_seconds(after.stamp)
+
+    def _target(self, state: GetSceneState.Response, frame: str, rec: dict) -> str:
+        """The object whose centre was nearest the executed grasp's centre (as the in-process
+        protocol names it); '' when no grasp ran or the world frame is not in tf."""
+        if "grasp_camera" not in rec:
+            return ""
+        try:
+            T_world_frame = self._tf.lookup("world", frame, 1.0)
+        except TransformLookupError:
+            return ""
+        centre = (T_world_frame @ np.asarray(rec["grasp_camera"]))[:3, 3]
+        return nearest_object({n: pose_to_matrix(p)[:3, 3] for n, p in zip(state.object_names, state.poses,
+                                                                           strict=True)}, centre)
 
     def _objects_seen(self, msg: GraspArray) -> int:
         """How many objects segmentation_node found in the cloud the grasps came from."""

@@ -115,6 +115,10 @@ class GraspServer(Node):
             Param("device", "cpu", "torch device of the GPNet planners: cpu, cuda or auto (cuda when available)",
                   read_only=True),
             Param("max_grasps", 20, "publish at most this many grasps (best first)", (1, 1000)),
+            Param("nms_distance", 0.04, "NMS: a grasp within this distance (m) and nms_angle_deg of a better one is "
+                  "dropped (the paper's 4 cm; clutter removal uses 0.02 so that the executor has alternatives)",
+                  (0.0, 1.0)),
+            Param("nms_angle_deg", 60.0, "NMS angle, degrees (the paper's 60; clutter removal uses 30)", (0.0, 180.0)),
             Param("table_height", 0.0, "table surface z in a z-up cloud frame, metres (used without a /table_plane "
                   "in that frame)", (-10.0, 10.0)),
             Param("use_table_plane", True, "build the object frame from /table_plane when it is in the cloud's frame"),
@@ -322,10 +326,12 @@ class GraspServer(Node):
         t1 = time.perf_counter()
         plane, table_source = self._table_for(cloud.header, table, wait)
         obstacles, obstacle_source = self._obstacles_for(cloud.header, wait)
+        nms_distance, nms_angle = self._nms()
         request = PlanRequest(points=points, table_height=float(self.get_parameter("table_height").value),
                               table_plane=plane, obstacles=obstacles,
                               max_grasps=max_grasps or int(self.get_parameter("max_grasps").value),
-                              frame=cloud.header.frame_id, seed=int(self.get_parameter("seed").value))
+                              frame=cloud.header.frame_id, seed=int(self.get_parameter("seed").value),
+                              nms_distance=nms_distance, nms_angle=nms_angle)
         t2 = time.perf_counter()
         with self._plan_lock:
             name = self._planner_name
@@ -340,6 +346,11 @@ class GraspServer(Node):
                              **{f"{k}_ms": v * 1e3 for k, v in result.timings_s.items()},
                              **{f"planner_{k}_ms": v * 1e3 for k, v in result.planner_stats.items()
                                 if isinstance(v, float)}})
+
+    def _nms(self) -> tuple[float, float]:
+        """(NMS distance m, angle rad) from the parameters."""
+        return (float(self.get_parameter("nms_distance").value),
+                float(np.deg2rad(self.get_parameter("nms_angle_deg").value)))
 
     def _plan_in_scene(self, scene: SegmentedObjectArray, max_grasps: int, ids: list[int] | None = None,
                        wait: bool = False) -> _Planned:
@@ -361,7 +372,7 @@ class GraspServer(Node):
         with self._plan_lock:
             name = self._planner_name
             plan = plan_scene(self._planner, objects, plane, frame, k, int(self.get_parameter("seed").value),
-                              float(self.get_parameter("table_height").value), ids)
+                              float(self.get_parameter("table_height").value), ids, *self._nms())
         planned = _Planned(plan.grasps.top(k), plan.status, plan.message, name=name, object_ids=plan.object_ids[:k],
                            sources={"table": table_source, "obstacles": f"{len(objects) - 1} other objects",
                                     "objects": len(objects)})

@@ -487,8 +487,8 @@ class SimRobot(Node):
         result = GripperCommand.Result()
         if ok:
             result.position, held = float(value[0]), bool(value[1])
-            result.reached_goal = not why and abs(result.position - width) < 0.002
-            result.stalled = held and not result.reached_goal
+            result.reached_goal, result.stalled = gripper_outcome(width, result.position, held)
+            result.reached_goal = result.reached_goal and not why
             result.effort = (force if force > 0 else default_force) if result.stalled else 0.0
         if why or not ok:
             self.get_logger().warning(f"gripper goal refused: {why or value}")
@@ -602,6 +602,17 @@ class SimRobot(Node):
 #: Physics steps a cluttered scene may take to come to rest after an object is taken away or an
 #: attempt pushed it (as the in-process clutter protocol allows).
 SETTLE_STEPS = 600
+
+
+def gripper_outcome(commanded: float, position: float, held: bool, tolerance: float = 0.002) -> tuple[bool, bool]:
+    """(reached_goal, stalled) of a GripperCommand that asked for opening ``commanded`` (m) and
+    stopped at ``position`` (m), ``held`` when both fingers touch an object. An object between
+    the fingers stalls them wherever they stopped, as a 2F-85's object detection reports: a
+    thin wall (a small bowl's rim, 1-2 mm) blocks them within ``tolerance`` of closed, and is
+    still held, not "reached closed on nothing"."""
+    if held:
+        return False, True
+    return abs(position - commanded) < tolerance, False
 
 
 def clutter_problem(req: ResetClutter.Request) -> str:

@@ -188,7 +188,9 @@ class UR5Executor(Node):
             ("grasp_force", 40.0, "finger force, N", (1.0, 200.0)),
             ("open_to_width", False, "open the gripper only to the grasp's width plus open_margin before the approach "
              "(else to the full stroke): in clutter the fingers then touch fewer neighbours", None),
-            ("open_margin", 0.02, "with open_to_width: opening beyond the grasp's width, m", (0.0, 0.085)))])
+            ("open_margin", 0.02, "with open_to_width: opening beyond the grasp's width, m", (0.0, 0.085)),
+            ("straight_lines", True, "approach and lift along straight TCP lines (IK every cm; else joint-space "
+             "moves, whose lift swings the TCP up to 3 cm sideways)", None))])
         self.transform_timeout, self.robot_timeout = v["transform_timeout"], v["robot_timeout"]
         self.joint_names = [str(n) for n in v["joint_names"]]
         if len(self.joint_names) != len(JOINT_NAMES) or len(set(self.joint_names)) != len(JOINT_NAMES):
@@ -203,7 +205,7 @@ class UR5Executor(Node):
                              (v["max_acceleration"],) * 6, (v["max_jerk"],) * 6)
         self._config = ExecutionConfig(limits=limits, **{k: v[k] for k in (
             "pre_grasp_distance", "approach_speed", "lift_speed", "table_z", "table_clearance", "max_tracking_error",
-            "grasp_force")}, open_margin=float(v["open_margin"]) if v["open_to_width"] else None)
+            "grasp_force", "straight_lines")}, open_margin=float(v["open_margin"]) if v["open_to_width"] else None)
         self._joints: np.ndarray | None = None
         self._joints_seq = 0
         self._busy = threading.Lock()

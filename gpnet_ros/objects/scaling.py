@@ -9,7 +9,8 @@ procedural objects are shrunk, when needed, until their middle side is at most
 :data:`CLUTTER_MIDDLE_SIDE` (75 mm for the 85 mm stroke of the 2F-85).
 
 Scaling is uniform about the model frame's origin (the centre of mass), so the model frame
-stays the centre-of-mass frame; the mass scales with the volume (same density).
+stays the centre-of-mass frame; the mass scales with the volume (same density), but stays at
+least the procedural generator's lightest, 50 g (lighter ones slipped out of held grasps).
 """
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ import trimesh
 
 from gpnet_ros.objects.meshio import export_obj, extents_of
 from gpnet_ros.objects.model import ObjectModel, write_object
+from gpnet_ros.objects.procedural import MASS_RANGE
 
 #: Largest middle bounding-box side of an object in a cluttered scene, metres.
 CLUTTER_MIDDLE_SIDE = 0.075
@@ -28,7 +30,10 @@ CLUTTER_MIDDLE_SIDE = 0.075
 
 def scaled_copy(model: ObjectModel, scale: float, out_dir: Path) -> ObjectModel:
     """``model`` scaled by ``scale`` (> 0) about its model-frame origin, written to ``out_dir``
-    as ``<name>_x<scale>`` (mesh, collision parts, JSON); mass times ``scale ** 3``."""
+    as ``<name>_x<scale>`` (mesh, collision parts, JSON); mass times ``scale ** 3``, but not
+    below the procedural generator's lightest mass (MASS_RANGE[0], 50 g) unless the model
+    already was: shrunk to 75 mm, a bowl weighed 7-12 g, and PyBullet's contacts then threw it
+    out of a rim grasp that holds the same bowl at 50 g (docs/DESIGN_NOTES.md)."""
     if not scale > 0:
         raise ValueError(f"scale must be positive, got {scale}")
     out_dir = Path(out_dir)
@@ -43,7 +48,8 @@ def scaled_copy(model: ObjectModel, scale: float, out_dir: Path) -> ObjectModel:
     parts = tuple(scaled(pth, out_dir / "collision" / name / f"part_{i:03d}.obj")[0]
                   for i, pth in enumerate(model.collision_paths))
     copy = replace(model, name=name, mesh_path=mesh_path, collision_paths=parts,
-                   mass=float(model.mass) * scale ** 3, extents=extents_of(mesh))
+                   mass=max(float(model.mass) * scale ** 3, min(float(model.mass), MASS_RANGE[0])),
+                   extents=extents_of(mesh))
     write_object(copy, out_dir)
     return copy
 

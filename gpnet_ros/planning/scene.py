@@ -15,6 +15,12 @@ import numpy as np
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.planning.registry import Planner, PlanRequest, PlanResult, PlanStatus, plan_grasps
 
+#: NMS (distance m, angle rad) for grasps that a robot executes in clutter: the paper's 4 cm /
+#: 60 deg leaves one to three grasps on a 5-8 cm object (460 grasps -> 2 on a small cuboid), and
+#: when those have no motion plan the attempt fails although hundreds of grasps were found. With
+#: 2 cm / 30 deg the executor has near alternatives (other approach angles) to fall back on.
+CLUTTER_NMS = (0.02, float(np.deg2rad(30.0)))
+
 
 @dataclass(frozen=True)
 class SceneObjectPoints:
@@ -58,17 +64,21 @@ class ScenePlan:
 
 def plan_scene(planner: Planner, objects: list[SceneObjectPoints], table_plane: np.ndarray | None = None,
                frame: str = "world", max_grasps: int = 10, seed: int = 0, table_height: float = 0.0,
-               plan_ids: list[int] | None = None) -> ScenePlan:
+               plan_ids: list[int] | None = None, nms_distance: float = 0.04,
+               nms_angle: float = float(np.deg2rad(60.0))) -> ScenePlan:
     """Plan for the objects whose ids are in ``plan_ids`` (default: all), each with every other
     object of ``objects`` as obstacles; at most ``max_grasps`` per object, all ranked together
-    by score (ties keep object order). Object ``k`` is planned with seed ``seed + id``."""
+    by score (ties keep object order). Object ``k`` is planned with seed ``seed + id``.
+    ``nms_distance`` (m) / ``nms_angle`` (rad): PlanRequest's NMS (the paper's 4 cm / 60 deg by
+    default; see CLUTTER_NMS for executing in clutter)."""
     wanted = [o for o in objects if plan_ids is None or o.id in plan_ids]
     parts, ids, results = [], [], {}
     for obj in wanted:
         others = [np.asarray(o.points, dtype=float).reshape(-1, 3) for o in objects if o.id != obj.id]
         request = PlanRequest(points=obj.points, table_plane=table_plane, table_height=table_height,
                               max_grasps=max_grasps, frame=frame, seed=seed + obj.id,
-                              obstacles=np.concatenate(others) if others else None)
+                              obstacles=np.concatenate(others) if others else None,
+                              nms_distance=nms_distance, nms_angle=nms_angle)
         result = plan_grasps(planner, request)
         results[obj.id] = result
         parts.append(result.grasps)

@@ -1,6 +1,9 @@
 """Executing one ranked list of grasps with the UR5 (ROS-free): motion planning per candidate,
 then the phases home -> pre-grasp -> grasp (along the approach axis) -> close -> lift -> return
-to the start joints. Every motion is a Ruckig trajectory (gpnet_ros.trajectories.ruckig_motion).
+to the start joints. Every motion is a Ruckig trajectory (gpnet_ros.trajectories.ruckig_motion);
+the approach and the lift follow straight TCP lines (IK every centimetre, ``straight_lines``): a
+lift interpolated in joint space swings the TCP up to 3 cm sideways on its way up, dragging the
+object against its neighbours in clutter.
 
 The robot is anything with the :class:`Robot` interface (the PyBullet cell in-process, or the
 sim_robot node behind the ur5_executor node). Poses are TCP poses in the arm's ``base`` frame
@@ -19,7 +22,7 @@ from gpnet_ros.core.request_checks import width_problem
 from gpnet_ros.gripper.checks import open_gripper_bounds
 from gpnet_ros.gripper.spec import GripperSpec
 from gpnet_ros.kinematics.ur5 import LINK_RADII, JointLimits, forward_kinematics, ik_nearest, tcp_transform
-from gpnet_ros.trajectories.ruckig_motion import MotionError, SampledTrajectory, plan_motion
+from gpnet_ros.trajectories.ruckig_motion import MotionError, SampledTrajectory, plan_motion, plan_path
 
 
 class Phase(enum.IntEnum):
@@ -55,6 +58,8 @@ class ExecutionConfig:
     open gripper must stay above it, m; max_tracking_error: rad before a motion is called failed;
     open_margin: None opens the gripper to the full stroke before the approach, a number to the
     grasp's width plus that margin (in clutter, fingers opened less wide touch fewer neighbours).
+    straight_lines: the approach and the lift follow straight TCP lines (IK at every
+    ``line_step`` m); False, or where a line has no IK all along, they are joint-space moves.
     Speeds are fractions of the joint limits (velocity, acceleration and jerk alike)."""
 
     pre_grasp_distance: float = 0.10
@@ -72,6 +77,8 @@ class ExecutionConfig:
     open_margin: float | None = None   # None: open to the full stroke before the approach; else to the
                                        # planned width plus this margin (m), at most the stroke
     return_to_start: bool = True
+    straight_lines: bool = True
+    line_step: float = 0.01
     limits: JointLimits = JointLimits()
     gripper: GripperSpec = GripperSpec()
     period: float = 1.0 / 120.0
@@ -84,6 +91,8 @@ class GraspPlan:
     q_grasp: np.ndarray
     q_lift: np.ndarray
     width: float
+    approach_path: np.ndarray | None = None   # (K, 6) joints along the straight approach, q_pre .. q_grasp
+    lift_path: np.ndarray | None = None       # (K, 6) along the straight lift, q_grasp .. q_lift
 
 
 @dataclass
@@ -135,6 +144,25 @@ class GraspExecutor:
                 return False
         return True
 
+    def line_path(self, q_from: np.ndarray, T_from: np.ndarray, T_to: np.ndarray) -> np.ndarray | None:
+        """Joints (K, 6) that keep the TCP on the straight line T_from -> T_to (TCP poses in
+        the base frame, the orientation of T_to throughout), IK every ``line_step`` m from
+        ``q_from`` on the nearest branch, within the limits and clear of the table; None where a
+        step has no such solution or jumps (over 0.3 rad: a wrist flip)."""
+        cfg = self.config
+        a, b = T_from[:3, 3], T_to[:3, 3]
+        k = max(1, int(np.ceil(np.linalg.norm(b - a) / cfg.line_step)))
+        inv = np.linalg.inv(self._T_tool0_tcp)
+        qs = [np.asarray(q_from, dtype=float)]
+        for t in np.linspace(0.0, 1.0, k + 1)[1:]:
+            T = T_to.copy()
+            T[:3, 3] = a + t * (b - a)
+            q = ik_nearest(T @ inv, qs[-1], cfg.limits, self.clear_of_table)
+            if q is None or np.abs(q - qs[-1]).max() > 0.3:
+                return None
+            qs.append(q)
+        return np.array(qs)
+
     def plan_grasp(self, index: int, T_base_grasp: np.ndarray, width: float, q_start: np.ndarray
                    ) -> tuple[GraspPlan | None, str]:
         """IK for pre-grasp, grasp and lift (nearest branches, within limits, clear of the table)
@@ -159,12 +187,16 @@ class GraspExecutor:
         q_grasp = ik_nearest(T @ inv, q_pre, cfg.limits, self.clear_of_table)
         if q_grasp is None:
             return None, "no IK solution for the grasp pose (unreachable, outside the limits or into the table)"
-        if np.abs(q_grasp - q_pre).max() > 1.0 or not self._line_ok(q_pre, q_grasp):
+        approach = self.line_path(q_pre, T_pre, T) if cfg.straight_lines else None
+        if approach is not None:
+            q_grasp = approach[-1]
+        elif np.abs(q_grasp - q_pre).max() > 1.0 or not self._line_ok(q_pre, q_grasp):
             return None, "no straight approach: the IK branch changes between pre-grasp and grasp"
-        q_lift = ik_nearest(T_lift @ inv, q_grasp, cfg.limits, self.clear_of_table)
+        lift = self.line_path(q_grasp, T, T_lift) if cfg.straight_lines else None
+        q_lift = lift[-1] if lift is not None else ik_nearest(T_lift @ inv, q_grasp, cfg.limits, self.clear_of_table)
         if q_lift is None:
             return None, "no IK solution for the lift pose"
-        return GraspPlan(index, q_pre, q_grasp, q_lift, float(width)), ""
+        return GraspPlan(index, q_pre, q_grasp, q_lift, float(width), approach, lift), ""
 
     def opening(self, width: float) -> float:
         """How wide the gripper opens before the approach to a grasp of ``width`` (m)."""
@@ -176,14 +208,17 @@ class GraspExecutor:
     def cancel(self) -> None:
         self._cancel = True
 
-    def _move(self, q_goal: np.ndarray, phase: Phase, index: int, speed: float = 1.0) -> tuple[bool, str]:
+    def _move(self, q_goal: np.ndarray, phase: Phase, index: int, speed: float = 1.0,
+              path: np.ndarray | None = None) -> tuple[bool, str]:
+        """Move to ``q_goal`` (a joint-space move), or along ``path`` (K, 6) when given."""
         cfg = self.config
         # continue from the last setpoint (the controllers track setpoints: the commanded motion
         # stays continuous even when contact has deflected the arm); the measured joints at first
         q0 = self._commanded if self._commanded is not None else self.robot.joint_positions()
         limits = cfg.limits.scaled(speed, speed, speed)
         try:
-            traj = plan_motion(q0, q_goal, limits, cfg.period)
+            traj = (plan_motion(q0, q_goal, limits, cfg.period) if path is None
+                    else plan_path(np.vstack([q0, path[1:]]), limits, cfg.period))
         except MotionError as exc:
             return False, f"{phase.name.lower()}: {exc}"
         n = len(traj.times)
@@ -234,9 +269,10 @@ class GraspExecutor:
         t0 = time.perf_counter()
         # open before the approach: after an earlier grasp the fingers may still be closed
         self.robot.set_gripper(self.opening(plan.width))
-        steps = [(plan.q_pre, Phase.APPROACH, 1.0), (plan.q_grasp, Phase.GRASP, self.config.approach_speed)]
-        for q, phase, speed in steps:
-            ok, why = self._move(q, phase, plan.index, speed)
+        steps = [(plan.q_pre, Phase.APPROACH, 1.0, None),
+                 (plan.q_grasp, Phase.GRASP, self.config.approach_speed, plan.approach_path)]
+        for q, phase, speed, path in steps:
+            ok, why = self._move(q, phase, plan.index, speed, path)
             if not ok:
                 res.reason, res.cancelled = why, why == "cancelled"
                 return res
@@ -249,7 +285,7 @@ class GraspExecutor:
             self._move(plan.q_pre, Phase.RETURN, plan.index)
             self._move(q_start, Phase.RETURN, plan.index)
             return res
-        ok, why = self._move(plan.q_lift, Phase.LIFT, plan.index, self.config.lift_speed)
+        ok, why = self._move(plan.q_lift, Phase.LIFT, plan.index, self.config.lift_speed, plan.lift_path)
         if measure_lift is not None:
             res.lift_height_reached = measure_lift()
         else:  # the TCP's rise above the grasp, from the joints reached

@@ -102,3 +102,45 @@ def plan_stop(q: np.ndarray, v: np.ndarray, a: np.ndarray, limits: JointLimits =
     if result not in (Result.Working, Result.Finished):
         raise MotionError(f"Ruckig could not plan the stop: {result}")
     return _sample(traj, period)
+
+
+def plan_path(path: np.ndarray, limits: JointLimits = DEFAULT_LIMITS, period: float = 0.01) -> SampledTrajectory:
+    """A motion from rest to rest along a joint path (K, n), waypoints at equal steps of the
+    path parameter s in [0, 1] (e.g. IK of points evenly spaced on a straight TCP line): s(t) is
+    Ruckig's time-optimal jerk-limited profile, with s's limits the joints' limits divided by the
+    largest |dq/ds| (the path's curvature term is neglected: the joint paths of short straight
+    TCP lines are nearly straight), and q(t) is the path interpolated linearly at s(t)."""
+    from ruckig import Result, Ruckig, Trajectory
+
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or len(path) < 2 or not np.all(np.isfinite(path)):
+        raise MotionError(f"a path needs at least 2 finite waypoints, got shape {path.shape}")
+    n = path.shape[1]
+    if not all(limits.within(q) for q in path):
+        raise MotionError("the path leaves the joint limits")
+    k = len(path) - 1
+    dq_ds = np.diff(path, axis=0) * k                      # (K-1, n) per segment
+    peak = np.abs(dq_ds).max(axis=0)                        # (n,)
+    if peak.max() < 1e-12:
+        return SampledTrajectory(np.zeros(1), path[:1], np.zeros((1, n)), np.zeros((1, n)))
+    scale = [min(lim[j] / peak[j] for j in range(n) if peak[j] > 1e-12)
+             for lim in (limits.velocity, limits.acceleration, limits.jerk)]
+    one = JointLimits((-1.0,), (2.0,), (scale[0],), (scale[1],), (scale[2],))
+    inp = _input(1, [0.0], None, None, one)
+    inp.target_position, inp.target_velocity, inp.target_acceleration = [1.0], [0.0], [0.0]
+    traj = Trajectory(1)
+    try:
+        result = Ruckig(1).calculate(inp, traj)
+    except RuntimeError as exc:
+        raise MotionError(f"Ruckig rejected the path timing: {exc}") from exc
+    if result not in (Result.Working, Result.Finished):
+        raise MotionError(f"Ruckig could not time the path: {result}")
+    s = _sample(traj, period)
+    u = np.clip(s.positions[:, 0], 0.0, 1.0) * k
+    seg = np.minimum(u.astype(int), k - 1)
+    frac = (u - seg)[:, None]
+    positions = path[seg] + frac * (path[seg + 1] - path[seg])
+    positions[-1] = path[-1]
+    velocities = dq_ds[seg] * s.velocities[:, :1]
+    velocities[-1] = 0.0
+    return SampledTrajectory(s.times, positions, velocities, dq_ds[seg] * s.accelerations[:, :1])
