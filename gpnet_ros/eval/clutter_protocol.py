@@ -28,7 +28,7 @@ from gpnet_ros.objects.scaling import fit_for_clutter
 from gpnet_ros.planning.scene import CLUTTER_NMS, SceneObjectPoints
 from gpnet_ros.planning.scene import plan_scene as plan_objects
 from gpnet_ros.segmentation.tabletop import segment_tabletop
-from gpnet_ros.sim.clutter import ClutterScene
+from gpnet_ros.sim.clutter import SETTLE_STEPS, ClutterScene
 from gpnet_ros.sim.robot_world import RobotCell
 from gpnet_ros.trajectories.grasp_execution import ExecutionConfig, GraspExecutor
 
@@ -135,7 +135,7 @@ def run_round(cell: RobotCell, models: list, planner, round_index: int, seed: in
     rec = Round(round_index, seed, layout, [o.name for o in scene.build(layout, models, seed)])
     rng = np.random.default_rng(seed)
     T_bc = camera_to_base(cell)
-    T_wc = cell.config.T_world_base @ T_bc
+    T_wc = cell.config.camera.matrix()
     failures = 0
     executor = GraspExecutor(_SceneRobot(cell, scene), exec_config)
     while True:
@@ -167,7 +167,7 @@ def run_round(cell: RobotCell, models: list, planner, round_index: int, seed: in
             attempt.reason = res.reason or "not holding an object at the end"
             failures += 1
         cell.reset_robot(cell.q_home)               # open, at the start, for the next attempt
-        scene.settle(max_steps=600)
+        scene.settle(max_steps=SETTLE_STEPS)
         scene.remove_fallen()                        # knocked off the table: gone, not removed
         rec.attempts.append(attempt)
         rec.pictures.append(picture)

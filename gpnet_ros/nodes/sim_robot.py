@@ -80,7 +80,7 @@ from gpnet_ros.ros.robot_messages import (
     seconds_to_time,
 )
 from gpnet_ros.ros.tf_buffer import TfBroadcaster
-from gpnet_ros.sim.clutter import LAYOUTS, ClutterScene
+from gpnet_ros.sim.clutter import LAYOUTS, SETTLE_STEPS, ClutterScene
 from gpnet_ros.sim.robot_world import CellConfig, RobotCell
 from gpnet_ros.sim.scene_camera import CameraPose
 from gpnet_ros.trajectories.resample import resample
@@ -597,11 +597,6 @@ class SimRobot(Node):
         self._gripper_action.destroy()
         self.cell.close()
         super().destroy_node()
-
-
-#: Physics steps a cluttered scene may take to come to rest after an object is taken away or an
-#: attempt pushed it (as the in-process clutter protocol allows).
-SETTLE_STEPS = 600
 
 
 def gripper_outcome(commanded: float, position: float, held: bool, tolerance: float = 0.002) -> tuple[bool, bool]:

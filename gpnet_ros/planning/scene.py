@@ -64,8 +64,8 @@ class ScenePlan:
 
 def plan_scene(planner: Planner, objects: list[SceneObjectPoints], table_plane: np.ndarray | None = None,
                frame: str = "world", max_grasps: int = 10, seed: int = 0, table_height: float = 0.0,
-               plan_ids: list[int] | None = None, nms_distance: float = 0.04,
-               nms_angle: float = float(np.deg2rad(60.0))) -> ScenePlan:
+               plan_ids: list[int] | None = None, nms_distance: float = PlanRequest.nms_distance,
+               nms_angle: float = PlanRequest.nms_angle) -> ScenePlan:
     """Plan for the objects whose ids are in ``plan_ids`` (default: all), each with every other
     object of ``objects`` as obstacles; at most ``max_grasps`` per object, all ranked together
     by score (ties keep object order). Object ``k`` is planned with seed ``seed + id``.

@@ -29,6 +29,9 @@ PILE_AREA = 0.30
 
 #: Layouts of :meth:`ClutterScene.build`.
 LAYOUTS = ("pile", "packed")
+#: Physics steps a cluttered scene may take to come to rest after an object is taken away or an
+#: attempt pushed it (the in-process protocol and sim_robot alike).
+SETTLE_STEPS = 600
 
 
 @dataclass(eq=False)
