@@ -114,3 +114,68 @@ def test_grasps_that_would_hit_the_rest_of_the_scene_are_dropped():
                            for dx in (-0.06, 0.0, 0.06) for dy in (-0.06, 0.0, 0.06) if dx or dy])
     walled = plan_grasps(planner, PlanRequest(points=obj, max_grasps=50, seed=3, obstacles=ring))
     assert walled.status is PlanStatus.NO_GRASPS and "rest of the scene" in walled.message
+
+
+def _hidden_box_view():
+    """The -x face (x = -0.035, 0.05 wide, 0.06 high) of a 0.07 m deep box, as a camera low on
+    the -x side sees it (object frame), and that camera's position."""
+    rng = np.random.default_rng(4)
+    face = np.column_stack([np.full(3000, -0.035), rng.uniform(-0.025, 0.025, 3000), rng.uniform(0.0, 0.06, 3000)])
+    return face, np.array([-0.6, 0.0, 0.03])
+
+
+def test_shadow_lies_behind_the_seen_surface_along_the_lines_of_sight():
+    from gpnet_ros.gripper.checks import GripperChecks, voxel_downsample
+
+    checks = GripperChecks()
+    face, camera = _hidden_box_view()
+    P = voxel_downsample(face, checks.voxel_size)
+    S = checks.shadow(P, camera)
+    assert len(S) > len(P)
+    assert np.all(S[:, 0] > -0.035 + checks.shadow_gap - 1e-3) and np.all(S[:, 0] < -0.035 + 0.041)
+    assert np.all(S[:, 2] > 0.002)
+    assert len(checks.shadow(P, None)) == 0
+    assert len(GripperChecks(shadow_tolerance=None).shadow(P, camera)) == 0
+
+
+def test_a_finger_in_the_hidden_space_fails_the_checks_only_when_the_sensor_is_known():
+    """A side grasp (approach +y) closing along x whose far pad would sit 12 mm behind the seen
+    face, inside the unseen box: the cloud alone cannot rule it out, its shadow does."""
+    from gpnet_ros.gripper.checks import GripperChecks
+    from gpnet_ros.gripper.spec import GripperSpec
+
+    face, camera = _hidden_box_view()
+    spec = GripperSpec()
+    x_c = -0.035 + 0.012 - 0.0425 - spec.pad_thickness / 2
+    R = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    grasp = GraspSet(GraspPoses(np.array([[x_c, 0.0, 0.04]]), R[None], np.array([0.075])), np.array([1.0]))
+    checks = GripperChecks()
+    assert len(checks.collision_free(face, grasp)) == 1
+    assert len(checks.collision_free(face, grasp, viewpoint=camera)) == 0
+    assert len(GripperChecks(shadow_tolerance=None).collision_free(face, grasp, viewpoint=camera)) == 1
+    # the same grasp turned to close across the face (along y) keeps its fingers beside the box
+    turned = GraspSet(GraspPoses(np.array([[-0.03, 0.0, 0.04]]), np.column_stack(
+        [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])[None], np.array([0.05])), np.array([1.0]))
+    assert len(checks.collision_free(face, turned, viewpoint=camera)) == 1
+
+
+def test_plan_grasps_passes_the_viewpoint_in_the_object_frame_and_refuses_a_bad_one():
+    seen = {}
+
+    class Recording(RandomPlanner):
+        def plan(self, points, rng, viewpoint=None):
+            seen["viewpoint"] = viewpoint
+            return super().plan(points, rng)
+
+    rng = np.random.default_rng(0)
+    pts = rng.uniform([0.45, -0.03, 0.0], [0.55, 0.03, 0.1], (500, 3))
+    res = plan_grasps(Recording(), PlanRequest(points=pts, frame="world", viewpoint=np.array([0.0, 0.0, 0.5])))
+    assert res.status is PlanStatus.OK
+    expected = (np.array([0.0, 0.0, 0.5]) - res.T_frame_object[:3, 3]) @ res.T_frame_object[:3, :3]
+    assert np.allclose(seen["viewpoint"], expected)
+    plan_grasps(Recording(), PlanRequest(points=pts, frame="world"))
+    assert seen["viewpoint"] is None
+    # a planner that takes no viewpoint is called without one
+    assert plan_grasps(RandomPlanner(), PlanRequest(points=pts, viewpoint=np.zeros(3))).status is PlanStatus.OK
+    bad = plan_grasps(RandomPlanner(), PlanRequest(points=pts, viewpoint=np.array([0.0, np.nan, 1.0])))
+    assert bad.status is PlanStatus.BAD_FORMAT and "viewpoint" in bad.message

@@ -24,6 +24,8 @@ def add_parser(sub) -> None:
     p.add_argument("--max-grasps", type=int, default=50, help="predictions kept per view after NMS")
     p.add_argument("--no-sim", action="store_true", help="skip simulation trials")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-viewpoint", action="store_true",
+                   help="do not tell the planners where the camera was (no occlusion check)")
     p.add_argument("--out", type=Path, required=True, help="folder for results.json, table.md, plot.png")
     p.add_argument("--title", default="")
     p.add_argument("--model", type=Path, default=None,
@@ -52,7 +54,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.data is None and not args.object:
         print("error: give --data DIR and/or --object PATH", file=sys.stderr)
         return 2
-    config = EvalConfig(views_per_object=args.views, max_grasps=args.max_grasps, sim=not args.no_sim, seed=args.seed)
+    config = EvalConfig(views_per_object=args.views, max_grasps=args.max_grasps, sim=not args.no_sim, seed=args.seed,
+                        viewpoint=not args.no_viewpoint)
     planners = {n: registry[n]() for n in names}
     sections = []
     if args.data is not None:

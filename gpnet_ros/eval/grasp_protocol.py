@@ -62,7 +62,7 @@ def run_trial(cell: RobotCell, model, planner, trial: int, seed: int, success_he
         rec.reason = f"segmentation: {seg.reason}"
         return rec, cloud
     result = plan_grasps(planner, PlanRequest(points=seg.object_points, table_plane=seg.plane, max_grasps=max_grasps,
-                                              frame="camera", seed=seed))
+                                              frame="camera", seed=seed, viewpoint=np.zeros(3)))
     rec.planning_s = time.perf_counter() - t0
     grasps = result.grasps
     rec.candidates = len(grasps)

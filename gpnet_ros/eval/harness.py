@@ -48,6 +48,7 @@ class EvalConfig:
     nms_angle_deg: float = 60.0
     sim: bool = True
     seed: int = 0
+    viewpoint: bool = True             # tell the planners where the camera was (the occlusion check)
 
 
 @dataclass
@@ -63,6 +64,7 @@ class EvalObject:
     gt_centres: np.ndarray | None = None
     gt_rotations: np.ndarray | None = None
     source: str = ""
+    viewpoints: list[np.ndarray] | None = None  # each view's camera position (3,), object frame
 
 
 def dataset_objects(root: Path, split: str = "test", views: int = 4) -> list[EvalObject]:
@@ -85,9 +87,10 @@ def dataset_objects(root: Path, split: str = "test", views: int = 4) -> list[Eva
         centres = a["grasp_centres"][pos].astype(float)
         if "grasp_depths" in a:  # the TCP the trial reached, as planners report grasps
             centres = backed_off(centres, rotations, a["grasp_depths"][pos])
-        out.append(EvalObject(model.name, model.category, model, stable,
-                              [rec.view(v) for v in range(min(views, rec.num_views))], centres, rotations,
-                              source=str(root / entry["file"])))
+        n = min(views, rec.num_views)
+        out.append(EvalObject(model.name, model.category, model, stable, [rec.view(v) for v in range(n)],
+                              centres, rotations, source=str(root / entry["file"]),
+                              viewpoints=[a["view_T_object_camera"][v][:3, 3].astype(float) for v in range(n)]))
     if not out:
         raise ValueError(f"dataset {root} has no objects in split '{split}'")
     return out
@@ -111,7 +114,8 @@ def file_objects(specs: list[str | Path], cache_dir: Path, views: int = 4, seed:
         rendered = render_views(model.mesh_path, stable.T_world_model, stable.T_world_object, views, seed + i)
         # user files have no category of their own: break results down per file instead
         category = model.category if model.category != "user" else f"{Path(path).name}"
-        out.append(EvalObject(model.name, category, model, stable, [v.points for v in rendered], source=str(path)))
+        out.append(EvalObject(model.name, category, model, stable, [v.points for v in rendered], source=str(path),
+                              viewpoints=[np.asarray(v.T_object_camera, dtype=float)[:3, 3] for v in rendered]))
     return out
 
 
@@ -154,10 +158,11 @@ def evaluate(planners: dict[str, Planner], objects: list[EvalObject], config: Ev
             for name, planner in planners.items():
                 results = []
                 for vi, points in enumerate(obj.views):
+                    viewpoint = obj.viewpoints[vi] if config.viewpoint and obj.viewpoints else None
                     request = PlanRequest(points=points, table_height=0.0, max_grasps=config.max_grasps,
                                           frame="object", seed=config.seed * 100003 + oi * 101 + vi,
                                           nms_distance=config.nms_distance,
-                                          nms_angle=float(np.deg2rad(config.nms_angle_deg)))
+                                          nms_angle=float(np.deg2rad(config.nms_angle_deg)), viewpoint=viewpoint)
                     t0 = time.perf_counter()
                     res = plan_grasps(planner, request)
                     vr = ViewResult(len(res.grasps), time.perf_counter() - t0, res.status.value)

@@ -129,6 +129,9 @@ class GripperChecks:
         min_support: fewest cloud points between the pads.
         voxel_size: the cloud is downsampled on this grid before the checks.
         min_points: fewer (downsampled) points: no grasp passes.
+        shadow_depths, shadow_tolerance, shadow_gap: the occluded space, when the sensor's
+            position is known (:meth:`shadow`): at most ``shadow_tolerance`` of its points may lie
+            inside the gripper (None: not checked).
         gripper: gripper dimensions.
     """
 
@@ -146,6 +149,9 @@ class GripperChecks:
     min_support: int = 5
     voxel_size: float = 0.003
     min_points: int = 10
+    shadow_depths: tuple[float, ...] = (0.008, 0.016, 0.024, 0.032, 0.040)
+    shadow_tolerance: Optional[int] = 10
+    shadow_gap: float = 0.005
     gripper: GripperSpec = field(default_factory=GripperSpec)
 
     # -- the public checks ----------------------------------------------------------------
@@ -168,26 +174,29 @@ class GripperChecks:
         ok, centres, _, _ = self.at_first_depth(grasps.centres, R, clear)
         return GraspSet(GraspPoses(centres[ok], R[ok], width[ok]), grasps.scores[ok], grasps.frame)
 
-    def collision_free(self, points: np.ndarray, grasps: GraspSet) -> GraspSet:
+    def collision_free(self, points: np.ndarray, grasps: GraspSet, viewpoint: np.ndarray | None = None) -> GraspSet:
         """The grasps (object frame) that pass every check against the cloud (object frame) at
         some depth, each moved to the first depth that passes with its score lowered by
-        ``depth_penalty`` there, order kept (deep grasps' scores may then be out of order)."""
-        return self.cloud_checker(points)(grasps)
+        ``depth_penalty`` there, order kept (deep grasps' scores may then be out of order).
+        ``viewpoint``: the sensor's position (3,), object frame, for the occlusion check."""
+        return self.cloud_checker(points, viewpoint)(grasps)
 
-    def cloud_checker(self, points: np.ndarray) -> Callable[[GraspSet], GraspSet]:
+    def cloud_checker(self, points: np.ndarray, viewpoint: np.ndarray | None = None) -> Callable[[GraspSet], GraspSet]:
         """:meth:`collision_free` against one cloud as a function ``GraspSet -> GraspSet``: the
-        cloud is downsampled and its height map built once, for grasps checked in blocks."""
+        cloud is downsampled, its height map and its shadow built once, for grasps checked in
+        blocks."""
         pts = np.asarray(points, dtype=float)
         pts = pts[np.all(np.isfinite(pts), axis=1)] if pts.ndim == 2 else np.zeros((0, 3))
         P = voxel_downsample(pts, self.voxel_size) if len(pts) >= self.min_points else np.zeros((0, 3))
         P = P[np.lexsort((P[:, 2], P[:, 1], P[:, 0]))]  # no normals needed here
         hmap = self.height_map(P)[1] if len(P) >= self.min_points else None
+        unseen = self.shadow(P, viewpoint)
 
         def check(grasps: GraspSet) -> GraspSet:
             if len(grasps) == 0 or hmap is None:
                 return grasps.subset(np.zeros(0, dtype=int))
             R, width = grasps.rotations, grasps.widths
-            ok, centres, _, depth = self.checked(P, hmap, grasps.centres, R, width, self.opening(width))
+            ok, centres, _, depth = self.checked(P, hmap, grasps.centres, R, width, self.opening(width), unseen)
             scores = grasps.scores * self.depth_factor(depth)
             return GraspSet(GraspPoses(centres[ok], R[ok], width[ok]), scores[ok], grasps.frame)
 
@@ -253,10 +262,12 @@ class GripperChecks:
         return ok, out, value, chosen
 
     def checked(self, P: np.ndarray, hmap: HeightMap, centres: np.ndarray, R: np.ndarray, width: np.ndarray,
-                opening: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                opening: np.ndarray, unseen: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Every check at the depths of :meth:`depths`: (ok (G,) bool, centres (G, 3) moved to
         the first depth that passed (unchanged where none did), support (G,) int points in the
-        closing region there, depth (G,) m)."""
+        closing region there, depth (G,) m). ``unseen``: :meth:`shadow`'s points (K, 3)."""
+        unseen = np.zeros((0, 3)) if unseen is None or self.shadow_tolerance is None else unseen
 
         def passes(c: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             Rt, wt, ot = R[idx], width[idx], opening[idx]
@@ -267,9 +278,30 @@ class GripperChecks:
             if good.any():
                 hits, support[good] = self.cloud_counts(P, c[good], Rt[good], wt[good], ot[good])
                 good[good] = (hits <= self.collision_tolerance) & (support[good] >= self.min_support)
+            if len(unseen) and good.any():
+                hits, _ = self.cloud_counts(unseen, c[good], Rt[good], wt[good], ot[good])
+                good[good] = hits <= self.shadow_tolerance
             return good, support
 
         return self.at_first_depth(centres, R, passes)
+
+    def shadow(self, P: np.ndarray, viewpoint: np.ndarray | None) -> np.ndarray:
+        """Points (K, 3) where the unseen back of the object may be: each point of the
+        downsampled cloud ``P`` (M, 3) pushed away from the sensor at ``viewpoint`` (3,), along
+        its line of sight, by each of ``shadow_depths``; less those above the table by under 2 mm
+        and those within ``shadow_gap`` of ``P``. Empty without a viewpoint or with the check off.
+        A finger that closes on the hidden side of an object otherwise lands on whatever the
+        camera did not see (most of the planners' top grasps that collided in simulation,
+        docs/DESIGN_NOTES.md)."""
+        if viewpoint is None or self.shadow_tolerance is None or len(P) == 0:
+            return np.zeros((0, 3))
+        ray = P - np.asarray(viewpoint, dtype=float).reshape(1, 3)
+        ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-9)
+        S = np.concatenate([P + d * ray for d in self.shadow_depths])
+        S = S[S[:, 2] > 0.002]
+        if len(S) == 0:
+            return S
+        return S[cKDTree(P).query(S, k=1)[0] > self.shadow_gap]
 
     def boxes(self) -> list[tuple[np.ndarray, np.ndarray, float]]:
         """Gripper boxes in the grasp frame as ``(lo (3,), hi (3,), side)``: the box's x range

@@ -125,6 +125,10 @@ class GraspServer(Node):
             Param("table_wait", 0.5, "seconds a cloud waits for the /table_plane with its own stamp (when that topic "
                   "has a publisher) before the latest plane in its frame is used", (0.0, 10.0)),
             Param("seed", 0, "seed of sampling planners", (0, 2**31 - 1)),
+            Param("sensor_at_cloud_origin", True, "the cloud's frame is the depth camera's own (its origin is the "
+                  "sensor, as for a camera's cloud and segmentation_node's): the gripper checks then also keep the "
+                  "fingers out of the space the object hides from the camera (plan_for 'target'); false for clouds "
+                  "in a world or robot frame"),
             Param("avoid_obstacles", True, "drop grasps whose gripper would hit /obstacle_points (the other "
                   "objects of the scene, with the cloud's stamp; waited for up to table_wait s when that topic has "
                   "a publisher)"),
@@ -331,7 +335,8 @@ class GraspServer(Node):
                               table_plane=plane, obstacles=obstacles,
                               max_grasps=max_grasps or int(self.get_parameter("max_grasps").value),
                               frame=cloud.header.frame_id, seed=int(self.get_parameter("seed").value),
-                              nms_distance=nms_distance, nms_angle=nms_angle)
+                              nms_distance=nms_distance, nms_angle=nms_angle,
+                              viewpoint=np.zeros(3) if self.get_parameter("sensor_at_cloud_origin").value else None)
         t2 = time.perf_counter()
         with self._plan_lock:
             name = self._planner_name

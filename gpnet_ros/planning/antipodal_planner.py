@@ -94,6 +94,9 @@ class AntipodalPlanner:
     w_centre: float = 0.3
     w_top: float = 0.15
     min_points: int = _C.min_points
+    shadow_depths: tuple[float, ...] = _C.shadow_depths
+    shadow_tolerance: Optional[int] = _C.shadow_tolerance
+    shadow_gap: float = _C.shadow_gap
     gripper: GripperSpec = field(default_factory=GripperSpec)
     name: str = "antipodal"
 
@@ -126,8 +129,9 @@ class AntipodalPlanner:
         return pts[good], nrm[good] / norm[good]
 
     # ------------------------------------------------------------------
-    def plan(self, points: np.ndarray, rng: np.random.Generator) -> GraspSet:
-        """Grasps (object frame) for an object-frame cloud ``points`` (N, 3), best first."""
+    def plan(self, points: np.ndarray, rng: np.random.Generator, viewpoint: np.ndarray | None = None) -> GraspSet:
+        """Grasps (object frame) for an object-frame cloud ``points`` (N, 3), best first;
+        ``viewpoint``: the sensor's position (3,), object frame, for the occlusion check."""
         pts = np.asarray(points, dtype=float)
         if pts.size == 0:
             return GraspSet.empty()
@@ -166,7 +170,7 @@ class AntipodalPlanner:
         centres = c1 + 0.5 * width[:, None] * axis
         opening = checks.opening(width)
 
-        ok, tcp, support, depth = checks.checked(P, hmap, centres, R, width, opening)
+        ok, tcp, support, depth = checks.checked(P, hmap, centres, R, width, opening, checks.shadow(P, viewpoint))
         if not np.any(ok):
             return GraspSet.empty()
         mids, centres, R, width, q_align, support, depth = (

@@ -105,8 +105,9 @@ class GPNetPlanner:
                                                            "dataset": payload.get("dataset", {})}, **kwargs)
 
     @torch.no_grad()
-    def plan(self, points: np.ndarray, rng: np.random.Generator) -> GraspSet:
-        """Grasps in the object frame, best first; ``stats`` holds the seconds of each stage that
+    def plan(self, points: np.ndarray, rng: np.random.Generator, viewpoint: np.ndarray | None = None) -> GraspSet:
+        """Grasps in the object frame, best first (``viewpoint``: the sensor's position (3,),
+        object frame, for the cloud checks' occlusion test); ``stats`` holds the seconds of each stage that
         ran (an early return has fewer) and the proposals evaluated."""
         cfg = self.model.config
         stats = {"proposals_evaluated": 0}
@@ -152,19 +153,19 @@ class GPNetPlanner:
         final = score[keep] if self.rank == "score" else score[keep] * ap[keep]
         grasps = GraspSet(contacts_to_pose(c1, c2, phi), final.double().cpu().numpy())
         if self.checks == "cloud":
-            grasps = self._checked_best_first(points, grasps)
+            grasps = self._checked_best_first(points, grasps, viewpoint)
         elif self.checks == "table":
             grasps = self.gripper_checks.table_free(grasps)
         stats.update(proposals=t2 - t1, classification=t3 - t2, checks=time.perf_counter() - t3)
         return grasps.with_stats(stats)
 
-    def _checked_best_first(self, points: np.ndarray, grasps: GraspSet) -> GraspSet:
+    def _checked_best_first(self, points: np.ndarray, grasps: GraspSet, viewpoint: np.ndarray | None) -> GraspSet:
         """The grasps that pass the cloud checks, best first, checked in blocks of
         ``check_block`` in descending score until ``enough_checked`` have passed and no
         unchecked grasp can rank above them any more (the gripper
         checks cost grows with the grasps checked: thousands pass the thresholds on some
         shapes, and only the best few hundred can survive NMS anyway)."""
-        check = self.gripper_checks.cloud_checker(points)
+        check = self.gripper_checks.cloud_checker(points, viewpoint)
         ranked = grasps.sorted()
         parts = []
         for start in range(0, len(ranked), self.check_block):

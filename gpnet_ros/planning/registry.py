@@ -39,7 +39,9 @@ class PlanStatus(enum.Enum):
 
 
 class Planner(Protocol):
-    """``plan(points (N,3) object frame, rng) -> GraspSet`` in the object frame (any order)."""
+    """``plan(points (N,3) object frame, rng) -> GraspSet`` in the object frame (any order).
+    When the request names the sensor's position, ``plan_grasps`` passes it as the keyword
+    ``viewpoint`` ((3,), object frame); a planner that takes none is called without it."""
 
     name: str
 
@@ -53,7 +55,10 @@ class PlanRequest:
     included), or, when that is None, the plane z = ``table_height`` of a z-up ``frame``.
     ``obstacles``: (K, 3) points of the rest of the scene in ``frame`` (the other objects of a
     cluttered table): a grasp whose open gripper would hold more than a couple of them is dropped,
-    whichever planner proposed it."""
+    whichever planner proposed it. ``viewpoint``: the sensor's position (3,) in ``frame`` (the
+    origin for a cloud in a depth camera's own frame), or None where it is not known: the
+    planners' gripper checks then also keep the fingers out of the space the object hides from
+    the sensor (gpnet_ros.gripper.checks.GripperChecks.shadow)."""
 
     points: np.ndarray
     table_height: float = 0.0
@@ -64,6 +69,7 @@ class PlanRequest:
     nms_distance: float = 0.04
     nms_angle: float = float(np.deg2rad(60.0))
     obstacles: np.ndarray | None = None
+    viewpoint: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -113,6 +119,12 @@ def plan_grasps(planner: Planner, request: PlanRequest) -> PlanResult:
         if plane.shape != (4,) or not np.all(np.isfinite(plane)) or np.linalg.norm(plane[:3]) < 1e-9:
             return PlanResult(empty, PlanStatus.BAD_FORMAT, f"table plane must be 4 finite numbers with a "
                                                             f"non-zero normal, got {plane.tolist()}")
+    viewpoint = None
+    if request.viewpoint is not None:
+        viewpoint = np.asarray(request.viewpoint, dtype=float).reshape(-1)
+        if viewpoint.shape != (3,) or not np.all(np.isfinite(viewpoint)):
+            return PlanResult(empty, PlanStatus.BAD_FORMAT,
+                              f"viewpoint must be 3 finite numbers, got {viewpoint.tolist()}")
     T = object_frame(pts, request.table_height, request.table_plane)
     local = (pts - T[:3, 3]) @ T[:3, :3]
     extent = np.abs(local).max()
@@ -122,7 +134,10 @@ def plan_grasps(planner: Planner, request: PlanRequest) -> PlanResult:
                           "or lies under the table: segment the object first", T)
     t0 = time.perf_counter()
     try:
-        raw = planner.plan(local, rng)
+        if viewpoint is None or not _takes_viewpoint(planner):
+            raw = planner.plan(local, rng)
+        else:
+            raw = planner.plan(local, rng, viewpoint=(viewpoint - T[:3, 3]) @ T[:3, :3])
     except Exception as exc:  # a planner bug must not take the caller down
         log.exception("planner %s failed", getattr(planner, "name", planner))
         return PlanResult(empty, PlanStatus.INTERNAL_ERROR, f"planner failed: {exc}", T)
@@ -142,6 +157,15 @@ def plan_grasps(planner: Planner, request: PlanRequest) -> PlanResult:
                else "no grasp survived the planner's filters")
         return PlanResult(empty, PlanStatus.NO_GRASPS, why, T, timings, stats)
     return PlanResult(kept.transformed(T, request.frame), PlanStatus.OK, "", T, timings, stats)
+
+
+def _takes_viewpoint(planner: Planner) -> bool:
+    import inspect
+
+    try:
+        return "viewpoint" in inspect.signature(planner.plan).parameters
+    except (TypeError, ValueError):
+        return False
 
 
 #: Obstacle points farther than this from the object frame's origin cannot touch a gripper at
