@@ -135,6 +135,7 @@ def test_shadow_lies_behind_the_seen_surface_along_the_lines_of_sight():
     assert np.all(S[:, 0] > -0.035 + checks.shadow_gap - 1e-3) and np.all(S[:, 0] < -0.035 + 0.041)
     assert np.all(S[:, 2] > 0.002)
     assert len(checks.shadow(P, None)) == 0
+    assert len(checks.shadow(P, np.array([-0.08, 0.0, 0.03]))) == 0   # 45 mm from the face: no sensor's place
     assert len(GripperChecks(shadow_tolerance=None).shadow(P, camera)) == 0
 
 

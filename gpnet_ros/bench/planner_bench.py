@@ -15,7 +15,14 @@ from gpnet_ros.planning.registry import PlanRequest, available_planners, plan_gr
 
 def bench_clouds(sizes=(1024, 4096), categories=("soda_can", "mug", "toy_car"),
                  seed: int = 0) -> dict[int, list[np.ndarray]]:
-    """Object-frame partial clouds of exactly each size (one rendered view per object)."""
+    """Object-frame partial clouds of exactly each size (two rendered views per object)."""
+    return {n: [c for c, _ in v] for n, v in bench_views(sizes, categories, seed).items()}
+
+
+def bench_views(sizes=(1024, 4096), categories=("soda_can", "mug", "toy_car"),
+                seed: int = 0) -> dict[int, list[tuple[np.ndarray, np.ndarray]]]:
+    """(object-frame partial cloud of exactly each size, its camera's position (3,)) for two
+    rendered views per object."""
     from gpnet_ros.objects.procedural import generate_object
     from gpnet_ros.sim.views import CameraIntrinsics, render_views
     from gpnet_ros.sim.world import TrialWorld
@@ -26,35 +33,41 @@ def bench_clouds(sizes=(1024, 4096), categories=("soda_can", "mug", "toy_car"),
         for i, c in enumerate(categories):
             model = generate_object(c, seed, Path(tmp))
             stable = world.settle(model, seed + i)
-            views += [v.points for v in render_views(model.mesh_path, stable.T_world_model, stable.T_world_object,
-                                                     2, seed + i, intrinsics=CameraIntrinsics.from_fov(640, 480, 45.0))]
-    return {n: [v[rng.choice(len(v), n, replace=len(v) < n)] for v in views] for n in sizes}
+            views += [(v.points, np.asarray(v.T_object_camera)[:3, 3])
+                      for v in render_views(model.mesh_path, stable.T_world_model, stable.T_world_object,
+                                            2, seed + i, intrinsics=CameraIntrinsics.from_fov(640, 480, 45.0))]
+    return {n: [(v[rng.choice(len(v), n, replace=len(v) < n)], eye) for v, eye in views] for n in sizes}
 
 
-def run_planner_bench(names: list[str] | None = None, sizes=(1024, 4096), repeats: int = 3) -> dict:
+def run_planner_bench(names: list[str] | None = None, sizes=(1024, 4096), repeats: int = 3,
+                      viewpoint: bool = True) -> dict:
+    """``viewpoint``: each request names its camera's position (the planners' occlusion check
+    runs, as in gpnet eval, gpnet protocol and grasp_server)."""
     registry = available_planners()
     names = names or sorted(registry)
-    clouds = bench_clouds(sizes)
+    clouds = bench_views(sizes)
     out = {}
     for name in names:
         planner = registry[name]()
         out[name] = {}
         for n, cs in clouds.items():
-            plan_grasps(planner, PlanRequest(points=cs[0], frame="object"))  # warm-up
+            plan_grasps(planner, PlanRequest(points=cs[0][0], frame="object"))  # warm-up
             times = []
             for r in range(repeats):
-                for i, c in enumerate(cs):
+                for i, (c, eye) in enumerate(cs):
                     t0 = time.perf_counter()
-                    plan_grasps(planner, PlanRequest(points=c, frame="object", seed=r * 31 + i))
+                    plan_grasps(planner, PlanRequest(points=c, frame="object", seed=r * 31 + i,
+                                                     viewpoint=eye if viewpoint else None))
                     times.append(time.perf_counter() - t0)
             out[name][n] = {"median_s": statistics.median(times), "runs": len(times)}
     return out
 
 
-def print_planner_bench(result: dict) -> None:
+def print_planner_bench(result: dict, viewpoint: bool = True) -> None:
     import os
 
-    print(f"planner latency per cloud (plan_grasps incl. NMS), {os.cpu_count()} CPUs")
+    print(f"planner latency per cloud (plan_grasps incl. NMS), {os.cpu_count()} CPUs, "
+          + ("with the camera's position (occlusion check)" if viewpoint else "no viewpoint (no occlusion check)"))
     for name, r in result.items():
         print(f"  {name:12s} " + "  ".join(f"{n} pts: median {v['median_s'] * 1e3:7.1f} ms ({v['runs']} runs)"
                                           for n, v in r.items()))

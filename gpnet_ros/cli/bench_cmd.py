@@ -17,6 +17,8 @@ def add_parser(sub) -> None:
     p = bsub.add_parser("planners", help="median planning latency per cloud (1024 and 4096 points)")
     p.add_argument("--planner", action="append", default=None, help="planner name (repeatable; default all)")
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--no-viewpoint", action="store_true", help="requests without the camera's position "
+                   "(no occlusion check in the gripper checks)")
     p.set_defaults(func=_planners)
     p = bsub.add_parser("widths", help="grasp width minus the object's width at the contacts, per planner")
     p.add_argument("--planner", action="append", default=None, help="planner (repeatable; default gpnet, antipodal)")
@@ -68,7 +70,8 @@ def _data(args: argparse.Namespace) -> int:
 def _planners(args: argparse.Namespace) -> int:
     from gpnet_ros.bench.planner_bench import print_planner_bench, run_planner_bench
 
-    print_planner_bench(run_planner_bench(args.planner, repeats=args.repeats))
+    result = run_planner_bench(args.planner, repeats=args.repeats, viewpoint=not args.no_viewpoint)
+    print_planner_bench(result, viewpoint=not args.no_viewpoint)
     return 0
 
 

@@ -22,6 +22,8 @@ from gpnet_ros.core.grasp_geometry import GraspPoses, backed_off, depth_steps
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.gripper.spec import GripperSpec
 
+#: A viewpoint nearer than this to a cloud point is not a sensor's (GripperChecks.shadow), metres.
+MIN_SENSOR_RANGE = 0.1
 #: Grasps per block in the cloud-in-box counts (bounds memory to ~block x points x 3 floats).
 _BLOCK = 512
 
@@ -190,7 +192,7 @@ class GripperChecks:
         P = voxel_downsample(pts, self.voxel_size) if len(pts) >= self.min_points else np.zeros((0, 3))
         P = P[np.lexsort((P[:, 2], P[:, 1], P[:, 0]))]  # no normals needed here
         hmap = self.height_map(P)[1] if len(P) >= self.min_points else None
-        unseen = self.shadow(P, viewpoint)
+        unseen = self.shadow(P, viewpoint, hmap)
 
         def check(grasps: GraspSet) -> GraspSet:
             if len(grasps) == 0 or hmap is None:
@@ -285,20 +287,28 @@ class GripperChecks:
 
         return self.at_first_depth(centres, R, passes)
 
-    def shadow(self, P: np.ndarray, viewpoint: np.ndarray | None) -> np.ndarray:
+    def shadow(self, P: np.ndarray, viewpoint: np.ndarray | None, hmap: HeightMap | None = None) -> np.ndarray:
         """Points (K, 3) where the unseen back of the object may be: each point of the
         downsampled cloud ``P`` (M, 3) pushed away from the sensor at ``viewpoint`` (3,), along
-        its line of sight, by each of ``shadow_depths``; less those above the table by under 2 mm
-        and those within ``shadow_gap`` of ``P``. Empty without a viewpoint or with the check off.
-        A finger that closes on the hidden side of an object otherwise lands on whatever the
-        camera did not see (most of the planners' top grasps that collided in simulation,
-        docs/DESIGN_NOTES.md)."""
+        its line of sight, by each of ``shadow_depths``; less those above the table by under 2 mm,
+        those within ``shadow_gap`` of ``P`` and those inside the height map ``hmap``'s solid (its
+        own check covers them; they were three quarters of the points, and the time). A finger
+        that closes on the hidden side of an object otherwise lands on whatever the camera did not
+        see (most of the planners' top grasps that collided in simulation, docs/DESIGN_NOTES.md).
+        Empty without a viewpoint, with the check off, or with a viewpoint within
+        ``MIN_SENSOR_RANGE`` of the cloud (no sensor sees from there: a cloud in a frame whose
+        origin is not the sensor's)."""
         if viewpoint is None or self.shadow_tolerance is None or len(P) == 0:
             return np.zeros((0, 3))
         ray = P - np.asarray(viewpoint, dtype=float).reshape(1, 3)
-        ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-9)
+        dist = np.linalg.norm(ray, axis=1, keepdims=True)
+        if dist.min() < MIN_SENSOR_RANGE:
+            return np.zeros((0, 3))
+        ray /= dist
         S = np.concatenate([P + d * ray for d in self.shadow_depths])
         S = S[S[:, 2] > 0.002]
+        if hmap is not None and len(S):
+            S = S[~hmap.solid(S, self.heightmap_tolerance)]
         if len(S) == 0:
             return S
         return S[cKDTree(P).query(S, k=1)[0] > self.shadow_gap]

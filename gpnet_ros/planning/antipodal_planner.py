@@ -170,7 +170,7 @@ class AntipodalPlanner:
         centres = c1 + 0.5 * width[:, None] * axis
         opening = checks.opening(width)
 
-        ok, tcp, support, depth = checks.checked(P, hmap, centres, R, width, opening, checks.shadow(P, viewpoint))
+        ok, tcp, support, depth = checks.checked(P, hmap, centres, R, width, opening, checks.shadow(P, viewpoint, hmap))
         if not np.any(ok):
             return GraspSet.empty()
         mids, centres, R, width, q_align, support, depth = (
