@@ -11,6 +11,9 @@ grasp_server:
     table_height: 0.0      # table surface z in a z-up cloud frame, m (when no /table_plane in that frame)
     use_table_plane: true  # object frame from /table_plane (segmentation_node) when in the cloud's frame
     seed: 0                # seed of sampling planners
+    sensor_at_cloud_origin: true  # the cloud frame's origin is the camera (a camera's cloud, segmentation_node's):
+                           # the gripper checks keep the fingers out of what the object hides from it; false for
+                           # clouds in a world or robot frame
     table_wait: 0.5        # seconds a cloud waits for its own /table_plane and /obstacle_points
     avoid_obstacles: true  # drop grasps whose open gripper would hit /obstacle_points (the other objects)
     plan_for: target       # target: /object_points (segmentation_node's target) | any: every object of /objects
