@@ -173,7 +173,7 @@ def test_binned_pool_equals_exact_eq7_along_each_bin_direction():
 
 def test_binned_pool_values_and_gradients_equal_the_plain_masked_max():
     """The gathered arg-max gives the plain masked max's values and, through the ReLU that
-    produces the neighbour features, its gradients."""
+    produces the neighbour features, its gradients; inference's zero-masked max the same values."""
     torch.manual_seed(0)
     model = GPNet(BINNED)
     rel = torch.randn(40, 24, 3) * 0.02
@@ -189,6 +189,9 @@ def test_binned_pool_values_and_gradients_equal_the_plain_masked_max():
     want_grad, = torch.autograd.grad((plain * w).sum(), x)
     got_grad, = torch.autograd.grad((got * w).sum(), x)
     assert torch.equal(got, plain) and torch.equal(got_grad, want_grad) and got_grad.abs().sum() > 0
+    with torch.no_grad():   # inference zeroes the dropped neighbours instead (the features are >= 0)
+        for chunk in (1, 7, 64):
+            assert torch.equal(model._binned_pools(rel, dist, x.relu(), chunk=chunk), plain)
 
 
 def test_binned_heads_equal_the_unsplit_first_layer():

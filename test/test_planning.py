@@ -180,3 +180,45 @@ def test_plan_grasps_passes_the_viewpoint_in_the_object_frame_and_refuses_a_bad_
     assert plan_grasps(RandomPlanner(), PlanRequest(points=pts, viewpoint=np.zeros(3))).status is PlanStatus.OK
     bad = plan_grasps(RandomPlanner(), PlanRequest(points=pts, viewpoint=np.array([0.0, np.nan, 1.0])))
     assert bad.status is PlanStatus.BAD_FORMAT and "viewpoint" in bad.message
+
+
+def test_cloud_counts_equal_a_point_by_point_box_test():
+    """The vectorised in-gripper and between-pad counts equal a plain per-grasp test of the boxes
+    the docstring names; without ``support`` only the hits are counted. The box samples are built
+    once per checks object and cannot be changed by a caller."""
+    from scipy.spatial.transform import Rotation
+
+    from gpnet_ros.gripper.checks import GripperChecks
+
+    checks = GripperChecks()
+    g, m = checks.gripper, checks.collision_margin
+    rng = np.random.default_rng(11)
+    P = rng.uniform(-0.08, 0.08, (1500, 3))
+    n = 700                                            # more than one block of grasps
+    centres = rng.uniform(-0.03, 0.03, (n, 3))
+    centres[::4] += 0.3                                # a quarter of the grippers away from every point
+    R = Rotation.random(n, random_state=3).as_matrix()
+    width = rng.uniform(0.01, 0.08, n)
+    opening = checks.opening(width)
+    hits, support = checks.cloud_counts(P, centres, R, width, opening)
+    depth = max(g.pad_thickness, g.finger_setback + g.finger_thickness)
+    want_hits, want_support = np.zeros(n, int), np.zeros(n, int)
+    for i in range(n):
+        x, y, z = ((P - centres[i]) @ R[i]).T
+        ax, ay, half = np.abs(x), np.abs(y), opening[i] / 2
+        finger = ((ay <= g.pad_width / 2 + m) & (ax >= half - m) & (ax <= half + depth + m)
+                  & (z >= -g.palm_offset - m) & (z <= g.pad_length / 2 + m))
+        palm = ((z <= -g.palm_offset + m) & (z >= -g.tcp_depth - m)
+                & (ax <= g.palm_size[0] / 2 + m) & (ay <= g.palm_size[1] / 2 + m))
+        want_hits[i] = np.sum(finger | palm)
+        want_support[i] = np.sum((ax <= width[i] / 2 + 0.003) & (ay <= g.pad_width / 2)
+                                 & (np.abs(z) <= g.pad_length / 2))
+    # float32 in the vectorised test: a point within rounding of a face may count on either side
+    assert np.abs(hits - want_hits).max() <= 1 and np.mean(hits == want_hits) > 0.99
+    assert np.abs(support - want_support).max() <= 1 and np.mean(support == want_support) > 0.99
+    assert want_hits.max() > 0 and want_support.max() > 0 and (want_hits == 0).any()
+    only_hits, none = checks.cloud_counts(P, centres, R, width, opening, support=False)
+    assert np.array_equal(only_hits, hits) and not none.any()
+    local, side = checks.box_samples("volume")
+    assert checks.box_samples("volume")[0] is local and not local.flags.writeable
+    assert len(checks.box_samples("corners")[0]) == 8 * len(checks.boxes())

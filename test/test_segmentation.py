@@ -187,3 +187,20 @@ def test_a_merged_pile_too_wide_for_one_object_is_reported():
     seg = segment_tabletop(pts)
     assert seg.ok and len(seg.objects) == 1
     assert seg.warnings and "perhaps several touching objects" in seg.warnings[0]
+
+
+def test_a_thin_stick_lying_down_is_found():
+    """A stick 10 mm wide and 9 mm high lying on the table (a pen): above the plane band only a strip of its top
+    face remains, too sparse for DBSCAN core points at cluster_min_points; the sparse retry finds
+    it (random_urdfs 350 in the lift protocol). Without the retry there is no object, and a
+    scatter of stray points above the table is still none."""
+    pts, truth = _camera_scene([((0.0, 0.0), (0.01, 0.092, 0.009))])
+    seg = segment_tabletop(pts)
+    assert seg.ok, seg.reason
+    labels = truth[np.asarray(seg.objects[seg.target_id].indices)]
+    assert np.all(labels == 0) and len(labels) > 50
+    dense_only = segment_tabletop(pts, SegmentationConfig(sparse_core_points=0))
+    assert dense_only.status is SegmentationStatus.NO_OBJECT
+    rng = np.random.default_rng(5)
+    stray = np.c_[rng.uniform(-0.2, 0.2, (25, 2)), rng.uniform(0.02, 0.1, 25)]
+    assert segment_tabletop(np.concatenate([_table(), stray])).status is SegmentationStatus.NO_OBJECT

@@ -12,6 +12,7 @@ The box model is :class:`~gpnet_ros.gripper.spec.GripperSpec`'s. Details: docs/P
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Callable, Optional
 
 import numpy as np
@@ -276,13 +277,15 @@ class GripperChecks:
             good = self.clear_of_table_at(c, Rt, ot)
             if self.use_heightmap and good.any():
                 good[good] = self.clear_of_heightmap(c[good], Rt[good], ot[good], hmap)
+            # the shadow before the cloud: on partial views it rejects most of what the height map
+            # passes, the cloud test almost nothing more (the same result, in either order)
+            if len(unseen) and good.any():
+                hits, _ = self.cloud_counts(unseen, c[good], Rt[good], wt[good], ot[good], support=False)
+                good[good] = hits <= self.shadow_tolerance
             support = np.zeros(len(idx), dtype=int)
             if good.any():
                 hits, support[good] = self.cloud_counts(P, c[good], Rt[good], wt[good], ot[good])
                 good[good] = (hits <= self.collision_tolerance) & (support[good] >= self.min_support)
-            if len(unseen) and good.any():
-                hits, _ = self.cloud_counts(unseen, c[good], Rt[good], wt[good], ot[good])
-                good[good] = hits <= self.shadow_tolerance
             return good, support
 
         return self.at_first_depth(centres, R, passes)
@@ -351,6 +354,20 @@ class GripperChecks:
         """Grasp-frame points (K, 3) and jaw sides (K,) on the gripper boxes: ``"corners"``
         (8 per box) or ``"volume"`` (grids; pads and bars inset by a quarter of their
         thickness, so that a pad next to the object does not read as inside it)."""
+        if kind not in ("corners", "volume"):
+            raise ValueError(f"kind must be 'corners' or 'volume', got {kind!r}")
+        return self._corner_samples if kind == "corners" else self._volume_samples
+
+    @cached_property
+    def _corner_samples(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._box_samples("corners")
+
+    @cached_property
+    def _volume_samples(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._box_samples("volume")
+
+    def _box_samples(self, kind: str) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`box_samples`, computed (once per instance, read-only)."""
         pts, sides = [], []
         for lo, hi, side in self.boxes():
             if kind == "corners":
@@ -362,7 +379,10 @@ class GripperChecks:
                 grid = _grid(lo + inset, hi - inset, (2, 3, 4))
             pts.append(grid)
             sides.append(np.full(len(grid), side))
-        return np.concatenate(pts), np.concatenate(sides)
+        pts, sides = np.concatenate(pts), np.concatenate(sides)
+        pts.setflags(write=False)
+        sides.setflags(write=False)
+        return pts, sides
 
     def clear_of_table_at(self, centres: np.ndarray, R: np.ndarray, opening: np.ndarray) -> np.ndarray:
         """bool (G,): every gripper box corner is at least ``table_clearance`` above the table."""
@@ -376,11 +396,12 @@ class GripperChecks:
         world = self.to_world(centres, R, opening, local, side)
         return ~hmap.solid(world, self.heightmap_tolerance).any(axis=1)
 
-    def cloud_counts(self, P, centres, R, width, opening) -> tuple[np.ndarray, np.ndarray]:
+    def cloud_counts(self, P, centres, R, width, opening, support: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Per grasp: cloud points inside the gripper, and points in the closing region (both
-        (G,) int). For this count each finger is one box from its pad's inner face to the back
-        of its bar (``pad_length/2`` down to the palm face), a little larger than the pad +
-        bar pair; all boxes are grown by ``collision_margin``."""
+        (G,) int; the second all zero when ``support`` is False). For this count each finger is
+        one box from its pad's inner face to the back of its bar (``pad_length/2`` down to the
+        palm face), a little larger than the pad + bar pair; all boxes are grown by
+        ``collision_margin``."""
         g = self.gripper
         m = self.collision_margin
         pw, pl = g.pad_width / 2, g.pad_length / 2
@@ -389,7 +410,7 @@ class GripperChecks:
         import torch  # its matrix product, not numpy's: see to_world
 
         hits = np.zeros(len(centres), dtype=int)
-        support = np.zeros(len(centres), dtype=int)
+        counts = np.zeros(len(centres), dtype=int)
         Pt = torch.from_numpy(np.ascontiguousarray(P, dtype=np.float32))
         for s0 in range(0, len(centres), _BLOCK):
             sl = slice(s0, s0 + _BLOCK)
@@ -398,17 +419,18 @@ class GripperChecks:
             # loc[m, g] = (P[m] - c[g]) @ R[g], as one matrix product (M, 3) @ (3, G*3).
             loc = (Pt @ Rb.permute(1, 0, 2).reshape(3, -1)).reshape(len(Pt), -1, 3)
             loc -= torch.einsum("gi,gij->gj", cb, Rb)[None]
-            ax, ay, z = loc[..., 0].abs(), loc[..., 1].abs(), loc[..., 2]
+            ax, ay, z = loc[..., 0].abs_(), loc[..., 1].abs_(), loc[..., 2]
             half = torch.from_numpy((0.5 * opening[sl]).astype(np.float32))[None]
             finger = ((ay <= pw + m) & (ax >= half - m) & (ax <= half + depth + m)
                       & (z >= -g.palm_offset - m) & (z <= pl + m))
             palm = ((z <= -g.palm_offset + m) & (z >= -g.tcp_depth - m)
                     & (ax <= px / 2 + m) & (ay <= py / 2 + m))
             hits[sl] = (finger | palm).sum(dim=0).numpy()
-            reach = torch.from_numpy((0.5 * width[sl] + 0.003).astype(np.float32))[None]
-            closing = (ax <= reach) & (ay <= pw) & (z.abs() <= pl)
-            support[sl] = closing.sum(dim=0).numpy()
-        return hits, support
+            if support:
+                reach = torch.from_numpy((0.5 * width[sl] + 0.003).astype(np.float32))[None]
+                closing = (ax <= reach) & (ay <= pw) & (z.abs() <= pl)
+                counts[sl] = closing.sum(dim=0).numpy()
+        return hits, counts
 
 
 def open_gripper_bounds(spec: GripperSpec) -> np.ndarray:

@@ -181,7 +181,11 @@ class GPNet(nn.Module):
 
         starts = range(0, len(hidden), chunk)
         if not (torch.is_grad_enabled() and hidden.requires_grad):
-            return torch.cat([masked(hidden, s).amax(dim=2) for s in starts])
+            # hidden >= 0 (local_mlp ends in a ReLU) and p_i itself is always kept: zeroing the
+            # others gives the same maxima as -inf, in fewer passes over smaller chunks (inference)
+            kf, small = keep.to(hidden.dtype), max(chunk // 4, 1)
+            return torch.cat([(kf[s:s + small] * hidden[s:s + small, None]).amax(dim=2)
+                              for s in range(0, len(hidden), small)])
         with torch.no_grad():
             arg = torch.cat([masked(hidden.detach(), s).max(dim=2).indices for s in starts])      # (C,D,L) in [0,k)
         return hidden.gather(1, arg)

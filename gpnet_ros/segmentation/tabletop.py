@@ -11,7 +11,10 @@ Steps (all in the cloud's own frame, metres):
   4. points within ``plane_distance`` of the plane or under it removed, and those higher than
      ``max_object_height`` above it;
   5. statistical outlier removal;
-  6. DBSCAN clusters, each split where touching objects meet in a sharply concave crease
+  6. DBSCAN clusters (when none forms, DBSCAN again with core points of only
+     ``sparse_core_points`` neighbours, clusters still of ``cluster_min_points``: a thin object
+     lying down leaves a sparse strip above the plane band), each split where touching
+     objects meet in a sharply concave crease
      (``split_touching``, camera frames only: gpnet_ros.segmentation.concave_split); objects
      wider along the table than one graspable object are reported in ``warnings``. Every
      segment is an object (``Segmentation.objects``, ids 0, 1, ... from
@@ -83,6 +86,7 @@ class SegmentationConfig:
     outlier_std_ratio: float = 2.0
     cluster_eps: float = 0.015
     cluster_min_points: int = 30
+    sparse_core_points: int = 8
     target: str = "largest"
     target_point: tuple[float, float, float] = (0.0, 0.0, 0.0)
     full_resolution: bool = True
@@ -188,6 +192,8 @@ def segment_tabletop(points: np.ndarray, config: SegmentationConfig = Segmentati
     t["filter"] = time.perf_counter()
     cand = np.asarray(obj.points)
     labels = np.asarray(obj.cluster_dbscan(config.cluster_eps, config.cluster_min_points, print_progress=False))
+    if not np.any(labels >= 0) and 0 < config.sparse_core_points < config.cluster_min_points:
+        labels = _sparse_clusters(obj, config)
     t["cluster"] = time.perf_counter()
     clusters = len([c for c in np.unique(labels) if c >= 0])
     if config.split_touching and abs(plane[3]) > 0.02:   # a camera frame (the sensor at the origin)
@@ -204,6 +210,19 @@ def segment_tabletop(points: np.ndarray, config: SegmentationConfig = Segmentati
                 "several touching objects" for o in objects if suspect(o.points, plane)]
     return done(SegmentationStatus.OK, object_points=target.points, plane=plane, object_base=target.base,
                 clusters=clusters, objects=objects, target_id=target.id, warnings=warnings)
+
+
+def _sparse_clusters(obj, config: SegmentationConfig) -> np.ndarray:
+    """DBSCAN labels (N,) of the Open3D cloud ``obj`` with core points of only
+    ``sparse_core_points`` neighbours; clusters of fewer than ``cluster_min_points`` points become
+    noise (-1). For a thin object lying down (a pen, a 10 mm stick): the plane band leaves a strip
+    one or two voxels wide above the table, whose points have too few neighbours within
+    ``cluster_eps`` to be DBSCAN core points at ``cluster_min_points``."""
+    labels = np.asarray(obj.cluster_dbscan(config.cluster_eps, config.sparse_core_points, print_progress=False))
+    ids, counts = np.unique(labels[labels >= 0], return_counts=True)
+    small = ids[counts < config.cluster_min_points]
+    labels[np.isin(labels, small)] = -1
+    return labels
 
 
 def _split_touching(cand: np.ndarray, labels: np.ndarray, config: SegmentationConfig) -> np.ndarray:
