@@ -15,6 +15,7 @@ segmentation_node:
     outlier_std_ratio: 2.0
     cluster_eps: 0.015         # DBSCAN radius, m
     cluster_min_points: 30
+    sparse_core_points: 8      # no cluster at all: DBSCAN again this sparse (a pen lying down); 0: off
     target: largest            # largest | nearest (to target_point) | nearest_camera | highest
     target_point: [0.0, 0.0, 0.0]
     full_resolution: true      # publish the object at the camera's resolution

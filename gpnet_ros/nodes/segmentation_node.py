@@ -55,6 +55,8 @@ _PARAMS = {
     "outlier_std_ratio": ("statistical outlier removal: std ratio", (0.1, 10.0)),
     "cluster_eps": ("DBSCAN neighbourhood radius, m", (0.001, 0.2)),
     "cluster_min_points": ("DBSCAN minimum points per cluster", (1, 100000)),
+    "sparse_core_points": ("when no cluster forms, DBSCAN again with core points of this many neighbours "
+                           "(clusters still of cluster_min_points: thin objects lying down); 0: off", (0, 100000)),
     "target": ("which object is the target (on /object_points): 'largest', 'nearest' (to target_point), "
                "'nearest_camera' (to the frame origin: the sensor) or 'highest' (above the table)", None),
     "target_point": ("[x, y, z] in the cloud frame for target 'nearest', m", None),
