@@ -42,28 +42,30 @@ def bench_views(sizes=(1024, 4096), categories=("soda_can", "mug", "toy_car"),
 def run_planner_bench(names: list[str] | None = None, sizes=(1024, 4096), repeats: int = 3,
                       viewpoint: bool = True) -> dict:
     """``viewpoint``: each request names its camera's position (the planners' occlusion check
-    runs, as in gpnet eval, gpnet protocol and grasp_server)."""
+    runs, as in gpnet eval, gpnet protocol and grasp_server). The planners take turns on each
+    cloud, so that a machine whose speed drifts during the run (shared hosts do, by 2x within
+    minutes) slows them alike and their ratio holds."""
     registry = available_planners()
     names = names or sorted(registry)
     clouds = bench_views(sizes)
-    out = {}
-    for name in names:
-        planner = registry[name]()
-        out[name] = {}
-        for n, cs in clouds.items():
+    planners = {name: registry[name]() for name in names}
+    times: dict[str, dict[int, list[float]]] = {name: {n: [] for n in clouds} for name in names}
+    for n, cs in clouds.items():
+        for planner in planners.values():
             plan_grasps(planner, PlanRequest(points=cs[0][0], frame="object"))  # warm-up
-            times = []
-            for r in range(repeats):
-                for i, (c, eye) in enumerate(cs):
+        for r in range(repeats):
+            for i, (c, eye) in enumerate(cs):
+                request = PlanRequest(points=c, frame="object", seed=r * 31 + i, viewpoint=eye if viewpoint else None)
+                for name, planner in planners.items():
                     t0 = time.perf_counter()
-                    plan_grasps(planner, PlanRequest(points=c, frame="object", seed=r * 31 + i,
-                                                     viewpoint=eye if viewpoint else None))
-                    times.append(time.perf_counter() - t0)
-            out[name][n] = {"median_s": statistics.median(times), "runs": len(times)}
-    return out
+                    plan_grasps(planner, request)
+                    times[name][n].append(time.perf_counter() - t0)
+    return {name: {n: {"median_s": statistics.median(t), "runs": len(t)} for n, t in by_size.items()}
+            for name, by_size in times.items()}
 
 
-def print_planner_bench(result: dict, viewpoint: bool = True) -> None:
+def print_planner_bench(result: dict, viewpoint: bool = True, baseline: str = "antipodal") -> None:
+    """The medians, and each planner's relative to ``baseline``'s in the same run (when it ran)."""
     import os
 
     print(f"planner latency per cloud (plan_grasps incl. NMS), {os.cpu_count()} CPUs, "
@@ -71,3 +73,10 @@ def print_planner_bench(result: dict, viewpoint: bool = True) -> None:
     for name, r in result.items():
         print(f"  {name:12s} " + "  ".join(f"{n} pts: median {v['median_s'] * 1e3:7.1f} ms ({v['runs']} runs)"
                                           for n, v in r.items()))
+    base = result.get(baseline)
+    if base is None:
+        return
+    for name, r in result.items():
+        if name != baseline:
+            print(f"  {name} / {baseline}: " + "  ".join(f"{n} pts {v['median_s'] / base[n]['median_s']:.2f}x"
+                                                        for n, v in r.items()))
