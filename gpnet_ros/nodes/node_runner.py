@@ -54,6 +54,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threa
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    _exit_if_busy(code)
     return code
 
 
@@ -70,6 +71,24 @@ def _exit_within(seconds: float, code: int) -> None:
         os._exit(code)
 
     threading.Thread(target=watchdog, name="teardown-watchdog", daemon=True).start()
+
+
+def _exit_if_busy(code: int) -> None:
+    """Exit with ``code`` now when a background thread is still running (a plan that outlived its
+    worker's stop timeout): the interpreter's exit would tear down torch and DDS under it, and the
+    process would abort ("terminate called without an active exception", exit code 134) instead of
+    returning ``code``. Logs and streams are flushed first."""
+    busy = [t.name for t in threading.enumerate()
+            if t.daemon and t.is_alive() and t.name != "teardown-watchdog" and t is not threading.current_thread()]
+    if not busy:
+        return
+    print(f"[gpnet_ros] still running at exit: {', '.join(busy)}; exiting without waiting for it",
+          file=sys.stderr, flush=True)
+    import logging
+
+    logging.shutdown()
+    sys.stdout.flush()
+    os._exit(code)
 
 
 class StartupError(RuntimeError):
