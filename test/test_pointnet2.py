@@ -120,6 +120,19 @@ def test_fps_matches_brute_force(dtype):
     assert farthest_point_sample(xyz, 5, start_idx=3).tolist() == ref_fps(xyz, 5, [3, 3, 3])
 
 
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_fps_of_one_cloud_equals_the_batched_steps(dtype):
+    """One cloud takes a numpy loop; in a batch of two it takes torch's: the same indices, on
+    1024 points and on a cloud of repeated points (ties)."""
+    torch.manual_seed(3)
+    for xyz in (torch.randn(1, 1024, 3, dtype=dtype) * 0.05, torch.randn(1, 16, 3, dtype=dtype).repeat(1, 8, 1)):
+        batch = torch.cat([xyz, xyz.flip(1)])
+        for start in (0, 5):
+            one = farthest_point_sample(xyz, 100, start_idx=start)
+            assert one.dtype == torch.long and one.shape == (1, 100)
+            assert torch.equal(one[0], farthest_point_sample(batch, 100, start_idx=start)[0])
+
+
 def test_fps_all_points_and_duplicates():
     xyz = _cloud(2, 9, seed=1)
     idx = farthest_point_sample(xyz, 9)

@@ -155,6 +155,8 @@ def farthest_point_sample(
     else:
         raise ValueError(f"start_idx must be None, an int or a (B,) tensor, got {type(start_idx).__name__}")
 
+    if B == 1 and xyz.device.type == "cpu":  # one cloud (inference): numpy's per-step overhead is lower
+        return _farthest_point_sample_one(xyz.detach()[0].T.contiguous().numpy(), npoint, int(farthest[0]))[None]
     with torch.no_grad():
         # coordinate-major copy: the per-step broadcast subtract runs over contiguous rows
         xyz_t = xyz.detach().transpose(1, 2).contiguous()  # (B, 3, N)
@@ -170,6 +172,25 @@ def farthest_point_sample(
             farthest = min_d2.argmax(dim=-1)  # first maximum: lowest index on ties
             chosen.append(farthest)
     return torch.stack(chosen, dim=1)
+
+
+def _farthest_point_sample_one(xyz_t, npoint: int, start: int) -> Tensor:
+    """:func:`farthest_point_sample` of one cloud given coordinate-major (3, N) as a numpy array:
+    the same steps in the same precision, so the same indices (npoint,), at about a third of
+    torch's per-step cost on a CPU (the loop is a few small operations per step)."""
+    import numpy as np
+
+    min_d2 = np.full(xyz_t.shape[1], np.inf, dtype=xyz_t.dtype)
+    diff, d2 = np.empty_like(xyz_t), np.empty_like(min_d2)
+    chosen = np.empty(npoint, dtype=np.int64)
+    chosen[0] = farthest = start
+    for i in range(1, npoint):
+        np.subtract(xyz_t, xyz_t[:, farthest:farthest + 1], out=diff)
+        np.square(diff, out=diff)
+        np.sum(diff, axis=0, out=d2)
+        np.minimum(min_d2, d2, out=min_d2)
+        chosen[i] = farthest = int(min_d2.argmax())  # first maximum: lowest index on ties
+    return torch.from_numpy(chosen)
 
 
 def ball_query(xyz: Tensor, new_xyz: Tensor, radius: float, nsample: int) -> Tensor:

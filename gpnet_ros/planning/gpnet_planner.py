@@ -131,7 +131,10 @@ class GPNetPlanner:
         pc_t = torch.as_tensor(pc, device=dev)
         anchor_t = torch.as_tensor(anchors[pa], dtype=torch.float32, device=dev)
         # antipodal head on every proposal, regression only on those it keeps
-        ap = torch.sigmoid(self.model.antipodal_logits(ctx, pc_t, anchor_t))
+        # in chunks: the head's (proposals, 128) activations stay in cache (the same values)
+        chunks = range(0, len(pc_t), _HEAD_CHUNK)
+        ap = torch.sigmoid(torch.cat([self.model.antipodal_logits(ctx, pc_t[s:s + _HEAD_CHUNK],
+                                                                  anchor_t[s:s + _HEAD_CHUNK]) for s in chunks]))
         keep = _threshold_or_top(ap, self.ap_threshold, self.min_keep)
         pc_t, anchor_t, ap = pc_t[keep], anchor_t[keep], ap[keep]
         offset, pitch = self.model.regress(ctx, pc_t, anchor_t)
@@ -178,6 +181,10 @@ class GPNetPlanner:
                     following >= len(ranked) or ranked.scores[following] <= kept[self.enough_checked - 1]):
                 break
         return GraspSet.concatenate(parts, grasps.frame).sorted() if parts else ranked
+
+
+#: Proposals per call of the antipodal head at inference (about 25,000 per cloud).
+_HEAD_CHUNK = 8192
 
 
 def _widened(c1: np.ndarray, c2: np.ndarray, bias: float) -> tuple[np.ndarray, np.ndarray]:
