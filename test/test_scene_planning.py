@@ -106,3 +106,24 @@ def test_objects_too_wide_for_the_gripper_are_shrunk_for_clutter(tmp_path):
         assert np.allclose(np.ptp(vertices, axis=0), fit.extents, atol=1e-6)
     finally:
         p.disconnect(cid)
+
+
+def test_the_sensor_position_reaches_every_object_request():
+    """The front and top of a box, as a camera at (-0.5, 0, 0.3) sees them: with the camera's
+    position each object is planned as plan_grasps plans it with that viewpoint (the occlusion
+    check), which rules out grasps whose far finger would land on the unseen back."""
+    from gpnet_ros.planning.registry import PlanRequest, plan_grasps
+
+    rng = np.random.default_rng(4)
+    n = 2500
+    front = np.column_stack([np.full(n, -0.03), rng.uniform(-0.025, 0.025, n), rng.uniform(0.0, 0.08, n)])
+    top = np.column_stack([rng.uniform(-0.03, 0.03, n), rng.uniform(-0.025, 0.025, n), np.full(n, 0.08)])
+    box = [SceneObjectPoints(0, np.concatenate([front, top]))]
+    eye = np.array([-0.5, 0.0, 0.3])
+    blind = plan_scene(AntipodalPlanner(), box, PLANE, max_grasps=30, seed=2)
+    seeing = plan_scene(AntipodalPlanner(), box, PLANE, max_grasps=30, seed=2, viewpoint=eye)
+    direct = plan_grasps(AntipodalPlanner(), PlanRequest(points=box[0].points, table_plane=PLANE, max_grasps=30,
+                                                         seed=2, viewpoint=eye))
+    assert 0 < len(seeing.grasps) < len(blind.grasps)
+    assert np.array_equal(seeing.grasps.centres, direct.grasps.centres)
+    assert np.array_equal(seeing.grasps.scores, direct.grasps.scores)

@@ -113,14 +113,15 @@ class _SceneRobot(CellRobot):
 
 def plan_scene(planner, cloud: np.ndarray, seed: int, max_grasps: int = 10) -> tuple[list, int, str]:
     """Grasps for every object of ``cloud`` (camera frame), each planned with the other objects
-    as obstacles, ranked together best first (gpnet_ros.planning.scene, with CLUTTER_NMS):
+    as obstacles, ranked together best first (gpnet_ros.planning.scene, with CLUTTER_NMS; without
+    the occlusion check, docs/DESIGN_NOTES.md):
     ([(score, T_camera_grasp, width), ...], objects seen, why there are none ('' when there are))."""
     seg = segment_tabletop(cloud)
     if not seg.ok:
         return [], 0, f"segmentation: {seg.reason}"
     plan = plan_objects(planner, [SceneObjectPoints(o.id, o.points) for o in seg.objects], seg.plane,
                         frame="camera", max_grasps=max_grasps, seed=seed, nms_distance=CLUTTER_NMS[0],
-                        nms_angle=CLUTTER_NMS[1])
+                        nms_angle=CLUTTER_NMS[1])   # no viewpoint: the occlusion check did not help here
     g = plan.grasps
     ranked = [(float(s), M, float(w)) for s, M, w in zip(g.scores, g.poses.matrices(), g.poses.widths, strict=True)]
     return ranked, len(seg.objects), "" if ranked else "the planner found no grasp on any object"

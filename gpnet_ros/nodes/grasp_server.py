@@ -376,6 +376,7 @@ class GraspServer(Node):
         k = max_grasps or int(self.get_parameter("max_grasps").value)
         with self._plan_lock:
             name = self._planner_name
+            # no viewpoint: in the clutter protocol the occlusion check did not help (docs/DESIGN_NOTES.md)
             plan = plan_scene(self._planner, objects, plane, frame, k, int(self.get_parameter("seed").value),
                               float(self.get_parameter("table_height").value), ids, *self._nms())
         planned = _Planned(plan.grasps.top(k), plan.status, plan.message, name=name, object_ids=plan.object_ids[:k],

@@ -65,12 +65,13 @@ class ScenePlan:
 def plan_scene(planner: Planner, objects: list[SceneObjectPoints], table_plane: np.ndarray | None = None,
                frame: str = "world", max_grasps: int = 10, seed: int = 0, table_height: float = 0.0,
                plan_ids: list[int] | None = None, nms_distance: float = PlanRequest.nms_distance,
-               nms_angle: float = PlanRequest.nms_angle) -> ScenePlan:
+               nms_angle: float = PlanRequest.nms_angle, viewpoint: np.ndarray | None = None) -> ScenePlan:
     """Plan for the objects whose ids are in ``plan_ids`` (default: all), each with every other
     object of ``objects`` as obstacles; at most ``max_grasps`` per object, all ranked together
     by score (ties keep object order). Object ``k`` is planned with seed ``seed + id``.
     ``nms_distance`` (m) / ``nms_angle`` (rad): PlanRequest's NMS (the paper's 4 cm / 60 deg by
-    default; see CLUTTER_NMS for executing in clutter)."""
+    default; see CLUTTER_NMS for executing in clutter). ``viewpoint``: the sensor's position
+    (3,) in ``frame`` (PlanRequest.viewpoint: the occlusion check), None: unknown."""
     wanted = [o for o in objects if plan_ids is None or o.id in plan_ids]
     parts, ids, results = [], [], {}
     for obj in wanted:
@@ -78,7 +79,7 @@ def plan_scene(planner: Planner, objects: list[SceneObjectPoints], table_plane: 
         request = PlanRequest(points=obj.points, table_plane=table_plane, table_height=table_height,
                               max_grasps=max_grasps, frame=frame, seed=seed + obj.id,
                               obstacles=np.concatenate(others) if others else None,
-                              nms_distance=nms_distance, nms_angle=nms_angle)
+                              nms_distance=nms_distance, nms_angle=nms_angle, viewpoint=viewpoint)
         result = plan_grasps(planner, request)
         results[obj.id] = result
         parts.append(result.grasps)
