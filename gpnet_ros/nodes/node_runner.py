@@ -60,6 +60,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threa
 
 #: Seconds a stopping node may take to tear down (destroy, interpreter exit) before it exits anyway.
 TEARDOWN_LIMIT_S = 6.0
+#: The thread that enforces TEARDOWN_LIMIT_S (not a busy worker: _exit_if_busy ignores it).
+_WATCHDOG_THREAD = "teardown-watchdog"
 
 
 def _exit_within(seconds: float, code: int) -> None:
@@ -70,7 +72,7 @@ def _exit_within(seconds: float, code: int) -> None:
         print(f"[gpnet_ros] teardown took more than {seconds:g} s; exiting", file=sys.stderr, flush=True)
         os._exit(code)
 
-    threading.Thread(target=watchdog, name="teardown-watchdog", daemon=True).start()
+    threading.Thread(target=watchdog, name=_WATCHDOG_THREAD, daemon=True).start()
 
 
 def _exit_if_busy(code: int) -> None:
@@ -79,7 +81,7 @@ def _exit_if_busy(code: int) -> None:
     process would abort ("terminate called without an active exception", exit code 134) instead of
     returning ``code``. Logs and streams are flushed first."""
     busy = [t.name for t in threading.enumerate()
-            if t.daemon and t.is_alive() and t.name != "teardown-watchdog" and t is not threading.current_thread()]
+            if t.daemon and t.is_alive() and t.name != _WATCHDOG_THREAD and t is not threading.current_thread()]
     if not busy:
         return
     print(f"[gpnet_ros] still running at exit: {', '.join(busy)}; exiting without waiting for it",
