@@ -5,8 +5,8 @@ segmentation_node:
   ros__parameters:
     voxel_size: 0.004          # voxel down-sampling, m
     max_range: 2.0             # drop points farther than this from the sensor (frame origin), m
-    crop_min: [-10.0, -10.0, -10.0]   # workspace box in the cloud frame, m
-    crop_max: [10.0, 10.0, 10.0]
+    crop_min: [-1000.0, -1000.0, -1000.0]   # workspace box in the cloud frame, m (this size: no crop)
+    crop_max: [1000.0, 1000.0, 1000.0]
     plane_distance: 0.006      # RANSAC inlier distance and table clearance, m
     plane_iterations: 300
     min_plane_points: 200      # fewest (down-sampled) inliers that make a table

@@ -46,3 +46,48 @@ def test_the_layer_contracts_hold_and_catch_an_upward_import(tmp_path):
     core.write_text(core.read_text() + "\nfrom gpnet_ros.nodes import grasp_server  # noqa\n")
     out = _lint_imports(copy)
     assert out.returncode != 0 and "gpnet_ros.core.grasp_set -> gpnet_ros.nodes.grasp_server" in out.stdout, out.stdout
+
+
+#: What gpnet_ros.core may import besides itself: the foundations (docs/ARCHITECTURE.md).
+CORE_ALLOWED = {"numpy", "scipy", "tqdm", "matplotlib"}
+
+
+def _top_level_imports(path: Path) -> set[str]:
+    import ast
+
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+def test_core_imports_only_foundations():
+    """Every import in gpnet_ros/core (module level or inside a function) is the standard library,
+    numpy, scipy, tqdm, matplotlib or gpnet_ros.core itself."""
+    stdlib = set(sys.stdlib_module_names) | {"__future__"}
+    bad = {}
+    for path in sorted((ROOT / "gpnet_ros" / "core").glob("*.py")):
+        others = {m for m in _top_level_imports(path) if m not in stdlib and m not in CORE_ALLOWED}
+        if others - {"gpnet_ros"}:
+            bad[path.name] = sorted(others - {"gpnet_ros"})
+        text = path.read_text()
+        for line in text.splitlines():
+            if ("import" in line and "gpnet_ros." in line and "gpnet_ros.core" not in line
+                    and line.lstrip().startswith(("from gpnet_ros", "import gpnet_ros"))):
+                bad.setdefault(path.name, []).append(line.strip())
+    assert not bad, f"core/ reaches beyond its foundations: {bad}"
+
+
+def test_module_docstrings_are_short():
+    """A module docstring says what and why in at most 40 lines (history lives in docs/)."""
+    import ast
+
+    long = {}
+    for path in sorted((ROOT / "gpnet_ros").rglob("*.py")):
+        doc = ast.get_docstring(ast.parse(path.read_text()), clean=False) or ""
+        if doc.count("\n") + 1 > 40:
+            long[str(path.relative_to(ROOT))] = doc.count("\n") + 1
+    assert not long, f"module docstrings over 40 lines: {long}"

@@ -1,4 +1,4 @@
-"""Tests for gpnet_ros.core.ferrari_canny.
+"""Tests for gpnet_ros.data.ferrari_canny.
 
 The reference values come from a closed form derived by hand (see
 ``test_closed_form_antipodal``) and from an independent brute-force facet
@@ -10,7 +10,7 @@ from itertools import combinations
 import numpy as np
 import pytest
 
-from gpnet_ros.core.ferrari_canny import (
+from gpnet_ros.data.ferrari_canny import (
     NOT_FORCE_CLOSURE,
     ferrari_canny,
     ferrari_canny_batch,

@@ -2,12 +2,13 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from gpnet_ros.model.checkpoint import CheckpointError, load_model, save_checkpoint
+from gpnet_ros.model.checkpoint import FORMAT, VERSION, CheckpointError, load_model, save_checkpoint
 from gpnet_ros.model.gpnet import GPNet, GPNetConfig
 from gpnet_ros.model.pointnet2 import PointNet2Config
 from gpnet_ros.model.proposals import GroundTruth, ProposalConfig, anchor_grid, proposal_pairs, proposal_targets
@@ -118,11 +119,35 @@ def test_bad_checkpoints_give_clear_errors(tmp_path):
     torch.save({"format": "something else"}, tmp_path / "other.pt")
     with pytest.raises(CheckpointError, match="not a gpnet_ros GPNet checkpoint"):
         load_model(tmp_path / "other.pt")
-    payload = torch.load(path, weights_only=False)
+    payload = torch.load(path, weights_only=True)
     payload["config"]["local_dim"] = 48
     torch.save(payload, tmp_path / "mismatch.pt")
     with pytest.raises(CheckpointError, match="does not match"):
         load_model(tmp_path / "mismatch.pt")
+
+
+class _WritesAFile:
+    """Unpickling this runs code: it writes the file named at pickling time."""
+
+    def __init__(self, target: str) -> None:
+        self.target = target
+
+    def __reduce__(self):
+        return (Path.write_text, (Path(self.target), "code ran while unpickling"))
+
+
+def test_a_checkpoint_that_would_run_code_is_refused_unexecuted(tmp_path):
+    """grasp_server's model_path can be set over DDS: a file whose unpickling runs code (here: it
+    writes a file) must be refused with the reason, and the code must not run."""
+    target = tmp_path / "pwned.txt"
+    payload = {"format": FORMAT, "version": VERSION, "config": SMALL.to_dict(),
+               "state_dict": GPNet(SMALL).state_dict(), "hook": _WritesAFile(str(target))}
+    torch.save(payload, tmp_path / "crafted.pt")
+    with pytest.raises(CheckpointError, match="holds objects other than tensors"):
+        load_model(tmp_path / "crafted.pt")
+    assert not target.exists()
+    # the shipped models and a freshly saved one load as before
+    load_model(save_checkpoint(tmp_path / "plain.pt", GPNet(SMALL)))
 
 
 def test_pooled_shortcut_equals_the_plain_masked_max():

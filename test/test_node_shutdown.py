@@ -41,21 +41,66 @@ BUSY_NODE = textwrap.dedent('''
 ''')
 
 
-def test_a_node_stopped_during_a_long_job_exits_cleanly(tmp_path, ros_domain):
-    """Without the busy-thread exit the interpreter tore torch down under the running worker:
-    "terminate called without an active exception", exit code 134 (seen on grasp_server stopped
-    during an 18.8 s plan)."""
-    script = tmp_path / "busy_node.py"
-    script.write_text(BUSY_NODE)
+def _interrupt(node_script: str, first_line: str, delay: float, tmp_path, ros_domain) -> tuple[int, str, str]:
+    """Run ``node_script``, SIGINT it ``delay`` s after it printed ``first_line``: (exit code,
+    the rest of stdout, stderr)."""
+    script = tmp_path / "node.py"
+    script.write_text(node_script)
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env)
     try:
-        assert proc.stdout.readline().strip() == "working"
-        time.sleep(0.5)
+        assert proc.stdout.readline().strip() == first_line
+        time.sleep(delay)
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=30)
+        out, err = proc.communicate(timeout=30)
     finally:
         proc.kill()
-    assert proc.returncode == 0, err
+    return proc.returncode, out, err
+
+
+def test_a_node_stopped_during_a_long_job_exits_cleanly(tmp_path, ros_domain):
+    """Without the busy-thread exit the interpreter tore torch down under the running worker:
+    "terminate called without an active exception", exit code 134 (seen on grasp_server stopped
+    during an 18.8 s plan)."""
+    code, _, err = _interrupt(BUSY_NODE, "working", 0.5, tmp_path, ros_domain)
+    assert code == 0, err
     assert "still running at exit: busy-worker" in err and "terminate called" not in err
+
+
+PUBLISHING_NODE = textwrap.dedent('''
+    import sys, time
+    from rclpy.node import Node
+    from std_msgs.msg import String
+    from gpnet_ros.core.latest_worker import LatestWorker
+    from gpnet_ros.nodes.node_runner import run_node
+
+    class Planner(Node):
+        """A worker that publishes its answer 1.5 s after it starts, as grasp_server's planner does."""
+        def __init__(self):
+            super().__init__("publishing_node")
+            self.pub = self.create_publisher(String, "answers", 10)
+            self.worker = LatestWorker(self._work, name="plan-worker")
+            self.worker.submit(None)
+
+        def _work(self, _):
+            print("planning", flush=True)
+            time.sleep(1.5)
+            self.pub.publish(String(data="grasps"))
+            print("published", flush=True)
+
+        def destroy_node(self):
+            self.worker.stop(timeout=5.0)
+            super().destroy_node()
+
+    sys.exit(run_node(Planner))
+''')
+
+
+def test_a_worker_publishes_before_the_context_shuts_down(tmp_path, ros_domain):
+    """Stopped while its worker plans, a node lets the worker finish and publish on a valid
+    context; with rclpy's signal handlers the context was gone first ("publisher's context is
+    invalid", a traceback at the end of every run stopped mid-plan)."""
+    code, out, err = _interrupt(PUBLISHING_NODE, "planning", 0.0, tmp_path, ros_domain)
+    assert code == 0, err
+    assert "published" in out and "Traceback" not in err and "invalid" not in err, (out, err)

@@ -1,4 +1,4 @@
-"""rosbag2 recording: bags written by gpnet_ros.core.rosbag_io / the recorder node are read back
+"""rosbag2 recording: bags written by gpnet_ros.recording.rosbag_io / the recorder node are read back
 with a reader that is not the writer (the ``mcap`` package with ``mcap_ros2``'s decoder, which
 decodes with the schema stored in the file, as Foxglove does), and their metadata.yaml has the
 fields rosbag2 (format version 9) needs."""
@@ -17,7 +17,7 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from gpnet_ros.core.rosbag_io import BagError, BagWriter, TopicInfo, bag_contents, qos_profile, read_messages
+from gpnet_ros.recording.rosbag_io import BagError, BagWriter, TopicInfo, bag_contents, qos_profile, read_messages
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -23,6 +23,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
+from synthetic_clouds import box_cloud
 
 from gpnet_msgs.action import ExecuteGrasp
 from gpnet_msgs.msg import Grasp, GraspArray, TablePlane
@@ -35,7 +36,7 @@ from gpnet_ros.core.request_checks import (
     quaternion_problem,
     seed_problem,
 )
-from gpnet_ros.core.synthetic_clouds import box_cloud
+from gpnet_ros.gripper.spec import STROKE
 from gpnet_ros.launch.processes import NodeProcess, ros_environment
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
 from gpnet_ros.ros.pointcloud2 import cloud_to_xyz, xyz_to_cloud
@@ -54,11 +55,12 @@ def test_request_checks_refuse_with_a_reason():
     assert "finite" in quaternion_problem((NAN, 0, 0, 1)) and "finite" in quaternion_problem((0, 0, 1))
     assert "position" in pose_problem((0, INF, 0), TOP_DOWN) and pose_problem((1, 2, 3), TOP_DOWN) == ""
     good = ((0.1, 0.2, 0.3), TOP_DOWN)
-    assert grasp_candidate_problem(*good, 0.0) == "" and grasp_candidate_problem(*good, 0.085) == ""
+    assert grasp_candidate_problem(*good, 0.0, STROKE) == ""
+    assert grasp_candidate_problem(*good, STROKE, STROKE) == ""
     for width in (-0.001, 0.0851, 0.2):
-        assert "outside the gripper stroke" in grasp_candidate_problem(*good, width)
-    assert "not a finite number" in grasp_candidate_problem(*good, NAN)
-    assert "zero quaternion" in grasp_candidate_problem((0, 0, 0), (0, 0, 0, 0), 0.05)   # pose checked first
+        assert "outside the gripper stroke" in grasp_candidate_problem(*good, width, STROKE)
+    assert "not a finite number" in grasp_candidate_problem(*good, NAN, STROKE)
+    assert "zero quaternion" in grasp_candidate_problem((0, 0, 0), (0, 0, 0, 0), 0.05, STROKE)   # pose checked first
 
     assert execute_goal_problem(0, 0.3, 0.1) == "the goal has no candidate grasps"
     assert execute_goal_problem(3, 0.0, 0.0) == ""                 # 0 = the executor's defaults
@@ -66,11 +68,13 @@ def test_request_checks_refuse_with_a_reason():
     assert "lift_height -0.1" in execute_goal_problem(1, -0.1, 0.1)
     assert "pre_grasp_distance" in execute_goal_problem(1, 0.3, 5.0)
 
-    assert gripper_command_problem(0.05, 0.0) == "" and gripper_command_problem(-1.0, 0.0) == ""  # report only
-    assert "finite" in gripper_command_problem(NAN, 0.0) and "finite" in gripper_command_problem(-INF, 0.0)
-    assert "beyond the gripper stroke" in gripper_command_problem(0.2, 0.0)
+    assert gripper_command_problem(0.05, 0.0, STROKE) == ""
+    assert gripper_command_problem(-1.0, 0.0, STROKE) == ""  # report only
+    assert "finite" in gripper_command_problem(NAN, 0.0, STROKE)
+    assert "finite" in gripper_command_problem(-INF, 0.0, STROKE)
+    assert "beyond the gripper stroke" in gripper_command_problem(0.2, 0.0, STROKE)
     for force in (-1.0, NAN, 1000.0):
-        assert "force" in gripper_command_problem(0.05, force)
+        assert "force" in gripper_command_problem(0.05, force, STROKE)
     assert seed_problem("seed", 0) == "" and seed_problem("pose_seed", -3) == "pose_seed must be >= 0, got -3"
 
 

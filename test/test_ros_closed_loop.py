@@ -115,8 +115,8 @@ def test_reset_unreachable_cancel_and_restart(ros_node, arm, tmp_path):
 def test_one_full_trial_end_to_end_recorded_and_replayed(ros_domain, tmp_path):
     """One lift trial over the whole graph, recorded by the recorder node; the bag then replays
     through a fresh segmentation_node + grasp_server to the same grasps (gpnet replay)."""
-    from gpnet_ros.core.rosbag_io import bag_contents
     from gpnet_ros.launch.replay import replay_bag
+    from gpnet_ros.recording.rosbag_io import bag_contents
 
     env = ros_environment(ros_domain)
     bag = tmp_path / "bag"
@@ -151,7 +151,7 @@ def test_one_full_trial_end_to_end_recorded_and_replayed(ros_domain, tmp_path):
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import Image
 
-    from gpnet_ros.core.rosbag_io import read_messages
+    from gpnet_ros.recording.rosbag_io import read_messages
 
     assert topics["/camera/color/image_raw"][1] == 1   # one trial, one grasp, one image (not one per re-close)
     image = deserialize_message(next(read_messages(bag, ["/camera/color/image_raw"])).data, Image)

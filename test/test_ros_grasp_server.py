@@ -8,10 +8,10 @@ from geometry_msgs.msg import PoseArray
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
+from synthetic_clouds import box_cloud
 
 from gpnet_msgs.msg import GraspArray
 from gpnet_msgs.srv import PlanGrasps
-from gpnet_ros.core.synthetic_clouds import box_cloud
 from gpnet_ros.launch.processes import NodeProcess, ros_environment
 from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
 

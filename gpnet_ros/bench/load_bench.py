@@ -218,16 +218,14 @@ def run_load_bench(config: LoadConfig = LoadConfig(), progress=None) -> LoadResu
     from sensor_msgs.msg import PointCloud2
     from std_msgs.msg import Header
 
-    from gpnet_ros.launch.processes import NodeProcess, ros_environment, wait_for
+    from gpnet_ros.launch.processes import NodeProcess, launch_domain_id, ros_environment, wait_for
+    from gpnet_ros.ros.names import CAMERA_POINTS, DIAGNOSTICS, GRASPS, OBJECT_POINTS
     from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
 
     if config.rate_hz <= 0 or config.duration_s <= 0:
         raise ValueError(f"rate and duration must be positive, got {config.rate_hz} Hz, {config.duration_s} s")
     say = progress or (lambda text: None)
-    domain_id = config.domain_id
-    if domain_id is None:  # ROS_DOMAIN_ID when set, else one of its own (as `gpnet bench server` does)
-        domain_id = int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID", "").isdigit() \
-            else 120 + os.getpid() % 90
+    domain_id = launch_domain_id(config.domain_id)
     env = ros_environment(domain_id)
     logs = Path(tempfile.mkdtemp(prefix="gpnet_bench_load_"))
     procs = {"segmentation_node": NodeProcess("segmentation_node", [], env=env,
@@ -264,14 +262,14 @@ def run_load_bench(config: LoadConfig = LoadConfig(), progress=None) -> LoadResu
     try:
         rclpy.init(context=context, domain_id=domain_id)
         node = rclpy.create_node("gpnet_bench_load", context=context)
-        node.create_subscription(PoseArray, "grasps", heard.on_answer, 50)
+        node.create_subscription(PoseArray, GRASPS, heard.on_answer, 50)
         # reliable (as segmentation_node publishes it) and deep: the count must not lose messages
         # the way grasp_server's best-effort subscription may under load
-        node.create_subscription(PointCloud2, "object_points", heard.on_object, 100)
-        node.create_subscription(DiagnosticArray, "/diagnostics", heard.on_diag, 50)
+        node.create_subscription(PointCloud2, OBJECT_POINTS, heard.on_object, 100)
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS, heard.on_diag, 50)
         for s in STAGES:
             node.create_subscription(DiagnosticArray, f"{s}/stats", lambda m, s=s: heard.on_stats(s, m), 10)
-        pub = node.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
+        pub = node.create_publisher(PointCloud2, CAMERA_POINTS, qos_profile_sensor_data)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         threading.Thread(target=executor.spin, name="bench-load-spin", daemon=True).start()

@@ -43,8 +43,8 @@ def run_planner_bench(names: list[str] | None = None, sizes=(1024, 4096), repeat
                       viewpoint: bool = True) -> dict:
     """``viewpoint``: each request names its camera's position (the planners' occlusion check
     runs, as in gpnet eval, gpnet protocol and grasp_server). The planners take turns on each
-    cloud, so that a machine whose speed drifts during the run (shared hosts do, by 2x within
-    minutes) slows them alike and their ratio holds."""
+    cloud, so that a machine whose speed drifts during the run (shared hosts do;
+    docs/DESIGN_NOTES.md, gpnet_ros/bench/planner_bench.py) slows them alike and their ratio holds."""
     registry = available_planners()
     names = names or sorted(registry)
     clouds = bench_views(sizes)

@@ -34,7 +34,6 @@ def bench_scenes(points: int, count: int = 6, seed: int = 0) -> list[np.ndarray]
 
 def run_server_bench(clouds: int = 60, points: int = 20000, planner: str = "gpnet", warmup: int = 3,
                      domain_id: int | None = None, timeout: float = 30.0) -> dict:
-    import os
 
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -44,11 +43,12 @@ def run_server_bench(clouds: int = 60, points: int = 20000, planner: str = "gpne
     from std_msgs.msg import Header
 
     from gpnet_ros.core.progress import Progress
-    from gpnet_ros.launch.processes import NodeProcess, ros_environment, wait_for
+    from gpnet_ros.launch.processes import NodeProcess, launch_domain_id, ros_environment, wait_for
+    from gpnet_ros.ros.names import CAMERA_POINTS, DIAGNOSTICS, GRASPS
     from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
 
     scenes = bench_scenes(points)
-    domain_id = domain_id if domain_id is not None else 120 + os.getpid() % 90
+    domain_id = launch_domain_id(domain_id)
     env = ros_environment(domain_id)
     logs = Path(tempfile.mkdtemp(prefix="gpnet_bench_server_"))
     procs = [NodeProcess("segmentation_node", [], env=env, log_path=logs / "segmentation_node.log").start(),
@@ -69,9 +69,9 @@ def run_server_bench(clouds: int = 60, points: int = 20000, planner: str = "gpne
         for st in msg.status:
             diag.setdefault(key(msg.header.stamp), {})[st.name] = {kv.key: kv.value for kv in st.values}
 
-    node.create_subscription(PoseArray, "grasps", on_poses, 10)
-    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
-    pub = node.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
+    node.create_subscription(PoseArray, GRASPS, on_poses, 10)
+    node.create_subscription(DiagnosticArray, DIAGNOSTICS, on_diag, 50)
+    pub = node.create_publisher(PointCloud2, CAMERA_POINTS, qos_profile_sensor_data)
     rows, misses = [], 0
     try:
         def spin_until(pred, t):

@@ -2,57 +2,41 @@
 
 Conventions
 -----------
-* Units: metres and radians.
-* Quaternions are ``(x, y, z, w)`` everywhere (ROS / PyBullet / scipy order),
-  canonicalised to ``w >= 0`` on output.
-* Grasp (TCP) frame:
-
-  - origin at the grasp centre, the midpoint between the two contacts;
-  - ``+x`` is the closing axis, pointing from contact ``c1`` towards ``c2``;
-  - ``+z`` is the approach direction (from the palm towards the object);
-  - ``y = z x x`` (right-handed frame).
-
-  A rotation matrix ``R`` has columns ``[x, y, z]`` expressed in the parent
-  (object / world) frame, so ``p_parent = R @ p_grasp + centre``.
-* Paper parameterisation ``g = (c1, c2, phi)``:
-  ``centre = (c1 + c2) / 2``, ``width = |c2 - c1|``,
-  closing axis ``a = (c2 - c1) / width``.
-  ``phi`` rotates the approach about the closing axis (right-hand rule about
-  ``+x``). ``phi = 0`` is the most top-down approach::
+* Units: metres and radians. Quaternions are ``(x, y, z, w)`` everywhere (ROS / PyBullet / scipy
+  order), canonicalised to ``w >= 0`` on output.
+* Grasp (TCP) frame: origin at the grasp centre, the midpoint between the two contacts; ``+x`` is
+  the closing axis, pointing from contact ``c1`` towards ``c2``; ``+z`` is the approach direction
+  (from the palm towards the object); ``y = z x x`` (right-handed frame). A rotation matrix ``R``
+  has columns ``[x, y, z]`` expressed in the parent (object / world) frame, so
+  ``p_parent = R @ p_grasp + centre``.
+* Paper parameterisation ``g = (c1, c2, phi)``: ``centre = (c1 + c2) / 2``,
+  ``width = |c2 - c1|``, closing axis ``a = (c2 - c1) / width``. ``phi`` rotates the approach
+  about the closing axis (right-hand rule about ``+x``); ``phi = 0`` is the most top-down
+  approach::
 
       approach0 = normalize(-z_world - ((-z_world) . a) a)
+      approach(phi) = cos(phi) approach0 + sin(phi) (a x approach0)
 
-  Degenerate rule: if the closing axis is (nearly) vertical, i.e. the norm of
-  that projection is below ``1e-6``, the reference is taken from world x
-  instead::
-
-      approach0 = normalize(+x_world - (x_world . a) a)
-
-  Then ``approach(phi) = cos(phi) approach0 + sin(phi) (a x approach0)``.
-  Note that ``approach0`` jumps where the rule switches over; this only
-  changes how ``phi`` is counted, never the poses themselves.
-* Jaw symmetry: a grasp and the same grasp turned 180 deg about its own z
-  (``x -> -x``, ``y -> -y``) are the same physical grasp. In contact form
-  ``(c1, c2, phi) == (c2, c1, -phi)``: swapping the contacts flips ``a``,
-  which leaves ``approach0`` unchanged (the projection does not depend on the
-  sign of ``a``) and flips ``a x approach0``, so ``-phi`` gives the same
-  approach. All rotation distances here take the minimum over both twins.
-* Zero width (``c1 == c2``) does not define a closing axis:
-  :func:`contacts_to_pose` raises ``ValueError`` unless ``axis`` is given.
-  :func:`pose_to_contacts` accepts width 0 (``c1 == c2 == centre``).
-* Euler angles: extrinsic ``'xyz'`` (roll about world x, then pitch about world
-  y, then yaw about world z), i.e. ``R = Rz(yaw) Ry(pitch) Rx(roll)`` as in
-  ``scipy.spatial.transform.Rotation.from_euler('xyz', ...)``. Roll and yaw
-  lie in ``[-pi, pi]``, pitch in ``[-pi/2, pi/2]``. At gimbal lock roll is set
-  to 0.
+  Degenerate rule: if the closing axis is (nearly) vertical (the norm of that projection below
+  ``1e-6``), the reference is world x instead: ``approach0 = normalize(+x_world - (x_world . a) a)``.
+  ``approach0`` jumps where the rule switches over; this only changes how ``phi`` is counted,
+  never the poses themselves.
+* Jaw symmetry: a grasp and the same grasp turned 180 deg about its own z (``x -> -x``,
+  ``y -> -y``) are the same physical grasp; in contact form ``(c1, c2, phi) == (c2, c1, -phi)``
+  (why: docs/DESIGN_NOTES.md, gpnet_ros/core/grasp_geometry.py). All rotation distances here
+  take the minimum over both twins.
+* Zero width (``c1 == c2``) does not define a closing axis: :func:`contacts_to_pose` raises
+  ``ValueError`` unless ``axis`` is given; :func:`pose_to_contacts` accepts width 0 (``c1 == c2 == centre``).
+* Euler angles: extrinsic ``'xyz'`` (roll about world x, then pitch about world y, then yaw about
+  world z), i.e. ``R = Rz(yaw) Ry(pitch) Rx(roll)`` as scipy's ``Rotation.from_euler('xyz', ...)``.
+  Roll and yaw lie in ``[-pi, pi]``, pitch in ``[-pi/2, pi/2]``. At gimbal lock roll is set to 0.
 
 Batching
 --------
-Functions take batches (leading axis ``N``) and also single items (no leading
-axis); a single input gives a single output. Pairwise distances take
-``(N, ...)`` against ``(M, ...)`` and return ``(N, M)``; a single item on
-either side drops that axis (both single: a scalar). Bad shapes and
-non-finite values raise ``ValueError``.
+Functions take batches (leading axis ``N``) and also single items (no leading axis); a single
+input gives a single output. Pairwise distances take ``(N, ...)`` against ``(M, ...)`` and
+return ``(N, M)``; a single item on either side drops that axis (both single: a scalar). Bad
+shapes and non-finite values raise ``ValueError``.
 """
 
 from __future__ import annotations
@@ -374,9 +358,9 @@ def rotation_to_quat_xyzw(R: ArrayLike) -> np.ndarray:
 def matrix_to_quat(R: ArrayLike) -> tuple[float, float, float, float]:
     """One rotation matrix ``(3, 3)`` to an ``(x, y, z, w)`` quaternion with ``w >= 0``, in plain
     float arithmetic (Shepperd's method: the largest of w, x, y, z is found first, so no
-    cancellation). For per-message conversions (tf, poses): scipy's ``Rotation.from_matrix``
-    costs hundreds of microseconds a call, this about ten. ``R`` must be a rotation (it is not
-    re-orthogonalised)."""
+    cancellation). For per-message conversions (tf, poses), where scipy's ``Rotation.from_matrix``
+    costs far more per call (docs/DESIGN_NOTES.md, gpnet_ros/core/grasp_geometry.py). ``R`` must
+    be a rotation (it is not re-orthogonalised)."""
     (a, b, c), (d, e, f), (g, h, i) = np.asarray(R, dtype=float)[:3, :3].tolist()
     trace = a + e + i
     if trace > max(a, e, i):

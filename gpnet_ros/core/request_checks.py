@@ -2,15 +2,14 @@
 scene resets. Each function returns "" when the input is fine, else the reason in one sentence,
 so that nodes refuse bad requests with a clear answer instead of failing later (or crashing).
 
-Conventions: quaternions (x, y, z, w); metres, newtons.
+Conventions: quaternions (x, y, z, w); metres, newtons. Widths are checked against the stroke
+the caller passes (gpnet_ros.gripper.spec.GripperSpec.max_width).
 """
 from __future__ import annotations
 
 import math
 from typing import Sequence
 
-#: Robotiq 2F-85 stroke: a grasp width (contact distance) lies in [0, MAX_WIDTH], metres.
-MAX_WIDTH = 0.085
 #: Widths this far above the stroke are still accepted (float rounding of planner output), m.
 WIDTH_TOLERANCE = 1e-6
 #: A quaternion whose norm is within this of 1 is normalised (rounding, a few typed decimals);
@@ -49,7 +48,7 @@ def pose_problem(position: Sequence[float], quaternion: Sequence[float]) -> str:
     return quaternion_problem(quaternion)
 
 
-def width_problem(width: float, max_width: float = MAX_WIDTH) -> str:
+def width_problem(width: float, max_width: float) -> str:
     """Why a grasp width (m) lies outside the gripper's stroke [0, max_width], or ""."""
     if not math.isfinite(float(width)):
         return f"width {width} is not a finite number"
@@ -59,7 +58,7 @@ def width_problem(width: float, max_width: float = MAX_WIDTH) -> str:
 
 
 def grasp_candidate_problem(position: Sequence[float], quaternion: Sequence[float], width: float,
-                            max_width: float = MAX_WIDTH) -> str:
+                            max_width: float) -> str:
     """Why one grasp candidate cannot be executed as given (pose, then width), or ""."""
     return pose_problem(position, quaternion) or width_problem(width, max_width)
 
@@ -73,7 +72,7 @@ def distance_problem(name: str, value: float, high: float) -> str:
     return ""
 
 
-def gripper_command_problem(width: float, force: float, max_width: float = MAX_WIDTH,
+def gripper_command_problem(width: float, force: float, max_width: float,
                             max_force: float = MAX_FINGER_FORCE) -> str:
     """Why a gripper command (width m, < 0 = only report; force N per finger, 0 = default) is
     refused, or ""."""

@@ -1,47 +1,42 @@
-"""Antipodal grasp-candidate sampling on a mesh (GPNet paper, appendix "The
-Dataset Acquisition Framework": sampling of grasp candidates and data clean-up).
+"""Antipodal grasp-candidate sampling on a mesh (GPNet paper, appendix "The Dataset Acquisition
+Framework": sampling of grasp candidates and data clean-up).
 
 Procedure
 ---------
-1. Sample ``c1`` uniformly (area-weighted) on the mesh surface; ``n1`` is the
-   outward normal of its face.
-2. Sample a direction ``v`` uniformly over the solid angle of the friction cone
-   about the inward normal ``-n1`` (half-angle ``alpha = arctan(gamma)``).
-3. Cast a ray from ``c1`` along ``v``; the points where it leaves the solid
-   (hit face normal ``n2`` with ``n2 . v > 0``) within ``max_width`` are the
-   candidates for ``c2 = c1 + eta* v`` (:func:`ray_exits`; hits closer than
-   ``1e-6 * mesh.scale`` are ignored). On a convex object that is the first
-   hit; on a hollow one (mug, bowl) the ray leaves the inner wall first and the
-   far outer wall later: one of the exits that passes step 4 is chosen
-   uniformly, so both wall grasps and whole-object grasps are sampled.
+1. Sample ``c1`` uniformly (area-weighted) on the mesh surface; ``n1`` is the outward normal of
+   its face.
+2. Sample a direction ``v`` uniformly over the solid angle of the friction cone about the inward
+   normal ``-n1`` (half-angle ``alpha = arctan(gamma)``).
+3. Cast a ray from ``c1`` along ``v``; the points where it leaves the solid (hit face normal
+   ``n2`` with ``n2 . v > 0``) within ``max_width`` are the candidates for ``c2 = c1 + eta* v``
+   (:func:`ray_exits`; hits closer than ``1e-6 * mesh.scale`` are ignored). On a convex object
+   that is the first hit; on a hollow one (mug, bowl) the ray leaves the inner wall first and
+   the far outer wall later: one of the exits that passes step 4 is chosen uniformly, so both
+   wall grasps and whole-object grasps are sampled.
 4. Keep the pair iff, with ``v = (c2 - c1) / |c2 - c1|``::
 
        v . (-n1) >= cos(arctan(gamma))   and   v . n2 >= cos(arctan(gamma))
        min_width < |c2 - c1| <= max_width
 
-   i.e. the line of the contacts lies inside both friction cones (angle to the
-   inward normal at ``c1`` and to the inward normal ``-n2`` at ``c2`` at most
-   ``arctan(gamma)``). The paper prints the constraint as
-   ``v^T n_i <= cos(arctan(gamma))``; with outward normals the sign of the
-   ``n1`` term and the direction of the inequality are as above (the cone
-   condition it cites).
-5. Oversample, filter and repeat in batches until ``num_pairs`` pairs or
-   ``max_rounds`` rounds.
+   i.e. the line of the contacts lies inside both friction cones (angle to the inward normal at
+   ``c1`` and to the inward normal ``-n2`` at ``c2`` at most ``arctan(gamma)``; how this reads
+   the paper's printed inequality: docs/DESIGN_NOTES.md, gpnet_ros/data/candidates.py).
+5. Oversample, filter and repeat in batches until ``num_pairs`` pairs or ``max_rounds`` rounds.
 
-Rays are intersected with all triangles by a vectorised plane / barycentric
-test (:func:`first_ray_hits`; numpy only: ``mesh.ray`` needs the optional
-``rtree`` / ``embree`` packages, which are not dependencies of this project).
-Cost grows with rays x faces (timings: docs/DESIGN_NOTES.md).
+Rays are intersected with all triangles by a vectorised plane / barycentric test
+(:func:`first_ray_hits`; numpy only: ``mesh.ray`` needs the optional ``rtree`` / ``embree``
+packages, which are not dependencies of this project). Cost grows with rays x faces (timings:
+docs/DESIGN_NOTES.md, gpnet_ros/data/candidates.py).
 
 Then :func:`expand_pitch` samples the free pitch angle ``phi`` for each pair,
-:func:`drop_near_ground` removes candidates whose contacts are too close to
-the table and :func:`remove_near_duplicates` thins near-identical grasps
-(jaw-symmetric). :func:`sample_grasp_candidates` chains the first three and
-converts to poses with :func:`gpnet_ros.core.grasp_geometry.contacts_to_pose`.
+:func:`drop_near_ground` removes candidates whose contacts are too close to the table and
+:func:`remove_near_duplicates` thins near-identical grasps (jaw-symmetric).
+:func:`sample_grasp_candidates` chains the first three and converts to poses with
+:func:`gpnet_ros.core.grasp_geometry.contacts_to_pose`.
 
-Frames and units: metres, radians; everything in the mesh's frame. For the
-ground rule the mesh must already be placed in the world / object frame with
-the table plane at ``z = 0`` (docs/ARCHITECTURE.md).
+Frames and units: metres, radians; everything in the mesh's frame. For the ground rule the mesh
+must already be placed in the world / object frame with the table plane at ``z = 0``
+(docs/ARCHITECTURE.md).
 """
 
 from __future__ import annotations
@@ -53,8 +48,9 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from gpnet_ros.core.ferrari_canny import tangent_basis
+from gpnet_ros.data.ferrari_canny import tangent_basis
 from gpnet_ros.core.grasp_geometry import GraspPoses, contacts_to_pose, rotation_angle
+from gpnet_ros.gripper.spec import STROKE
 
 RngLike = Union[np.random.Generator, int, None]
 
@@ -334,7 +330,7 @@ def sample_antipodal_pairs(
     friction: float,
     num_pairs: int,
     rng: RngLike = None,
-    max_width: float = 0.085,
+    max_width: float = STROKE,
     min_width: float = 0.0,
     max_rounds: int = 10,
     max_batch: int = 4096,
@@ -503,7 +499,7 @@ def sample_grasp_candidates(
     num_pairs: int,
     num_pitch: int,
     rng: RngLike = None,
-    max_width: float = 0.085,
+    max_width: float = STROKE,
     min_width: float = 0.0,
     min_height: float = 0.005,
     pitch_half_range: float = np.pi,

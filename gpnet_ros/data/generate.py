@@ -88,7 +88,7 @@ def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[d
     """Run the whole per-object pipeline; returns the arrays to store and timing stats."""
     import trimesh
 
-    from gpnet_ros.core.ferrari_canny import ferrari_canny_batch
+    from gpnet_ros.data.ferrari_canny import ferrari_canny_batch
     from gpnet_ros.core.grasp_geometry import rotation_to_quat_xyzw
     from gpnet_ros.data.candidates import remove_near_duplicates, sample_grasp_candidates
     from gpnet_ros.sim.views import render_views

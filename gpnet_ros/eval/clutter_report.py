@@ -37,6 +37,17 @@ def markdown(results: dict[str, dict], scene: str, objects: int) -> str:
     return "\n".join(lines) + "\n"
 
 
+def attempt_outcome(attempt: dict) -> str:
+    """One line for an attempt record (Attempt.to_dict / results.json): outcome, objects, planning."""
+    outcome = f"SUCCESS, removed {attempt['removed']}" if attempt["success"] else f"fail ({attempt['reason']})"
+    return f"{outcome}, {attempt['objects_seen']} objects seen, planning {attempt['planning_s'] * 1e3:.0f} ms"
+
+
+def round_outcome(rec: dict) -> str:
+    """One line for a round record (Round.to_dict / results.json): removed, attempts, why it ended."""
+    return f"removed {rec['removed']}/{len(rec['placed'])} in {len(rec['attempts'])} attempts; ended: {rec['end']}"
+
+
 def write_results(rounds: dict[str, list[Round]], out_dir: Path, scene: str, objects: int, complete: bool = True,
                   **extra) -> dict[str, dict]:
     """results.json (summaries, rounds, ``complete``, ``extra`` keys) and results.md in

@@ -29,6 +29,7 @@ from gpnet_ros.core.trial_label import TrialLabel
 from gpnet_ros.data.storage import read_manifest, read_record
 from gpnet_ros.eval.metrics import KS, rates_at_k, rule_based
 from gpnet_ros.objects.model import ObjectModel
+from gpnet_ros.planning.nms import NMS_ANGLE_DEG, NMS_DISTANCE
 from gpnet_ros.planning.registry import Planner, PlanRequest, plan_grasps
 from gpnet_ros.sim.trial import TrialConfig
 from gpnet_ros.sim.world import StablePose
@@ -44,8 +45,8 @@ class EvalConfig:
     rule: str = "euler"                # 'euler' (paper) or 'geodesic'
     views_per_object: int = 4
     max_grasps: int = 50               # predictions kept per view after NMS
-    nms_distance: float = 0.04
-    nms_angle_deg: float = 60.0
+    nms_distance: float = NMS_DISTANCE
+    nms_angle_deg: float = NMS_ANGLE_DEG
     sim: bool = True
     seed: int = 0
     viewpoint: bool = True             # tell the planners where the camera was (the occlusion check)

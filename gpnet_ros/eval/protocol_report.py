@@ -64,6 +64,15 @@ def markdown_table(results: dict[str, list[dict]]) -> str:
 _PICTURE_KEYS = ("cloud_camera", "image_rgb", "image_k")
 
 
+def trial_outcome(rec: dict) -> str:
+    """'SUCCESS' or 'fail (reason)', then the planning and execution times of a trial record."""
+    text = "SUCCESS" if rec["success"] else f"fail ({rec['reason'] or 'no reason recorded'})"
+    text += f", planning {rec['planning_s'] * 1e3:.0f} ms"
+    if rec.get("execution_s"):
+        text += f", execution {rec['execution_s']:.1f} s ({rec['sim_time_s']:.1f} s simulated)"
+    return text
+
+
 def write_results_json(results: dict[str, list[dict]], out_dir: Path, complete: bool = True) -> dict:
     """``out_dir/results.json`` (summaries and records without clouds), written atomically, so a
     run that is killed keeps every trial written before; ``complete`` False marks a partial run.

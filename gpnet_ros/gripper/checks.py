@@ -21,7 +21,7 @@ from scipy.spatial import cKDTree
 
 from gpnet_ros.core.grasp_geometry import GraspPoses, backed_off, depth_steps
 from gpnet_ros.core.grasp_set import GraspSet
-from gpnet_ros.gripper.spec import GripperSpec
+from gpnet_ros.gripper.spec import STROKE, GripperSpec
 
 #: A viewpoint nearer than this to a cloud point is not a sensor's (GripperChecks.shadow), metres.
 MIN_SENSOR_RANGE = 0.1
@@ -138,7 +138,7 @@ class GripperChecks:
         gripper: gripper dimensions.
     """
 
-    open_width: Optional[float] = 0.085
+    open_width: Optional[float] = STROKE
     pad_clearance: float = 0.01
     table_clearance: float = 0.002
     max_depth: float = 0.016
@@ -295,7 +295,7 @@ class GripperChecks:
         downsampled cloud ``P`` (M, 3) pushed away from the sensor at ``viewpoint`` (3,), along
         its line of sight, by each of ``shadow_depths``; less those above the table by under 2 mm,
         those within ``shadow_gap`` of ``P`` and those inside the height map ``hmap``'s solid (its
-        own check covers them; they were three quarters of the points, and the time). A finger
+        own check covers them, and counting them again would be most of the work). A finger
         that closes on the hidden side of an object otherwise lands on whatever the camera did not
         see (most of the planners' top grasps that collided in simulation, docs/DESIGN_NOTES.md).
         Empty without a viewpoint, with the check off, or with a viewpoint within

@@ -5,13 +5,10 @@ directory; nothing is copied from elsewhere.
 
 Geometry (all in the gripper's root link frame, which IS the grasp / TCP frame)
 -------------------------------------------------------------------------------
-* Origin: midpoint between the two finger pads (the grasp centre).
-* ``+x``: closing axis. The "left" finger (joint ``left_finger_joint``) sits on
-  the ``-x`` side and touches contact ``c1``; the "right" finger on ``+x``
-  touches ``c2``.
-* ``+z``: approach direction, from the palm towards the object. The palm lies
-  at negative z.
-* ``y = z x x``.
+* Origin: midpoint between the two finger pads (the grasp centre). ``+x``: closing axis; the
+  "left" finger (joint ``left_finger_joint``) sits on the ``-x`` side and touches contact ``c1``,
+  the "right" finger on ``+x`` touches ``c2``. ``+z``: approach direction, from the palm towards
+  the object (the palm lies at negative z). ``y = z x x``.
 
 Parts (metres)::
 
@@ -29,21 +26,17 @@ Parts (metres)::
    +-------------------+ z = -tcp_depth (mounting flange, "gripper base")
           ---> x (closing axis)
 
-* Each pad's inner face is at ``x = -q`` (left) / ``x = +q`` (right), where
-  ``q`` in ``[0, max_width / 2]`` is the finger joint position. The jaw
-  opening is therefore ``width = q_left + q_right``; both joints must be driven
-  explicitly (PyBullet ignores ``<mimic>``).
-* The proximal finger bar (``finger_thickness`` along x) starts
-  ``finger_setback`` outboard of the pad's inner face, so only the pads
-  protrude towards the object; it reaches from the pad's back edge to the palm
-  face.
-* The mounting flange (the physical gripper base) is ``tcp_depth`` (0.14 m)
-  behind the TCP: ``T_tcp_flange = translation(0, 0, -tcp_depth)``; see
-  :meth:`GripperSpec.T_tcp_flange`.
+* Each pad's inner face is at ``x = -q`` (left) / ``x = +q`` (right), where ``q`` in
+  ``[0, max_width / 2]`` is the finger joint position: the jaw opening is ``width = q_left +
+  q_right``; both joints must be driven explicitly (PyBullet ignores ``<mimic>``).
+* The proximal finger bar starts ``finger_setback`` outboard of the pad's inner face, so only
+  the pads protrude towards the object; it reaches from the pad's back edge to the palm face.
+* The mounting flange (the physical gripper base) is ``tcp_depth`` (0.14 m) behind the TCP:
+  ``T_tcp_flange = translation(0, 0, -tcp_depth)`` (:meth:`GripperSpec.T_tcp_flange`).
 
-The root link carries the palm mass. Every link's inertial frame is put at the link
-origin (inertia shifted accordingly), because PyBullet reports and resets a base
-by its inertial frame: this way the base pose PyBullet uses IS the TCP pose.
+The root link carries the palm mass. Every link's inertial frame is at the link origin (inertia
+shifted accordingly), because PyBullet reports and resets a base by its inertial frame: this way
+the base pose PyBullet uses IS the TCP pose.
 """
 
 from __future__ import annotations
@@ -59,6 +52,9 @@ import numpy as np
 
 from gpnet_ros.core.atomic_io import atomic_write_text
 
+#: Robotiq 2F-85 stroke, m: the largest jaw opening, and the widest valid grasp.
+STROKE = 0.085
+
 #: Link indices of the two fingers in the generated URDF (PyBullet numbering).
 LEFT_FINGER_LINK = 0
 RIGHT_FINGER_LINK = 1
@@ -69,7 +65,7 @@ class GripperSpec:
     """Dimensions and actuation of the simulated parallel-jaw gripper.
 
     Attributes:
-        max_width: largest jaw opening (stroke), m. Robotiq 2F-85: 0.085.
+        max_width: largest jaw opening (stroke), m. Robotiq 2F-85: STROKE.
         pad_length: pad extent along the approach axis z, m.
         pad_width: pad extent along y, m.
         pad_thickness: pad extent along the closing axis x, m.
@@ -86,7 +82,7 @@ class GripperSpec:
         close_speed: closing speed of each finger, m/s.
     """
 
-    max_width: float = 0.085
+    max_width: float = STROKE
     pad_length: float = 0.037
     pad_width: float = 0.022
     pad_thickness: float = 0.007

@@ -16,15 +16,16 @@ writes its results.json after every trial, so a run that stops early keeps what 
 from __future__ import annotations
 
 import json
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from gpnet_ros.eval.clutter_report import attempt_outcome, round_outcome
 from gpnet_ros.eval.protocol_objects import DEFAULT_OBJECTS
-from gpnet_ros.launch.processes import NodeProcess, Supervisor, ros_environment
+from gpnet_ros.eval.protocol_report import trial_outcome
+from gpnet_ros.launch.processes import NodeProcess, Supervisor, launch_domain_id, ros_environment
 from gpnet_ros.planning.scene import CLUTTER_NMS
 
 
@@ -43,36 +44,32 @@ class ClutterRun:
     full_size: bool = False
 
 
-class _TrialLines:
-    """Prints the protocol node's per-trial (per-attempt) log lines as they are written, each with
-    the count, the rate and the time left (plain lines: the demo's output is a log as often as a
-    terminal). Lines with ``counted`` in them are the units counted (trials, or rounds)."""
+class _Progress:
+    """Prints each trial (or clutter round, with its attempts) as the protocol node records it in
+    its results.json (rewritten after every one), with the count, the rate and the time left
+    (plain lines: the demo's output is a log as often as a terminal)."""
 
-    def __init__(self, path: Path, total: int, counted: str = " trial ", unit: str = "trials") -> None:
-        self._path, self._offset = path, 0
+    def __init__(self, run_out: Path, planner: str, total: int, clutter: bool) -> None:
+        self._run_out, self._planner, self._clutter = run_out, planner, clutter
         self._total, self._done, self._t0 = total, 0, time.monotonic()
-        self._counted, self._unit = counted, unit
 
     def print_new(self) -> bool:
-        """Print the complete new trial lines; always False (to chain in a predicate)."""
-        try:
-            with open(self._path, "rb") as fh:
-                fh.seek(self._offset)
-                chunk = fh.read()
-        except OSError:
-            return False
-        end = chunk.rfind(b"\n") + 1
-        self._offset += end
-        for line in chunk[:end].decode(errors="replace").splitlines():
-            text = line.split("]: ", 1)[-1]
-            if self._counted in line and ("SUCCESS" in line or "fail" in line or "ended" in line):
-                self._done += 1
-                per = (time.monotonic() - self._t0) / self._done
-                left = round(max(0, self._total - self._done) * per)
-                print(f"  [{self._done}/{self._total}, {60 / per:.1f} {self._unit}/min, {left // 60}:{left % 60:02d} "
-                      f"left] " + text, flush=True)
-            elif " attempt " in line and ("SUCCESS" in line or "fail" in line):
-                print("    " + text, flush=True)
+        """Print the records written since the last call; always False (to chain in a predicate)."""
+        found = _read_trials(self._run_out, self._planner, self._clutter)
+        records = (found or {}).get("rounds", []) if self._clutter else (found or [])
+        for rec in records[self._done:]:
+            self._done += 1
+            per = (time.monotonic() - self._t0) / self._done
+            left = round(max(0, self._total - self._done) * per)
+            if self._clutter:
+                for a in rec["attempts"]:
+                    print(f"    round {rec['round'] + 1} attempt {a['attempt'] + 1}: {attempt_outcome(a)}", flush=True)
+                line = f"round {rec['round'] + 1}/{self._total}: {round_outcome(rec)}"
+            else:
+                line = f"{rec['object']} trial {rec['trial'] + 1}: {trial_outcome(rec)}"
+            unit = "rounds" if self._clutter else "trials"
+            print(f"  [{self._done}/{self._total}, {60 / per:.1f} {unit}/min, {left // 60}:{left % 60:02d} left] "
+                  + line, flush=True)
         return False
 
 
@@ -90,20 +87,21 @@ def _read_trials(run_out: Path, planner: str, clutter: bool = False) -> list[dic
 
 
 def _protocol_node(clutter: ClutterRun | None, objects: list[str], trials: int, seed: int, planner: str,
-                   run_out: Path, env: dict, logs: Path) -> tuple[NodeProcess, _TrialLines]:
+                   run_out: Path, env: dict, logs: Path) -> tuple[NodeProcess, _Progress]:
     """The protocol node of one planner's run (grasp_trial, or clutter_trial), started, and the
-    follower of its log."""
+    follower of its results (any results.json of an earlier run there is removed first)."""
+    (run_out / "results.json").unlink(missing_ok=True)
     common = ["-p", "use_sim_time:=true", "-p", f"seed:={seed}", "-p", f"planner:={planner}",
               "-p", f"out_dir:={run_out}"]
     if clutter is None:
         node = NodeProcess("grasp_trial", [*common, "-p", f"objects:={_yaml_list(objects)}", "-p", f"trials:={trials}"],
                            env=env, log_path=logs / f"grasp_trial_{planner}.log").start()
-        return node, _TrialLines(node.log_path, len(objects) * trials)
+        return node, _Progress(run_out, planner, len(objects) * trials, clutter=False)
     node = NodeProcess("clutter_trial", [*common, "-p", f"scene:={clutter.scene}", "-p", f"objects:={clutter.objects}",
                                          "-p", f"rounds:={clutter.rounds}",
                                          "-p", f"full_size:={'true' if clutter.full_size else 'false'}"],
                        env=env, log_path=logs / f"clutter_trial_{planner}.log").start()
-    return node, _TrialLines(node.log_path, clutter.rounds, counted="attempts; ended", unit="rounds")
+    return node, _Progress(run_out, planner, clutter.rounds, clutter=True)
 
 
 def clutter_server_arguments() -> list[str]:
@@ -129,7 +127,7 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
     out_dir = Path(out_dir).resolve()
     logs = out_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    domain_id = domain_id if domain_id is not None else 30 + os.getpid() % 60
+    domain_id = launch_domain_id(domain_id)
     env = ros_environment(domain_id)
     nodes = [
         NodeProcess("sim_robot", ["-p", "camera_period:=0.0", "-p", f"real_time_factor:={real_time_factor}",

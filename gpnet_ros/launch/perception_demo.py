@@ -6,7 +6,6 @@ The closed-loop demo (sim_robot, executor, protocol) replaces it as it lands.
 """
 from __future__ import annotations
 
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -18,8 +17,9 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 
 from gpnet_msgs.msg import GraspArray
-from gpnet_ros.launch.processes import NodeProcess, ros_environment, wait_for
+from gpnet_ros.launch.processes import NodeProcess, launch_domain_id, ros_environment, wait_for
 from gpnet_ros.nodes.echo_grasps import format_grasp_array
+from gpnet_ros.ros.names import CAMERA_POINTS, GRASPS_SCORED
 from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
 
 
@@ -27,7 +27,7 @@ def run_perception_demo(planner: str = "gpnet", domain_id: int | None = None, ti
                         log_dir: Path | None = None, category: str = "mug", seed: int = 0) -> int:
     from gpnet_ros.sim.scene_camera import procedural_scene
 
-    domain_id = domain_id if domain_id is not None else 40 + os.getpid() % 50
+    domain_id = launch_domain_id(domain_id)
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="gpnet_demo_"))
     env = ros_environment(domain_id)
     nodes = [NodeProcess("segmentation_node", [], env=env, log_path=log_dir / "segmentation_node.log").start(),
@@ -37,8 +37,8 @@ def run_perception_demo(planner: str = "gpnet", domain_id: int | None = None, ti
     rclpy.init(domain_id=domain_id)
     node = rclpy.create_node("gpnet_demo")
     received: list[GraspArray] = []
-    node.create_subscription(GraspArray, "grasps/scored", received.append, 10)
-    pub = node.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
+    node.create_subscription(GraspArray, GRASPS_SCORED, received.append, 10)
+    pub = node.create_publisher(PointCloud2, CAMERA_POINTS, qos_profile_sensor_data)
     print(f"[demo] segmentation_node + grasp_server started (planner '{planner}', ROS_DOMAIN_ID={domain_id}, "
           f"logs {log_dir})")
     codes: list[int] = []

@@ -46,6 +46,16 @@ def config_file(name: str, package: str = PACKAGE) -> Path:
     return path
 
 
+def launch_domain_id(explicit: int | None = None) -> int:
+    """The ROS_DOMAIN_ID a launcher's own nodes use (the one rule for demos, replay and benches):
+    ``explicit`` when given, else ROS_DOMAIN_ID when the environment sets one (a caller chose it),
+    else one of 30-89 from the process id, so that two launchers seldom share one."""
+    if explicit is not None:
+        return int(explicit)
+    env = os.environ.get("ROS_DOMAIN_ID", "")
+    return int(env) if env.isdigit() else 30 + os.getpid() % 60
+
+
 def ros_environment(domain_id: int | None = None, localhost_only: bool = True) -> dict[str, str]:
     """The current environment with ROS_DOMAIN_ID, localhost-only discovery and the Fast DDS
     profile (``ensure_dds_profile``) set."""

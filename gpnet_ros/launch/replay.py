@@ -30,8 +30,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
 from gpnet_msgs.msg import GraspArray
-from gpnet_ros.core.rosbag_io import BagError, bag_contents, read_messages
-from gpnet_ros.launch.processes import NodeProcess, ros_environment, wait_for
+from gpnet_ros.launch.processes import NodeProcess, launch_domain_id, ros_environment, wait_for
+from gpnet_ros.recording.rosbag_io import BagError, bag_contents, read_messages
+from gpnet_ros.ros.names import CAMERA_POINTS, CLOCK, GRASPS_SCORED
 
 #: Grasps agree when every centre is within this many metres and every score and width within
 #: ``SCORE_TOL`` (the recorded and replayed runs do the same float arithmetic; this only absorbs
@@ -112,9 +113,9 @@ class _Replayer:
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node("gpnet_replay", context=self.context)
         self.answers: dict[tuple[int, int], GraspArray] = {}
-        self.node.create_subscription(GraspArray, "grasps/scored", self._on_grasps, 10)
-        self.pub_cloud = self.node.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
-        self.pub_clock = self.node.create_publisher(Clock, "/clock", 10)
+        self.node.create_subscription(GraspArray, GRASPS_SCORED, self._on_grasps, 10)
+        self.pub_cloud = self.node.create_publisher(PointCloud2, CAMERA_POINTS, qos_profile_sensor_data)
+        self.pub_clock = self.node.create_publisher(Clock, CLOCK, 10)
         self.params = self.node.create_client(SetParameters, "grasp_server/set_parameters")
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -171,7 +172,7 @@ def replay_bag(bag: Path, out_dir: Path | None = None, domain_id: int | None = N
     out_dir = Path(out_dir or bag.parent / f"{bag.name}_replay")
     logs = out_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    domain_id = domain_id if domain_id is not None else 30 + (os.getpid() + 7) % 60
+    domain_id = launch_domain_id(domain_id)
     env = ros_environment(domain_id)
     first = pairs[0][1].planner or "gpnet"
     nodes = [NodeProcess("segmentation_node", [], env=env, log_path=logs / "segmentation_node.log"),

@@ -1,9 +1,11 @@
 """Self-describing GPNet checkpoints: model config, weights, the dataset it was trained on
 (manifest id), metrics and training state. Loading names the problem when a file is missing,
-truncated or incompatible."""
+truncated or incompatible, and refuses a file that holds anything but tensors and plain values
+(torch.load with weights_only=True: unpickling arbitrary objects can run code)."""
 from __future__ import annotations
 
 import io
+import pickle
 from pathlib import Path
 
 import torch
@@ -41,15 +43,24 @@ def read_checkpoint(path: Path, map_location="cpu") -> dict:
     if not path.is_file():
         raise CheckpointError(f"GPNet checkpoint {path} does not exist")
     try:
-        payload = torch.load(path, map_location=map_location, weights_only=False)
-    except Exception as exc:  # truncated zip, pickle errors, ...
+        # weights_only: tensors and plain types only; a pickle that would build any other object
+        # (and so could run code: model_path is settable over DDS) is refused, never executed
+        payload = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as exc:
+        raise CheckpointError(f"GPNet checkpoint {path} holds objects other than tensors and plain values "
+                              f"(refused: loading it could run code): {_first_line(exc)}") from exc
+    except Exception as exc:  # truncated zip, ...
         raise CheckpointError(f"GPNet checkpoint {path} is truncated or corrupt "
-                              f"({exc.__class__.__name__}: {exc})") from exc
+                              f"({exc.__class__.__name__}: {_first_line(exc)})") from exc
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a gpnet_ros GPNet checkpoint")
     if payload.get("version") != VERSION:
         raise CheckpointError(f"{path} has checkpoint version {payload.get('version')}; this gpnet_ros reads {VERSION}")
     return payload
+
+
+def _first_line(exc: Exception) -> str:
+    return (str(exc).strip().splitlines() or [""])[0]
 
 
 def load_model(path: Path, map_location="cpu") -> tuple[GPNet, dict]:

@@ -176,8 +176,9 @@ def farthest_point_sample(
 
 def _farthest_point_sample_one(xyz_t, npoint: int, start: int) -> Tensor:
     """:func:`farthest_point_sample` of one cloud given coordinate-major (3, N) as a numpy array:
-    the same steps in the same precision, so the same indices (npoint,), at about a third of
-    torch's per-step cost on a CPU (the loop is a few small operations per step)."""
+    the same steps in the same precision, so the same indices (npoint,), at less than torch's
+    per-step cost on a CPU (the loop is a few small operations per step; docs/DESIGN_NOTES.md,
+    gpnet_ros/model/pointnet2.py)."""
     import numpy as np
 
     min_d2 = np.full(xyz_t.shape[1], np.inf, dtype=xyz_t.dtype)

@@ -17,6 +17,7 @@ from gpnet_ros.core.grasp_geometry import contacts_to_pose, rotation_angle_rows
 from gpnet_ros.core.reserved_objects import check_dataset_source
 from gpnet_ros.core.trial_label import TrialLabel
 from gpnet_ros.data.storage import read_manifest, read_record
+from gpnet_ros.model.preprocess import centre_frame, crop, resample
 from gpnet_ros.model.proposals import (
     GroundTruth,
     ProposalConfig,
@@ -29,26 +30,6 @@ from gpnet_ros.model.proposals import (
     proposal_targets,
     prune_anchors,
 )
-
-#: Crop of the official code: |x|, |y| < 0.11 m, 2 mm < z < 0.22 m (object frame).
-CROP_HALF_XY, CROP_Z_MIN, CROP_Z_MAX = 0.11, 0.002, 0.22
-
-
-def crop(points: np.ndarray) -> np.ndarray:
-    keep = (np.abs(points[:, 0]) < CROP_HALF_XY) & (np.abs(points[:, 1]) < CROP_HALF_XY) & \
-        (points[:, 2] > CROP_Z_MIN) & (points[:, 2] < CROP_Z_MAX)
-    return points[keep]
-
-
-def resample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """Exactly ``n`` points: a random subset, or with repeats when the cloud is smaller."""
-    return points[rng.choice(len(points), n, replace=len(points) < n)]
-
-
-def centre_frame(points: np.ndarray) -> np.ndarray:
-    """Translation (3,) moving the object frame to the run-time frame: (-cx, -cy, 0)."""
-    c = points.mean(axis=0)
-    return np.array([-c[0], -c[1], 0.0])
 
 
 @dataclass

@@ -18,6 +18,7 @@ when the protocol ran, 1 when it could not).
 """
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +28,9 @@ from std_srvs.srv import Trigger
 from gpnet_msgs.msg import GraspArray, SegmentedObjectArray
 from gpnet_msgs.srv import GetSceneState, ResetClutter
 from gpnet_ros.eval.clutter_protocol import Attempt, Round, nearest_object, round_objects, summarize
-from gpnet_ros.eval.clutter_report import round_strip, write_results
+from gpnet_ros.eval.clutter_report import attempt_outcome, round_outcome, round_strip, write_results
 from gpnet_ros.nodes.grasp_trial import TrialNode, run_protocol_node
+from gpnet_ros.ros.names import OBJECTS
 from gpnet_ros.ros.parameters import Param
 from gpnet_ros.ros.robot_messages import pose_to_matrix, time_to_seconds
 from gpnet_ros.ros.tf_buffer import TfBuffer, TransformLookupError
@@ -49,7 +51,7 @@ class ClutterTrial(TrialNode):
         self._scenes: dict = {}   # /objects by stamp
         self._remove_held = self.create_client(Trigger, "sim_robot/remove_held", callback_group=self._group)
         self._remove_fallen = self.create_client(Trigger, "sim_robot/remove_fallen", callback_group=self._group)
-        self.create_subscription(SegmentedObjectArray, "objects", self._on_scene, 10, callback_group=self._group)
+        self.create_subscription(SegmentedObjectArray, OBJECTS, self._on_scene, 10, callback_group=self._group)
         self._tf = TfBuffer(self, callback_group=self._group)   # where the executed grasp was, in sim_robot's world
         self.start_protocol()
 
@@ -58,8 +60,7 @@ class ClutterTrial(TrialNode):
 
     def _protocol(self) -> int:
         self._set_planner()
-        v = {n: self.get_parameter(n).value for n in ("scene", "objects", "rounds", "max_failures", "full_size",
-                                                        "seed", "out_dir")}
+        v = self._p
         out = Path(str(v["out_dir"]))
         rounds: list[Round] = []
         for r in range(int(v["rounds"])):
@@ -69,8 +70,7 @@ class ClutterTrial(TrialNode):
             rounds.append(rec)
             write_results({self.planner_name: rounds}, out, str(v["scene"]), int(v["objects"]),
                           complete=r == int(v["rounds"]) - 1, full_size=bool(v["full_size"]))
-            self.get_logger().info(f"round {r + 1}/{v['rounds']}: removed {rec.removed}/{len(rec.placed)} in "
-                                   f"{len(rec.attempts)} attempts; ended: {rec.end}")
+            self.get_logger().info(f"round {r + 1}/{v['rounds']}: {round_outcome(rec.to_dict())}")
         s = summarize(rounds)
         print((out / "results.md").read_text(), flush=True)
         self.get_logger().info(f"grasp success {100 * s['grasp_success_rate']:.1f}%, declutter "
@@ -99,9 +99,8 @@ class ClutterTrial(TrialNode):
             rec.attempts.append(attempt)
             rec.pictures.append(picture)
             failures = 0 if attempt.success else failures + 1
-            outcome = f"SUCCESS, removed {attempt.removed}" if attempt.success else f"fail ({attempt.reason})"
-            self.get_logger().info(f"round {r + 1} attempt {attempt.attempt + 1}: {outcome}, {attempt.objects_seen} "
-                                   f"objects seen, planning {attempt.planning_s * 1e3:.0f} ms")
+            self.get_logger().info(f"round {r + 1} attempt {attempt.attempt + 1}: "
+                                   + attempt_outcome(asdict(attempt)))
             if picture["left"] == 0:
                 rec.end = "table clear"
                 break

@@ -9,6 +9,7 @@ from rclpy.node import Node
 
 from gpnet_msgs.msg import GraspArray
 from gpnet_ros.nodes.node_runner import run_node
+from gpnet_ros.ros.names import GRASPS_SCORED
 from gpnet_ros.ros.parameters import Param, declare_parameters
 
 
@@ -29,16 +30,16 @@ def format_grasp_array(msg: GraspArray, limit: int = 10) -> str:
 class EchoGrasps(Node):
     def __init__(self) -> None:
         super().__init__("echo_grasps")
-        declare_parameters(self, [Param("topic", "grasps/scored", "gpnet_msgs/GraspArray topic"),
+        self._p = declare_parameters(self, [Param("topic", GRASPS_SCORED, "gpnet_msgs/GraspArray topic"),
                                   Param("count", 0, "exit after this many messages (0: never)"),
                                   Param("limit", 10, "grasps printed per message")])
         self._seen = 0
-        self.create_subscription(GraspArray, self.get_parameter("topic").value, self._on_msg, 10)
+        self.create_subscription(GraspArray, self._p["topic"], self._on_msg, 10)
 
     def _on_msg(self, msg: GraspArray) -> None:
-        print(format_grasp_array(msg, int(self.get_parameter("limit").value)), flush=True)
+        print(format_grasp_array(msg, int(self._p["limit"])), flush=True)
         self._seen += 1
-        count = int(self.get_parameter("count").value)
+        count = int(self._p["count"])
         if count and self._seen >= count:
             raise SystemExit(0)
 

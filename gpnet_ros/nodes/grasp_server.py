@@ -60,7 +60,9 @@ from gpnet_msgs.srv import PlanGrasps
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.core.latency_stats import LatencyStats
 from gpnet_ros.core.latest_worker import LatestWorker
+from gpnet_ros.core.recent_cache import RecentByKey
 from gpnet_ros.nodes.node_runner import LATCHED, StartupError, run_node
+from gpnet_ros.planning.nms import NMS_ANGLE_DEG, NMS_DISTANCE
 from gpnet_ros.planning.registry import PlanRequest, PlanStatus, available_planners, plan_grasps
 from gpnet_ros.planning.scene import SceneObjectPoints, plan_scene
 from gpnet_ros.ros.grasp_messages import (
@@ -70,6 +72,19 @@ from gpnet_ros.ros.grasp_messages import (
     to_markers,
     to_pose_array,
     to_tool0_pose_array,
+)
+from gpnet_ros.ros.names import (
+    DIAGNOSTICS,
+    GRASPS,
+    GRASPS_MARKERS,
+    GRASPS_PRE_GRASP,
+    GRASPS_SCORED,
+    GRASPS_TOOL0,
+    OBJECT_POINTS,
+    OBJECTS,
+    OBSTACLE_POINTS,
+    STATS,
+    TABLE_PLANE,
 )
 from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.pointcloud2 import CloudFormatError, cloud_to_xyz
@@ -104,83 +119,93 @@ class _Planned:
     object_ids: np.ndarray | int = -1
 
 
+def parameters() -> list[Param]:
+    """grasp_server's parameters with their defaults (config/grasp_server.yaml repeats them)."""
+    return [
+        Param("planner", "gpnet", f"planner name, one of {sorted(available_planners())}; may be changed at "
+              "run time"),
+        Param("model_path", "", "GPNet checkpoint for the gpnet planners ('' = the installed shipped model); may "
+              "be changed at run time (a file that does not load is refused, the running planner stays)"),
+        Param("device", "cpu", "torch device of the GPNet planners: cpu, cuda or auto (cuda when available)",
+              read_only=True),
+        Param("max_grasps", PlanRequest.max_grasps, "publish at most this many grasps (best first)", (1, 1000)),
+        Param("nms_distance", NMS_DISTANCE, "NMS: a grasp within this distance (m) and nms_angle_deg of a better "
+              "one is dropped (the paper's 4 cm; clutter removal uses 0.02 so that the executor has alternatives)",
+              (0.0, 1.0)),
+        Param("nms_angle_deg", NMS_ANGLE_DEG, "NMS angle, degrees (the paper's 60; clutter removal uses 30)",
+              (0.0, 180.0)),
+        Param("table_height", PlanRequest.table_height, "table surface z in a z-up cloud frame, metres (used "
+              "without a /table_plane in that frame)", (-10.0, 10.0)),
+        Param("use_table_plane", True, "build the object frame from /table_plane when it is in the cloud's frame"),
+        Param("table_wait", 0.5, "seconds a cloud waits for the /table_plane with its own stamp (when that topic "
+              "has a publisher) before the latest plane in its frame is used", (0.0, 10.0)),
+        Param("seed", PlanRequest.seed, "seed of sampling planners", (0, 2**31 - 1)),
+        Param("sensor_at_cloud_origin", True, "the cloud's frame is the depth camera's own (its origin is the "
+              "sensor, as for a camera's cloud and segmentation_node's): the gripper checks then also keep the "
+              "fingers out of the space the object hides from the camera (plan_for 'target'); false for clouds "
+              "in a world or robot frame"),
+        Param("avoid_obstacles", True, "drop grasps whose gripper would hit /obstacle_points (the other "
+              "objects of the scene, with the cloud's stamp; waited for up to table_wait s when that topic has "
+              "a publisher)"),
+        Param("plan_for", "target", "'target': plan for /object_points (segmentation_node's target); 'any': "
+              "for every object of /objects, the best grasps over all of them"),
+        Param("target_frame", "", "publish grasps in this frame (e.g. base_link), transformed with tf; '' = the "
+              "cloud's frame"),
+        Param("tf_timeout", 0.5, "seconds to wait for the transform to target_frame", (0.0, 30.0)),
+        Param("tcp_offset", TCP_OFFSET, "distance from tool0 to the grasp frame along the approach, m (2F-85 on a "
+              "UR flange: 0.14)", (0.0, 1.0)),
+        Param("approach_distance", APPROACH_DISTANCE, "pre-grasp back-off along -approach, m", (0.0, 1.0)),
+        Param("stats_period", 1.0, "seconds between ~/stats messages (read at start-up)", (0.05, 60.0),
+              read_only=True),
+    ]
+
+
+def stamp_key(header: Header) -> tuple[str, int, int]:
+    """(frame, sec, nanosec): what a cloud and the messages segmentation published with it share."""
+    return header.frame_id, header.stamp.sec, header.stamp.nanosec
+
+
 class GraspServer(Node):
     def __init__(self) -> None:
         super().__init__("grasp_server")
         self._planner_names = sorted(available_planners())
-        declare_parameters(self, [
-            Param("planner", "gpnet", f"planner name, one of {self._planner_names}; may be changed at run time"),
-            Param("model_path", "", "GPNet checkpoint for the gpnet planners ('' = the installed shipped model); may "
-                  "be changed at run time (a file that does not load is refused, the running planner stays)"),
-            Param("device", "cpu", "torch device of the GPNet planners: cpu, cuda or auto (cuda when available)",
-                  read_only=True),
-            Param("max_grasps", 20, "publish at most this many grasps (best first)", (1, 1000)),
-            Param("nms_distance", 0.04, "NMS: a grasp within this distance (m) and nms_angle_deg of a better one is "
-                  "dropped (the paper's 4 cm; clutter removal uses 0.02 so that the executor has alternatives)",
-                  (0.0, 1.0)),
-            Param("nms_angle_deg", 60.0, "NMS angle, degrees (the paper's 60; clutter removal uses 30)", (0.0, 180.0)),
-            Param("table_height", 0.0, "table surface z in a z-up cloud frame, metres (used without a /table_plane "
-                  "in that frame)", (-10.0, 10.0)),
-            Param("use_table_plane", True, "build the object frame from /table_plane when it is in the cloud's frame"),
-            Param("table_wait", 0.5, "seconds a cloud waits for the /table_plane with its own stamp (when that topic "
-                  "has a publisher) before the latest plane in its frame is used", (0.0, 10.0)),
-            Param("seed", 0, "seed of sampling planners", (0, 2**31 - 1)),
-            Param("sensor_at_cloud_origin", True, "the cloud's frame is the depth camera's own (its origin is the "
-                  "sensor, as for a camera's cloud and segmentation_node's): the gripper checks then also keep the "
-                  "fingers out of the space the object hides from the camera (plan_for 'target'); false for clouds "
-                  "in a world or robot frame"),
-            Param("avoid_obstacles", True, "drop grasps whose gripper would hit /obstacle_points (the other "
-                  "objects of the scene, with the cloud's stamp; waited for up to table_wait s when that topic has "
-                  "a publisher)"),
-            Param("plan_for", "target", "'target': plan for /object_points (segmentation_node's target); 'any': "
-                  "for every object of /objects, the best grasps over all of them"),
-            Param("target_frame", "", "publish grasps in this frame (e.g. base_link), transformed with tf; '' = the "
-                  "cloud's frame"),
-            Param("tf_timeout", 0.5, "seconds to wait for the transform to target_frame", (0.0, 30.0)),
-            Param("tcp_offset", TCP_OFFSET, "distance from tool0 to the grasp frame along the approach, m (2F-85 on a "
-                  "UR flange: 0.14)", (0.0, 1.0)),
-            Param("approach_distance", APPROACH_DISTANCE, "pre-grasp back-off along -approach, m", (0.0, 1.0)),
-            Param("stats_period", 1.0, "seconds between ~/stats messages (read at start-up)", (0.05, 60.0),
-                  read_only=True),
-        ])
-        device = self.get_parameter("device").value
+        self._p = declare_parameters(self, parameters())
+        device = self._p["device"]
         if device not in DEVICES:
             raise StartupError(f"grasp_server: device must be one of {DEVICES}, got '{device}'")
         self._device = device
-        self._factories = available_planners(self.get_parameter("model_path").value or None, device)
+        self._factories = available_planners(self._p["model_path"] or None, device)
         self._plan_lock = threading.Lock()
-        self._planner_name, self._planner = self._load(self.get_parameter("planner").value, StartupError)
-        self._table: TablePlane | None = None                 # the newest plane
-        self._recent_tables: dict[tuple[str, int, int], TablePlane] = {}   # by (frame, stamp)
-        self._table_cond = threading.Condition()   # guards the tables and the obstacles
-        self._recent_obstacles: dict[tuple[str, int, int], PointCloud2] = {}   # by (frame, stamp)
-        self._recent_objects: dict[tuple[str, int, int], SegmentedObjectArray] = {}   # by (frame, stamp)
-        self._objects: SegmentedObjectArray | None = None   # the newest scene
-        if self.get_parameter("plan_for").value not in PLAN_FOR:
+        self._planner_name, self._planner = self._load(self._p["planner"], StartupError)
+        # what segmentation_node published, by (frame, stamp): a cloud is planned with its own stamp's
+        self._tables: RecentByKey[TablePlane] = RecentByKey()
+        self._obstacles: RecentByKey[PointCloud2] = RecentByKey()
+        self._scenes: RecentByKey[SegmentedObjectArray] = RecentByKey()
+        if self._p["plan_for"] not in PLAN_FOR:
             raise StartupError(f"grasp_server: plan_for must be one of {PLAN_FOR}, "
-                               f"got '{self.get_parameter('plan_for').value}'")
+                               f"got '{self._p['plan_for']}'")
         self._stats = LatencyStats()
 
-        self._pub_poses = self.create_publisher(PoseArray, "grasps", 10)
-        self._pub_tool0 = self.create_publisher(PoseArray, "grasps/tool0", 10)
-        self._pub_pre = self.create_publisher(PoseArray, "grasps/pre_grasp", 10)
-        self._pub_scored = self.create_publisher(GraspArray, "grasps/scored", 10)
-        self._pub_markers = self.create_publisher(MarkerArray, "grasps/markers", 10)
-        self._pub_stats = self.create_publisher(DiagnosticArray, "~/stats", 10)
-        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._pub_poses = self.create_publisher(PoseArray, GRASPS, 10)
+        self._pub_tool0 = self.create_publisher(PoseArray, GRASPS_TOOL0, 10)
+        self._pub_pre = self.create_publisher(PoseArray, GRASPS_PRE_GRASP, 10)
+        self._pub_scored = self.create_publisher(GraspArray, GRASPS_SCORED, 10)
+        self._pub_markers = self.create_publisher(MarkerArray, GRASPS_MARKERS, 10)
+        self._pub_stats = self.create_publisher(DiagnosticArray, STATS, 10)
+        self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
         self._worker = LatestWorker(self._on_cloud_worker, name="grasp_server-planner")  # counts clouds itself
         group = ReentrantCallbackGroup()
         self._tf: TfBuffer | None = None   # subscribed on first use: /tf costs CPU at every message
         self._tf_group = group
-        self.create_subscription(PointCloud2, "object_points", self._on_cloud, qos_profile_sensor_data,
+        self.create_subscription(PointCloud2, OBJECT_POINTS, self._on_cloud, qos_profile_sensor_data,
                                  callback_group=group)
-        self.create_subscription(TablePlane, "table_plane", self._on_table, LATCHED, callback_group=group)
-        self._table_topic = self.resolve_topic_name("table_plane")
-        self.create_subscription(PointCloud2, "obstacle_points", self._on_obstacles, 10, callback_group=group)
-        self._obstacle_topic = self.resolve_topic_name("obstacle_points")
-        self.create_subscription(SegmentedObjectArray, "objects", self._on_objects, 10, callback_group=group)
+        self.create_subscription(TablePlane, TABLE_PLANE, self._on_table, LATCHED, callback_group=group)
+        self._table_topic = self.resolve_topic_name(TABLE_PLANE)
+        self.create_subscription(PointCloud2, OBSTACLE_POINTS, self._on_obstacles, 10, callback_group=group)
+        self._obstacle_topic = self.resolve_topic_name(OBSTACLE_POINTS)
+        self.create_subscription(SegmentedObjectArray, OBJECTS, self._on_objects, 10, callback_group=group)
         self.create_service(PlanGrasps, "~/plan_grasps", self._on_service, callback_group=group)
-        self.create_timer(float(self.get_parameter("stats_period").value), self._publish_stats,
+        self.create_timer(float(self._p["stats_period"]), self._publish_stats,
                           callback_group=MutuallyExclusiveCallbackGroup())
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(f"grasp_server up: planner '{self._planner_name}', listening on "
@@ -242,14 +267,13 @@ class GraspServer(Node):
             parsed = from_table_plane(override)
             if parsed is not None:
                 return parsed[0], "request"
-        if not self.get_parameter("use_table_plane").value:
+        if not self._p["use_table_plane"]:
             return None, "table_height"
 
         # this cloud's own plane, even when a newer one came in meanwhile; else the newest
-        msg = self._recent_for(self._recent_tables, self._table_topic, header, wait)
+        msg = self._recent_for(self._tables, self._table_topic, header, wait)
         if msg is None:
-            with self._table_cond:
-                msg = self._table
+            msg = self._tables.latest()
         if msg is not None and msg.header.frame_id == header.frame_id:
             parsed = from_table_plane(msg)
             if parsed is not None:
@@ -258,9 +282,9 @@ class GraspServer(Node):
 
     def _obstacles_for(self, header: Header, wait: bool) -> tuple[np.ndarray | None, str]:
         """(the other objects' points (K, 3) for this cloud, or None; where they came from)."""
-        if not self.get_parameter("avoid_obstacles").value:
+        if not self._p["avoid_obstacles"]:
             return None, "off"
-        msg = self._recent_for(self._recent_obstacles, self._obstacle_topic, header, wait)
+        msg = self._recent_for(self._obstacles, self._obstacle_topic, header, wait)
         if msg is None:
             return None, "none for this cloud"
         try:
@@ -270,53 +294,38 @@ class GraspServer(Node):
         return points, f"{len(points)} points"
 
     def _on_obstacles(self, msg: PointCloud2) -> None:
-        self._remember(self._recent_obstacles, msg)
+        self._obstacles.put(stamp_key(msg.header), msg)
 
-    @staticmethod
-    def _stamp_key(header: Header) -> tuple[str, int, int]:
-        return header.frame_id, header.stamp.sec, header.stamp.nanosec
-
-    def _remember(self, store: dict, msg) -> None:
-        """Keep ``msg`` in ``store`` by (frame, stamp), the 16 newest, and wake the waiters."""
-        with self._table_cond:
-            store[self._stamp_key(msg.header)] = msg
-            while len(store) > 16:
-                store.pop(next(iter(store)))
-            self._table_cond.notify_all()
-
-    def _recent_for(self, store: dict, topic: str, header: Header, wait: bool):
+    def _recent_for(self, store: RecentByKey, topic: str, header: Header, wait: bool):
         """The message of ``store`` with this cloud's frame and stamp, or None. With ``wait``
         and a publisher on ``topic``, waited for up to ``table_wait`` s (segmentation_node
         publishes the plane and the obstacles just before the object cloud)."""
-        key = self._stamp_key(header)
-        timeout = float(self.get_parameter("table_wait").value)
-        with self._table_cond:
-            if wait and timeout > 0 and self.count_publishers(topic) > 0:
-                self._table_cond.wait_for(lambda: key in store, timeout)
-            return store.get(key)
+        timeout = float(self._p["table_wait"])
+        waits = wait and timeout > 0 and self.count_publishers(topic) > 0
+        return store.get(stamp_key(header), timeout if waits else 0.0)
 
     def _to_target(self, grasps: GraspSet, cloud_frame: str):
         """(grasps in target_frame (or the cloud's when it is ''), "") or (empty, why)."""
-        target = str(self.get_parameter("target_frame").value).lstrip("/")
+        target = str(self._p["target_frame"]).lstrip("/")
         if not target or target == cloud_frame:
             return grasps, ""
         try:
             if self._tf is None:
                 self._tf = TfBuffer(self, callback_group=self._tf_group)
-            T = self._tf.lookup(target, cloud_frame, max(float(self.get_parameter("tf_timeout").value), 0.0))
+            T = self._tf.lookup(target, cloud_frame, max(float(self._p["tf_timeout"]), 0.0))
         except TransformLookupError as exc:
             return GraspSet.empty(target), f"no transform from '{cloud_frame}' to target_frame '{target}': {exc}"
         return grasps.transformed(T, target), ""
 
     def out_header(self, cloud_header: Header) -> Header:
         """The header grasps are published with: the cloud's stamp, target_frame or the cloud's frame."""
-        target = str(self.get_parameter("target_frame").value).lstrip("/")
+        target = str(self._p["target_frame"]).lstrip("/")
         return Header(stamp=cloud_header.stamp, frame_id=target or cloud_header.frame_id)
 
     def _messages(self, planned: _Planned, header: Header) -> GraspArray:
         return to_grasp_array(planned.grasps, header, planned.name, planned.elapsed,
-                              float(self.get_parameter("tcp_offset").value),
-                              float(self.get_parameter("approach_distance").value), planned.object_ids)
+                              float(self._p["tcp_offset"]),
+                              float(self._p["approach_distance"]), planned.object_ids)
 
     def _plan(self, cloud: PointCloud2, max_grasps: int, table: TablePlane | None = None,
               wait: bool = False) -> _Planned:
@@ -331,18 +340,18 @@ class GraspServer(Node):
         plane, table_source = self._table_for(cloud.header, table, wait)
         obstacles, obstacle_source = self._obstacles_for(cloud.header, wait)
         nms_distance, nms_angle = self._nms()
-        request = PlanRequest(points=points, table_height=float(self.get_parameter("table_height").value),
+        request = PlanRequest(points=points, table_height=float(self._p["table_height"]),
                               table_plane=plane, obstacles=obstacles,
-                              max_grasps=max_grasps or int(self.get_parameter("max_grasps").value),
-                              frame=cloud.header.frame_id, seed=int(self.get_parameter("seed").value),
+                              max_grasps=max_grasps or int(self._p["max_grasps"]),
+                              frame=cloud.header.frame_id, seed=int(self._p["seed"]),
                               nms_distance=nms_distance, nms_angle=nms_angle,
-                              viewpoint=np.zeros(3) if self.get_parameter("sensor_at_cloud_origin").value else None)
+                              viewpoint=np.zeros(3) if self._p["sensor_at_cloud_origin"] else None)
         t2 = time.perf_counter()
         with self._plan_lock:
             name = self._planner_name
             result = plan_grasps(self._planner, request)
         # a topic cloud is segmentation_node's target of the /objects with its stamp (published before it)
-        scene = self._recent_for(self._recent_objects, "", cloud.header, False) if wait else None
+        scene = self._scenes.get(stamp_key(cloud.header)) if wait else None
         planned = _Planned(result.grasps, result.status, result.message, name=name,
                            object_ids=scene.target_id if scene is not None else -1,
                            sources={"table": table_source, "obstacles": obstacle_source})
@@ -354,8 +363,8 @@ class GraspServer(Node):
 
     def _nms(self) -> tuple[float, float]:
         """(NMS distance m, angle rad) from the parameters."""
-        return (float(self.get_parameter("nms_distance").value),
-                float(np.deg2rad(self.get_parameter("nms_angle_deg").value)))
+        return (float(self._p["nms_distance"]),
+                float(np.deg2rad(self._p["nms_angle_deg"])))
 
     def _plan_in_scene(self, scene: SegmentedObjectArray, max_grasps: int, ids: list[int] | None = None,
                        wait: bool = False) -> _Planned:
@@ -373,12 +382,12 @@ class GraspServer(Node):
                             "scene", time.perf_counter() - t0, self._planner_name)
         t1 = time.perf_counter()
         plane, table_source = self._table_for(scene.header, None, wait)
-        k = max_grasps or int(self.get_parameter("max_grasps").value)
+        k = max_grasps or int(self._p["max_grasps"])
         with self._plan_lock:
             name = self._planner_name
             # no viewpoint: in the clutter protocol the occlusion check did not help (docs/DESIGN_NOTES.md)
-            plan = plan_scene(self._planner, objects, plane, frame, k, int(self.get_parameter("seed").value),
-                              float(self.get_parameter("table_height").value), ids, *self._nms())
+            plan = plan_scene(self._planner, objects, plane, frame, k, int(self._p["seed"]),
+                              float(self._p["table_height"]), ids, *self._nms())
         planned = _Planned(plan.grasps.top(k), plan.status, plan.message, name=name, object_ids=plan.object_ids[:k],
                            sources={"table": table_source, "obstacles": f"{len(objects) - 1} other objects",
                                     "objects": len(objects)})
@@ -397,20 +406,16 @@ class GraspServer(Node):
         return planned
 
     def _on_cloud(self, cloud: PointCloud2) -> None:
-        if self.get_parameter("plan_for").value == "target":
+        if self._p["plan_for"] == "target":
             self._worker.submit(cloud)
 
     def _on_objects(self, msg: SegmentedObjectArray) -> None:
-        with self._table_cond:
-            self._objects = msg
-        self._remember(self._recent_objects, msg)
-        if self.get_parameter("plan_for").value == "any":
+        self._scenes.put(stamp_key(msg.header), msg)
+        if self._p["plan_for"] == "any":
             self._worker.submit(msg)
 
     def _on_table(self, msg: TablePlane) -> None:
-        with self._table_cond:   # a re-entrant lock: _remember takes it too
-            self._table = msg
-            self._remember(self._recent_tables, msg)
+        self._tables.put(stamp_key(msg.header), msg)
 
     def _on_cloud_worker(self, msg) -> None:
         """Plan for one /object_points cloud or one /objects scene and publish the answer."""
@@ -424,11 +429,11 @@ class GraspServer(Node):
             self.get_logger().warning(f"no grasps for cloud at {stamp}: {planned.message}")
         self.get_logger().info(f"{len(grasps)} grasps in {planned.elapsed * 1e3:.0f} ms ({planned.name})")
         header = self.out_header(msg.header)
-        tcp = float(self.get_parameter("tcp_offset").value)
+        tcp = float(self._p["tcp_offset"])
         self._pub_poses.publish(to_pose_array(grasps, header))
         self._pub_tool0.publish(to_tool0_pose_array(grasps, header, tcp))
         self._pub_pre.publish(to_tool0_pose_array(grasps, header, tcp,
-                                                  float(self.get_parameter("approach_distance").value)))
+                                                  float(self._p["approach_distance"])))
         self._pub_scored.publish(self._messages(planned, header))
         self._pub_markers.publish(to_markers(grasps, header))
         values = {"planner": planned.name, "status": status.value, "grasps": len(grasps), **planned.sources,
@@ -454,8 +459,7 @@ class GraspServer(Node):
         req = PlanGrasps.Request
         if request.target == req.TARGET_CLOUD:
             return None, request.cloud.header
-        with self._table_cond:
-            scene = self._objects
+        scene = self._scenes.latest()
         if request.target not in (req.TARGET_ID, req.TARGET_POINT, req.TARGET_ANY):
             why = f"unknown target {request.target} (0 cloud, 1 id, 2 point, 3 any)"
         elif scene is None:

@@ -37,12 +37,13 @@ from gpnet_msgs.action import ExecuteGrasp
 from gpnet_msgs.msg import GraspArray
 from gpnet_msgs.srv import GetObjectState, ResetScene
 from gpnet_ros.eval.protocol_objects import DEFAULT_OBJECTS
-from gpnet_ros.eval.protocol_report import markdown_table, write_report, write_results_json
+from gpnet_ros.eval.protocol_report import markdown_table, trial_outcome, write_report, write_results_json
 from gpnet_ros.nodes.node_runner import run_node
 from gpnet_ros.objects.loaders import parse_object_spec
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
 from gpnet_ros.ros.endpoint_watch import EndpointWatch
 from gpnet_ros.ros.futures import call_service, send_goal, wait_future
+from gpnet_ros.ros.names import CAMERA_IMAGE, CAMERA_INFO, CAMERA_POINTS, EXECUTE_GRASP, GRASPS_SCORED, OBJECT_POINTS
 from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.pointcloud2 import cloud_to_xyz
 from gpnet_ros.ros.robot_messages import pose_to_matrix, time_to_seconds
@@ -61,7 +62,7 @@ class TrialNode(Node):
 
     def __init__(self, name: str, params: list[Param]) -> None:
         super().__init__(name)
-        declare_parameters(self, [
+        self._p = declare_parameters(self, [
             *params,
             Param("seed", 0, "seed of the scenes"),
             Param("planner", "", "if set, grasp_server's planner is switched to this first (and named in the results)"),
@@ -76,22 +77,22 @@ class TrialNode(Node):
         self._state = self.create_client(GetObjectState, "sim_robot/object_state", callback_group=group)
         self._capture = self.create_client(Trigger, "sim_robot/capture", callback_group=group)
         self._params = self.create_client(SetParameters, "grasp_server/set_parameters", callback_group=group)
-        self._exec = ThreadSafeActionClient(self, ExecuteGrasp, "execute_grasp", callback_group=group)
+        self._exec = ThreadSafeActionClient(self, ExecuteGrasp, EXECUTE_GRASP, callback_group=group)
         self._grasps: list[GraspArray] = []
         self._planner_seen = ""
         self._clouds: dict = {}
         self._lock = threading.Lock()
-        self.create_subscription(GraspArray, "grasps/scored", self._on_grasps, 10, callback_group=group)
-        self.create_subscription(PointCloud2, "camera/points", self._on_cloud, qos_profile_sensor_data,
+        self.create_subscription(GraspArray, GRASPS_SCORED, self._on_grasps, 10, callback_group=group)
+        self.create_subscription(PointCloud2, CAMERA_POINTS, self._on_cloud, qos_profile_sensor_data,
                                  callback_group=group)
         # the segmented object (reliable QoS, the camera cloud's stamp): the picture's fallback
         self._objects: dict = {}
-        self.create_subscription(PointCloud2, "object_points", self._on_object_points, 10, callback_group=group)
+        self.create_subscription(PointCloud2, OBJECT_POINTS, self._on_object_points, 10, callback_group=group)
         # sim_robot's colour view when the gripper closes: the picture's second panel
         self._images: dict = {}
         self._camera_k: list[float] = []
-        self.create_subscription(Image, "camera/color/image_raw", self._on_image, 5, callback_group=group)
-        self.create_subscription(CameraInfo, "camera/color/camera_info", self._on_camera_info, 5,
+        self.create_subscription(Image, CAMERA_IMAGE, self._on_image, 5, callback_group=group)
+        self.create_subscription(CameraInfo, CAMERA_INFO, self._on_camera_info, 5,
                                  callback_group=group)
         self.exit_code = 1
 
@@ -105,15 +106,15 @@ class TrialNode(Node):
 
     @property
     def planner_name(self) -> str:
-        return str(self.get_parameter("planner").value) or self._planner_seen or "planner"
+        return str(self._p["planner"]) or self._planner_seen or "planner"
 
     def _set_planner(self) -> None:
         """Switch grasp_server to the ``planner`` parameter (when set), then wait for its grasps topic."""
-        planner = str(self.get_parameter("planner").value)
+        planner = str(self._p["planner"])
         if planner:
             self._set_server_parameter("planner", ParameterValue(type=ParameterType.PARAMETER_STRING,
                                                                  string_value=planner))
-        if not self._wait_for_publisher("grasps/scored", 60.0):
+        if not self._wait_for_publisher(GRASPS_SCORED, 60.0):
             self.get_logger().warning("no publisher of grasps/scored (is grasp_server running?); waiting per trial")
 
     def _set_server_parameter(self, name: str, value: ParameterValue) -> None:
@@ -127,8 +128,8 @@ class TrialNode(Node):
         (a new camera cloud is asked for every 5 s: one may be lost on best-effort QoS), and
         the camera cloud and planning time in ``rec``; None with ``rec['reason']`` when none came."""
         t0 = time.monotonic()
-        timeout = float(self.get_parameter("grasps_timeout").value)
-        planner = EndpointWatch(self, "grasps/scored")
+        timeout = float(self._p["grasps_timeout"])
+        planner = EndpointWatch(self, GRASPS_SCORED)
         msg, asked = None, time.monotonic()
         while time.monotonic() - t0 < timeout and msg is None:
             with self._lock:
@@ -158,7 +159,7 @@ class TrialNode(Node):
         None with ``rec['reason']`` when it did not run to the end."""
         if not self._exec.wait_for_server(timeout_sec=60.0):
             raise RuntimeError("execute_grasp action not available")
-        goal = ExecuteGrasp.Goal(grasps=msg, lift_height=float(self.get_parameter("lift_height").value),
+        goal = ExecuteGrasp.Goal(grasps=msg, lift_height=float(self._p["lift_height"]),
                                  return_to_start=True)
         t1 = time.monotonic()
         sim0 = self.get_clock().now().nanoseconds * 1e-9
@@ -168,7 +169,7 @@ class TrialNode(Node):
             rec["reason"] = "execute_grasp rejected the goal"
             return None
         result_future = handle.get_result_async()
-        end = t1 + float(self.get_parameter("execute_timeout").value)
+        end = t1 + float(self._p["execute_timeout"])
         while not wait_future(result_future, 0.25):
             if lost := executor.lost():
                 rec["reason"] = f"{lost.lstrip('/')} while executing"
@@ -282,10 +283,10 @@ class GraspTrial(TrialNode):
 
     def _protocol(self) -> int:
         self._set_planner()
-        objects = list(self.get_parameter("objects").value)
-        trials, seed = int(self.get_parameter("trials").value), int(self.get_parameter("seed").value)
+        objects = list(self._p["objects"])
+        trials, seed = int(self._p["trials"]), int(self._p["seed"])
         records = []
-        out = Path(str(self.get_parameter("out_dir").value))
+        out = Path(str(self._p["out_dir"]))
         for i, spec in enumerate(objects):
             for t in range(trials):
                 pose_seed = seed * 1000 + i * 10 + t
@@ -324,7 +325,7 @@ class GraspTrial(TrialNode):
             return rec
         state = self._call(self._state, GetObjectState.Request())
         rec.update(object_held=bool(state.held), rise=float(state.rise_max))
-        height = float(self.get_parameter("success_height").value)
+        height = float(self._p["success_height"])
         rec["success"] = bool(result.success and state.held and state.rise_max >= height)
         if rec["success"]:
             rec["reason"] = ""
@@ -336,15 +337,6 @@ class GraspTrial(TrialNode):
             rec["reason"] = (f"object rose {state.rise_max:.3f} m but was not held when the judge looked "
                              f"after the return")
         return rec
-
-
-def trial_outcome(rec: dict) -> str:
-    """'SUCCESS' or 'fail (reason)', then the planning and execution times of a trial record."""
-    text = "SUCCESS" if rec["success"] else f"fail ({rec['reason'] or 'no reason recorded'})"
-    text += f", planning {rec['planning_s'] * 1e3:.0f} ms"
-    if rec.get("execution_s"):
-        text += f", execution {rec['execution_s']:.1f} s ({rec['sim_time_s']:.1f} s simulated)"
-    return text
 
 
 def _failed_record(name: str, trial: int, pose_seed: int, reason: str = "") -> dict:

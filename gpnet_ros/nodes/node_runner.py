@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import threading
 import time
@@ -12,6 +13,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from gpnet_ros.ros.dds_profile import ensure_dds_profile
 
@@ -23,17 +25,32 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threa
     """Create the node after ``rclpy.init``, spin it on a multi-threaded executor until
     SIGINT/SIGTERM or an external shutdown, then destroy it. Returns the process exit code
     (0 on a clean shutdown, 1 when the node failed to start). Fast DDS gets gpnet_ros's profile
-    (gpnet_ros.ros.dds_profile) unless one is chosen."""
+    (gpnet_ros.ros.dds_profile) unless one is chosen.
+
+    A signal does not shut the context down (rclpy's own handlers would, at once): the node is
+    destroyed first, so its workers stop while what they publish on is still valid, and only then
+    is the context shut down."""
     ensure_dds_profile()
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     node = None
     code = 0
     try:
         node = make_node()
         executor = MultiThreadedExecutor(num_threads=threads)
         executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        failure: list[BaseException] = []
+        spinner = threading.Thread(target=_spin, args=(executor, failure), name="executor", daemon=True)
+        spinner.start()
+        while spinner.is_alive() and not stop.wait(0.1):
+            pass
+        executor.shutdown(timeout_sec=0.0)
+        spinner.join(2.0)
+        if failure:
+            raise failure[0]
+    except KeyboardInterrupt:
         pass
     except StartupError as exc:
         # a clear fatal error (bad parameter, missing model): logged, non-zero exit, no traceback
@@ -45,10 +62,6 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threa
         # a parameter given out of its range or with the wrong type (-p name:=value): the same
         rclpy.logging.get_logger("gpnet_ros").fatal(f"bad parameter: {exc}")
         code = 1
-    except RuntimeError:
-        if rclpy.ok():
-            raise
-        # the executor noticed the shutdown from inside a wait (rclpy raises RCLError there)
     finally:
         _exit_within(TEARDOWN_LIMIT_S, code)
         if node is not None:
@@ -56,6 +69,20 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threa
         rclpy.try_shutdown()
     _exit_if_busy(code)
     return code
+
+
+def _spin(executor: MultiThreadedExecutor, failure: list[BaseException]) -> None:
+    """The executor's thread: spins until the executor or the context is shut down."""
+    try:
+        executor.spin()
+    except ExternalShutdownException:
+        pass
+    except RuntimeError as exc:
+        if rclpy.ok():
+            failure.append(exc)
+        # else the executor noticed the shutdown from inside a wait (rclpy raises RCLError there)
+    except BaseException as exc:  # noqa: B036 - handed to the main thread, which raises it
+        failure.append(exc)
 
 
 #: Seconds a stopping node may take to tear down (destroy, interpreter exit) before it exits anyway.

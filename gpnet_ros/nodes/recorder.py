@@ -3,7 +3,7 @@
   ros2 run gpnet_ros recorder                                    # the default topics, out/bags/<time>
   ros2 run gpnet_ros recorder --ros-args -p output:=out/bags/run1 -p topics:="['/camera/points', '/tf']"
 
-Writes a rosbag2 bag in MCAP storage (format version 9, gpnet_ros.core.rosbag_io) that
+Writes a rosbag2 bag in MCAP storage (format version 9, gpnet_ros.recording.rosbag_io) that
 ``ros2 bag info`` / ``ros2 bag play`` on a system ROS and Foxglove open. Topics are found by
 name as their publishers appear (checked every ``discovery_period`` s), each with its
 publishers' type, type hash and QoS (best effort if any publisher is, transient local when every
@@ -23,8 +23,8 @@ from pathlib import Path
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from gpnet_ros.core.rosbag_io import BagError, BagWriter, TopicInfo, qos_profile
 from gpnet_ros.nodes.node_runner import StartupError, run_node
+from gpnet_ros.recording.rosbag_io import BagError, BagWriter, TopicInfo, qos_profile
 from gpnet_ros.ros.parameters import Param, declare_parameters
 
 #: What ``gpnet demo --record`` keeps: the perception inputs and outputs, the robot, diagnostics.
@@ -46,7 +46,7 @@ def default_output() -> Path:
 class Recorder(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
-        v = declare_parameters(self, [
+        self._p = v = declare_parameters(self, [
             Param("output", "", "bag folder to create ('' = out/bags/gpnet_<date>_<time>); never overwritten",
                   read_only=True),
             Param("topics", DEFAULT_TOPICS, "topic names to record (relative names resolve in the node's namespace)",
@@ -81,7 +81,7 @@ class Recorder(Node):
         for topic in self._wanted:
             if topic not in self._subs:
                 self._subscribe(topic)
-        period = float(self.get_parameter("status_period").value)
+        period = float(self._p["status_period"])
         if period and time.monotonic() - self._last_status >= period:
             self._last_status = time.monotonic()
             self.get_logger().info(f"recorded {sum(self._bag.counts.values())} messages on "

@@ -36,6 +36,7 @@ from gpnet_msgs.msg import SegmentedObjectArray, TablePlane
 from gpnet_ros.core.latency_stats import LatencyStats
 from gpnet_ros.core.latest_worker import LatestWorker
 from gpnet_ros.nodes.node_runner import LATCHED, StartupError, run_node
+from gpnet_ros.ros.names import CAMERA_POINTS, DIAGNOSTICS, OBJECT_POINTS, OBJECTS, OBSTACLE_POINTS, STATS, TABLE_PLANE
 from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.pointcloud2 import CloudFormatError, cloud_to_xyz, xyz_to_cloud
 from gpnet_ros.ros.segmentation_messages import diagnostics, to_object_array, to_table_plane
@@ -81,26 +82,32 @@ def _ros_default(name: str, value):
     return value
 
 
+def parameters() -> list[Param]:
+    """segmentation_node's parameters, defaults from SegmentationConfig (config/segmentation_node.yaml
+    repeats them)."""
+    defaults = SegmentationConfig()
+    return [Param(name, _ros_default(name, getattr(defaults, name)), text, bounds)
+            for name, (text, bounds) in _PARAMS.items()]
+
+
 class SegmentationNode(Node):
     def __init__(self) -> None:
         super().__init__("segmentation_node")
-        defaults = SegmentationConfig()
-        declare_parameters(self, [Param(name, _ros_default(name, getattr(defaults, name)), text, bounds)
-                                  for name, (text, bounds) in _PARAMS.items()])
+        values = declare_parameters(self, parameters())
         try:
-            self._config = self._config_from({n: self.get_parameter(n).value for n in _PARAMS})
+            self._config = self._config_from(dict(values))
         except ValueError as exc:
             raise StartupError(f"segmentation_node: {exc}") from exc
         self._lock = threading.Lock()
         self._stats = LatencyStats()
-        self._pub_object = self.create_publisher(PointCloud2, "object_points", 10)
-        self._pub_table = self.create_publisher(TablePlane, "table_plane", LATCHED)
-        self._pub_objects = self.create_publisher(SegmentedObjectArray, "objects", 10)
-        self._pub_obstacles = self.create_publisher(PointCloud2, "obstacle_points", 10)
-        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._pub_stats = self.create_publisher(DiagnosticArray, "~/stats", 10)
+        self._pub_object = self.create_publisher(PointCloud2, OBJECT_POINTS, 10)
+        self._pub_table = self.create_publisher(TablePlane, TABLE_PLANE, LATCHED)
+        self._pub_objects = self.create_publisher(SegmentedObjectArray, OBJECTS, 10)
+        self._pub_obstacles = self.create_publisher(PointCloud2, OBSTACLE_POINTS, 10)
+        self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
+        self._pub_stats = self.create_publisher(DiagnosticArray, STATS, 10)
         self._worker = LatestWorker(self._segment, name="segmentation-worker")  # counts clouds itself
-        self.create_subscription(PointCloud2, "camera/points", self._on_cloud, qos_profile_sensor_data,
+        self.create_subscription(PointCloud2, CAMERA_POINTS, self._on_cloud, qos_profile_sensor_data,
                                  callback_group=ReentrantCallbackGroup())
         self.create_timer(1.0, self._publish_stats, callback_group=MutuallyExclusiveCallbackGroup())
         self.add_on_set_parameters_callback(self._on_set_parameters)

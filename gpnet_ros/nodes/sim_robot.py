@@ -22,31 +22,23 @@ Serves (as ur_robot_driver and a Robotiq 2F-85 driver on Jazzy do):
                       by an object, reached_goal)
   ~/reset_scene       gpnet_msgs/srv/ResetScene (procedural category + seed, or a mesh/URDF path)
   ~/object_state      gpnet_msgs/srv/GetObjectState (for judging only, never for planning)
-  ~/reset_clutter     gpnet_msgs/srv/ResetClutter: several objects, a pile or a packed row (seeded;
-                      gpnet_ros.sim.clutter), in place of the single object
-  ~/scene_state       gpnet_msgs/srv/GetSceneState: every object's pose, on the table or not, held
-                      or not (for judging only)
-  ~/remove_held       std_srvs/srv/Trigger: take away the object both fingers hold (the clutter
-                      protocol's "drop it outside the table") and let the rest settle; fails when
-                      none is held
-  ~/remove_fallen     std_srvs/srv/Trigger: let the scene settle, then take away the objects that
-                      left the table (knocked off), except one held; the message names them
+  ~/reset_clutter     gpnet_msgs/srv/ResetClutter: a seeded pile or packed row of objects
+  ~/scene_state       gpnet_msgs/srv/GetSceneState: every object's pose, on the table, held (judging)
+  ~/remove_held       std_srvs/srv/Trigger: take away the held object (the clutter protocol's drop)
+  ~/remove_fallen     std_srvs/srv/Trigger: settle, then take away the objects knocked off the table
   ~/capture           std_srvs/srv/Trigger: publish a camera cloud now
 
-Bad requests are answered with success = false and the reason, and change nothing (the scene,
-the gripper): reset_scene with neither category nor path, an unknown category, a missing,
-unsupported or corrupt file, a negative seed or pose_seed, a non-finite pose or one whose
-quaternion is zero or not of unit norm (tolerance 0.01); gripper goals with a negative or
-non-finite position, one beyond the 0.085 m stroke, or a max_effort outside [0, 200] N (aborted,
-the fingers do not move); trajectories with other joint names (INVALID_JOINTS), no points, NaN,
-times that do not increase, or a start away from the arm (INVALID_GOAL). All parameters are
-read at start-up, so they are read-only (a change at run time is refused with the reason).
+Bad requests are answered with success = false and the reason and change nothing (scene,
+gripper): reset_scene without category or path, a missing or corrupt file, a negative seed, a
+non-finite pose or a non-unit quaternion; gripper goals outside [0, the 2F-85 stroke] or with a
+max_effort outside [0, 200] N; trajectories with other joints (INVALID_JOINTS), no points, NaN,
+times that do not increase or a start away from the arm (INVALID_GOAL). Every parameter is read
+at start-up (read-only). Trajectory checks live in gpnet_ros.trajectories.tracking, the physics
+thread in gpnet_ros.sim.physics_loop.
 """
 from __future__ import annotations
 
-import queue
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -69,6 +61,16 @@ from gpnet_ros.kinematics.ur_frames import BASE_LINK, FIXED_JOINTS, T_BASE_LINK_
 from gpnet_ros.nodes.node_runner import StartupError, run_node
 from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
 from gpnet_ros.objects.scaling import fit_for_clutter
+from gpnet_ros.ros.goal_slot import GoalSlot
+from gpnet_ros.ros.names import (
+    ARM_ACTION,
+    CAMERA_IMAGE,
+    CAMERA_INFO,
+    CAMERA_POINTS,
+    CLOCK,
+    GRIPPER_ACTION,
+    JOINT_STATES,
+)
 from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.pointcloud2 import xyz_to_cloud
 from gpnet_ros.ros.robot_messages import (
@@ -81,16 +83,15 @@ from gpnet_ros.ros.robot_messages import (
 )
 from gpnet_ros.ros.tf_buffer import TfBroadcaster
 from gpnet_ros.sim.clutter import LAYOUTS, SETTLE_STEPS, ClutterScene
+from gpnet_ros.sim.physics_loop import PhysicsLoop, Stopping
 from gpnet_ros.sim.robot_world import CellConfig, RobotCell
 from gpnet_ros.sim.scene_camera import CameraPose
-from gpnet_ros.trajectories.resample import resample
+from gpnet_ros.trajectories.tracking import PathMonitor, goal_tolerance_problem, prepare_trajectory
 
 FINGER_NAMES = ("left_finger_joint", "right_finger_joint")
 CAMERA_LINK, CAMERA_FRAME = "camera_link", "camera_depth_optical_frame"
 #: T_camera_link_optical (REP 103: the link x forward, z up; the optical frame z forward, x right, y down)
 T_LINK_OPTICAL = np.array([[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
-ARM_ACTION = "/scaled_joint_trajectory_controller/follow_joint_trajectory"
-GRIPPER_ACTION = "/robotiq_gripper_controller/gripper_cmd"
 
 
 class _Every:
@@ -104,10 +105,6 @@ class _Every:
             self.last = t
             return True
         return False
-
-
-class _Stopping(RuntimeError):
-    """Raised in the physics thread when the node stops, to end a running command at once."""
 
 
 class SimRobot(Node):
@@ -140,15 +137,11 @@ class SimRobot(Node):
              "gripper closes: the moment of the grasp, for pictures", None),
             ("goal_time_tolerance", 1.0, "default sim s after the trajectory's end to reach the goal tolerance",
              (0.0, 60.0)))])
-        rtf, self._camera_period, self._noise = v["real_time_factor"], v["camera_period"], v["depth_noise"]
+        self._camera_period, self._noise = v["camera_period"], v["depth_noise"]
         self._states, self._tf_rate = _Every(1.0 / v["joint_state_rate"]), _Every(1.0 / v["tf_rate"])
         self._clock_rate, self._clouds = _Every(1.0 / v["clock_rate"]), _Every(self._camera_period)
         cam = [v[f"camera.{k}"] for k in ("distance", "elevation_deg", "azimuth_deg")]
         self._cache = Path(v["cache_dir"] or tempfile.mkdtemp(prefix="gpnet_sim_"))
-        self._rtf = rtf
-        idle = v["idle_real_time_factor"]
-        self._idle_rtf = rtf if idle <= 0 else (min(idle, rtf) if rtf > 0 else idle)
-        self._idle = False
         self._paces: list[tuple[float, float]] = []   # (sim s, wall s) per trajectory
         self._rng = np.random.default_rng(0)
         config = CellConfig(camera=CameraPose(distance=cam[0], elevation_deg=cam[1], azimuth_deg=cam[2]))
@@ -156,12 +149,12 @@ class SimRobot(Node):
             self.cell = RobotCell(config, cache_dir=self._cache, gui=bool(v["gui"]))
         except Exception as exc:
             raise StartupError(f"sim_robot: could not start the simulation: {exc}") from exc
-        self._pub_clock = self.create_publisher(Clock, "/clock", 10)
-        self._pub_joints = self.create_publisher(JointState, "joint_states", 10)
-        self._pub_cloud = self.create_publisher(PointCloud2, "camera/points", qos_profile_sensor_data)
+        self._pub_clock = self.create_publisher(Clock, CLOCK, 10)
+        self._pub_joints = self.create_publisher(JointState, JOINT_STATES, 10)
+        self._pub_cloud = self.create_publisher(PointCloud2, CAMERA_POINTS, qos_profile_sensor_data)
         self._grasp_images, self._image_due = bool(v["grasp_images"]), True
-        self._pub_image = self.create_publisher(Image, "camera/color/image_raw", 5)
-        self._pub_info = self.create_publisher(CameraInfo, "camera/color/camera_info", 5)
+        self._pub_image = self.create_publisher(Image, CAMERA_IMAGE, 5)
+        self._pub_info = self.create_publisher(CameraInfo, CAMERA_INFO, 5)
         self._goal_tolerance, self._goal_time = v["goal_tolerance"], v["goal_time_tolerance"]
         self._tf = TfBroadcaster(self)
         T_world_link = config.camera.matrix() @ np.linalg.inv(T_LINK_OPTICAL)
@@ -169,9 +162,10 @@ class SimRobot(Node):
                               *FIXED_JOINTS, (TOOL0, str(v["tcp_frame"]), tcp_transform(config.gripper.tcp_depth)),
                               ("world", CAMERA_LINK, T_world_link), (CAMERA_LINK, CAMERA_FRAME, T_LINK_OPTICAL)],
                              seconds_to_time(0.0))
-        self._commands: queue.Queue = queue.Queue()
-        self._busy = threading.Lock()          # one trajectory at a time
-        self._running = True
+        self._physics = PhysicsLoop(self.cell.step, lambda: self.cell.sim_time, v["real_time_factor"],
+                                    v["idle_real_time_factor"], name="sim_robot-physics")
+        self._run = self._physics.run
+        self._arm_slot, self._gripper_slot = GoalSlot(), GoalSlot()   # one goal at a time on each action
         self._models: dict = {}
         self._scene = ClutterScene(self.cell)   # a cluttered table's objects (empty: the single object)
         self.cell.on_step = self._after_step
@@ -180,7 +174,7 @@ class SimRobot(Node):
                                     goal_callback=self._on_goal, cancel_callback=lambda _g: CancelResponse.ACCEPT,
                                     callback_group=group)
         self._gripper_action = ActionServer(self, GripperCommand, str(v["gripper_action"]), self._on_gripper,
-                                            callback_group=group)
+                                            goal_callback=self._on_gripper_goal, callback_group=group)
         self.create_service(ResetScene, "~/reset_scene", self._on_reset, callback_group=group)
         self.create_service(GetObjectState, "~/object_state", self._on_object_state, callback_group=group)
         self.create_service(Trigger, "~/capture", self._on_capture, callback_group=group)
@@ -192,50 +186,15 @@ class SimRobot(Node):
         ok, message = self._run(lambda: self._reset(*parse_object_spec(start), None, 0))
         if not ok:
             raise StartupError(f"sim_robot: could not load the start object '{start}': {message}")
-        self._thread = threading.Thread(target=self._loop, name="sim_robot-physics", daemon=True)
-        self._thread.start()
-        self.get_logger().info(f"sim_robot up: real_time_factor {rtf:g}, camera every {self._camera_period:g} s, "
-                               f"object {self.cell.world.object_name}")
+        self._physics.start()
+        self.get_logger().info(f"sim_robot up: real_time_factor {self._physics.real_time_factor:g}, camera every "
+                               f"{self._camera_period:g} s, object {self.cell.world.object_name}")
 
     # -- physics thread --------------------------------------------------------------------
-    def _loop(self) -> None:
-        self._anchor, self._anchor_idle = (time.monotonic(), self.cell.sim_time), False
-        while self._running and self.context.ok():
-            try:
-                fn, done = self._commands.get_nowait()
-            except queue.Empty:
-                self._idle = True
-                try:
-                    self.cell.step()  # idle: hold the arm, let the world run (at idle_real_time_factor)
-                except _Stopping:
-                    break
-                continue
-            self._idle = False
-            try:
-                done["value"] = fn()
-            except Exception as exc:  # a failed command answers its caller, the loop goes on
-                done["error"] = exc
-            done["event"].set()
-
-    def _pace(self) -> None:
-        """Sleep so that sim time runs at most real_time_factor times wall time; after a stall
-        (a reset, rendering) pacing restarts from now instead of racing to catch up."""
-        rtf = self._idle_rtf if self._idle else self._rtf
-        if rtf <= 0 or not hasattr(self, "_anchor"):
-            return
-        if self._idle != self._anchor_idle:   # the pace changed: measure from now
-            self._anchor, self._anchor_idle = (time.monotonic(), self.cell.sim_time), self._idle
-        wall0, sim0 = self._anchor
-        ahead = wall0 + (self.cell.sim_time - sim0) / rtf - time.monotonic()
-        if ahead > 0:
-            time.sleep(ahead)
-        elif ahead < -0.2:
-            self._anchor = (time.monotonic(), self.cell.sim_time)
-
     def _after_step(self) -> None:
-        if not self._running or not self.context.ok():  # shutting down: nothing may be published any more,
-            self._running = False                        # and a command still running (a trajectory) ends now
-            raise _Stopping("sim_robot is shutting down")
+        if not self._physics.running or not self.context.ok():  # shutting down: nothing may be published any
+            self._physics.stop(timeout=0.0)                      # more, and a running command ends now
+            raise Stopping("sim_robot is shutting down")
         t = self.cell.sim_time
         stamp = seconds_to_time(t)
         if self._clock_rate.due(t):
@@ -244,18 +203,14 @@ class SimRobot(Node):
             self._publish_joints(stamp)
         if self._camera_period > 0 and self._clouds.due(t):
             self._publish_cloud()
-        self._pace()
+        self._physics.pace()
 
     def _publish_joints(self, stamp) -> None:
-        import pybullet as p
-
-        cell = self.cell
-        idx = cell.arm_joints + list(cell.finger_links)
-        states = p.getJointStates(cell.robot, idx, physicsClientId=cell.client)
+        q, qd = self.cell.joint_states()
         self._pub_joints.publish(JointState(header=Header(stamp=stamp), name=list(JOINT_NAMES) + list(FINGER_NAMES),
-                                            position=[s[0] for s in states], velocity=[s[1] for s in states]))
+                                            position=q.tolist(), velocity=qd.tolist()))
         if self._tf_rate.due(self.cell.sim_time):   # /tf costs every subscriber: at tf_rate only
-            self._tf.send(joint_transforms([s[0] for s in states[:len(JOINT_NAMES)]]), stamp)
+            self._tf.send(joint_transforms(q[:len(JOINT_NAMES)].tolist()), stamp)
 
     def _publish_cloud(self) -> None:
         self._clouds.last = self.cell.sim_time   # the next periodic cloud a period after this one
@@ -272,7 +227,7 @@ class SimRobot(Node):
             total = sum(s for s, _ in self._paces) / max(sum(w for _, w in self._paces), 1e-9)
             self.get_logger().info(f"motion pace: {ratios[len(ratios) // 2]:.1f}x real time (median of the last "
                                    f"{every} trajectories), {total:.1f}x over all {len(self._paces)}; "
-                                   f"real_time_factor {self._rtf:g}")
+                                   f"real_time_factor {self._physics.real_time_factor:g}")
 
     def _publish_colour(self) -> None:
         """The colour view now (camera/color/image_raw, rgb8) and its intrinsics (camera_info),
@@ -287,22 +242,6 @@ class SimRobot(Node):
                                           d=[0.0] * 5, k=[c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
                                           r=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
                                           p=[c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0]))
-
-    def _run(self, fn, timeout: float = 120.0) -> tuple[bool, object]:
-        """Run ``fn`` on the physics thread (directly before it starts): (True, value) or
-        (False, message)."""
-        if not hasattr(self, "_thread"):
-            try:
-                return True, fn()
-            except Exception as exc:
-                return False, str(exc)
-        done = {"event": threading.Event()}
-        self._commands.put((fn, done))
-        if not done["event"].wait(timeout):
-            return False, "timed out waiting for the simulation"
-        if "error" in done:
-            return False, str(done["error"])
-        return True, done["value"]
 
     # -- scene ------------------------------------------------------------------------------
     def _model(self, category: str, seed: int, path: str):
@@ -459,7 +398,16 @@ class SimRobot(Node):
             res.pose = matrix_to_pose(T)
         return res
 
+    def _on_gripper_goal(self, _goal) -> GoalResponse:
+        return self._gripper_slot.accept(self.get_logger(), "gripper_cmd")
+
     def _on_gripper(self, goal_handle) -> GripperCommand.Result:
+        try:
+            return self._gripper_goal(goal_handle)
+        finally:
+            self._gripper_slot.release()
+
+    def _gripper_goal(self, goal_handle) -> GripperCommand.Result:
         """Move the fingers to ``command.position`` (opening, m) with ``max_effort`` (N per
         finger, 0 = default); the result reports where they stopped. Refused goals abort and the
         fingers do not move."""
@@ -498,13 +446,16 @@ class SimRobot(Node):
         return result
 
     # -- trajectories -------------------------------------------------------------------------
-    def _on_goal(self, goal) -> GoalResponse:
-        if self._busy.locked():
-            self.get_logger().warning("follow_trajectory: busy with another trajectory; goal rejected")
-            return GoalResponse.REJECT
-        return GoalResponse.ACCEPT
+    def _on_goal(self, _goal) -> GoalResponse:
+        return self._arm_slot.accept(self.get_logger(), "follow_joint_trajectory")
 
     def _execute_trajectory(self, goal_handle):
+        try:
+            return self._trajectory_goal(goal_handle)
+        finally:
+            self._arm_slot.release()
+
+    def _trajectory_goal(self, goal_handle):
         goal = goal_handle.request
         R = FollowJointTrajectory.Result
         result = R(error_code=R.SUCCESSFUL)
@@ -515,84 +466,70 @@ class SimRobot(Node):
             goal_handle.abort()
             return result
 
-        with self._busy:
-            try:
-                traj = from_joint_trajectory(goal.trajectory, JOINT_NAMES)
-                path_tol = joint_tolerances(goal.path_tolerance, JOINT_NAMES, np.inf)
-                goal_tol = joint_tolerances(goal.goal_tolerance, JOINT_NAMES, self._goal_tolerance)
-            except TrajectoryFormatError as exc:
-                return fail(R.INVALID_JOINTS if exc.wrong_joints else R.INVALID_GOAL, str(exc))
-            if goal.multi_dof_trajectory.points:
-                return fail(R.INVALID_JOINTS, "this arm has no multi-DOF joints (multi_dof_trajectory must be empty)")
-            ok, value = self._run(lambda: (self.cell.commanded_positions, self.cell.joint_positions()))
-            if not ok:
-                return fail(R.INVALID_GOAL, str(value))
-            q_set, q_now = value
-            # waypoints at any times (a MoveIt plan) become control-period samples, as a joint
-            # trajectory controller interpolates them; a first point after t = 0 is reached from here
-            late_start = traj.times[0] > 1e-9
-            has_velocities = all(len(p.velocities) == len(JOINT_NAMES) for p in goal.trajectory.points)
-            traj = resample(traj.times, traj.positions, traj.velocities if has_velocities else None,
-                            self.cell.config.control_period, start=q_set)
-            gap = float(min(np.abs(traj.positions[0] - q_set).max(), np.abs(traj.positions[0] - q_now).max()))
-            if gap > 0.05 and not late_start:
-                return fail(R.INVALID_GOAL, f"trajectory starts {gap:.3f} rad away from both the current setpoint "
-                                            "and the measured joints (limit 0.05)")
-            t_goal = goal.goal_time_tolerance.sec + goal.goal_time_tolerance.nanosec * 1e-9
-            t_goal = t_goal if t_goal > 0 else self._goal_time
-            n = len(traj.times)
-            feedback = FollowJointTrajectory.Feedback(joint_names=list(JOINT_NAMES))
-            violation: list[str] = []
+        try:
+            traj = from_joint_trajectory(goal.trajectory, JOINT_NAMES)
+            path_tol = joint_tolerances(goal.path_tolerance, JOINT_NAMES, np.inf)
+            goal_tol = joint_tolerances(goal.goal_tolerance, JOINT_NAMES, self._goal_tolerance)
+        except TrajectoryFormatError as exc:
+            return fail(R.INVALID_JOINTS if exc.wrong_joints else R.INVALID_GOAL, str(exc))
+        if goal.multi_dof_trajectory.points:
+            return fail(R.INVALID_JOINTS, "this arm has no multi-DOF joints (multi_dof_trajectory must be empty)")
+        ok, value = self._run(lambda: (self.cell.commanded_positions, self.cell.joint_positions()))
+        if not ok:
+            return fail(R.INVALID_GOAL, str(value))
+        # waypoints at any times (a MoveIt plan) become control-period samples, as a joint
+        # trajectory controller interpolates them
+        has_velocities = all(len(p.velocities) == len(JOINT_NAMES) for p in goal.trajectory.points)
+        traj, why = prepare_trajectory(traj.times, traj.positions, traj.velocities if has_velocities else None,
+                                       self.cell.config.control_period, *value)
+        if traj is None:
+            return fail(R.INVALID_GOAL, why)
+        t_goal = goal.goal_time_tolerance.sec + goal.goal_time_tolerance.nanosec * 1e-9
+        t_goal = t_goal if t_goal > 0 else self._goal_time
+        n = len(traj.times)
+        feedback = FollowJointTrajectory.Feedback(joint_names=list(JOINT_NAMES))
+        monitor = PathMonitor(traj.positions, path_tol, JOINT_NAMES)
 
-            def on_sample(k: int) -> None:   # physics thread, after the step of sample k
-                k = min(k, n - 1)
-                q = self.cell.joint_positions()
-                err = q - traj.positions[k]
-                if not violation and np.any(bad := np.abs(err) > path_tol):
-                    j = int(np.argmax(bad))
-                    violation.append(f"{JOINT_NAMES[j]} is {abs(err[j]):.4f} rad from the trajectory at point {k} "
-                                     f"(path tolerance {path_tol[j]:g})")
-                if k % 12 == 0 or k == n - 1:
-                    feedback.header.stamp = seconds_to_time(self.cell.sim_time)
-                    feedback.desired = JointTrajectoryPoint(positions=[float(x) for x in traj.positions[k]])
-                    feedback.actual = JointTrajectoryPoint(positions=[float(x) for x in q])
-                    feedback.error = JointTrajectoryPoint(positions=[float(x) for x in -err])
-                    goal_handle.publish_feedback(feedback)
+        def on_sample(k: int) -> None:   # physics thread, after the step of sample k
+            q = self.cell.joint_positions()
+            err = monitor.error(k, q)
+            if k % 12 == 0 or k >= n - 1:
+                feedback.header.stamp = seconds_to_time(self.cell.sim_time)
+                feedback.desired = JointTrajectoryPoint(positions=[float(x) for x in traj.positions[min(k, n - 1)]])
+                feedback.actual = JointTrajectoryPoint(positions=[float(x) for x in q])
+                feedback.error = JointTrajectoryPoint(positions=[float(x) for x in -err])
+                goal_handle.publish_feedback(feedback)
 
-            def run():
-                wall0, sim0 = time.monotonic(), self.cell.sim_time
-                done, _ = self.cell.follow(traj, lambda: goal_handle.is_cancel_requested or bool(violation), on_sample)
-                settle = 0   # within goal_time_tolerance of the end the joints must reach the goal
-                periods = int(t_goal / self.cell.config.control_period)
-                while done == n and settle < periods and np.any(
-                        np.abs(self.cell.joint_positions() - traj.positions[-1]) > goal_tol):
-                    self.cell.step()
-                    settle += 1
-                self._note_pace(self.cell.sim_time - sim0, time.monotonic() - wall0)
-                return done, self.cell.joint_positions() - traj.positions[-1]
+        def run():
+            wall0, sim0 = time.monotonic(), self.cell.sim_time
+            done, _ = self.cell.follow(traj, lambda: goal_handle.is_cancel_requested or bool(monitor.violation),
+                                       on_sample)
+            settle = 0   # within goal_time_tolerance of the end the joints must reach the goal
+            periods = int(t_goal / self.cell.config.control_period)
+            while done == n and settle < periods and np.any(
+                    np.abs(self.cell.joint_positions() - traj.positions[-1]) > goal_tol):
+                self.cell.step()
+                settle += 1
+            self._note_pace(self.cell.sim_time - sim0, time.monotonic() - wall0)
+            return done, self.cell.joint_positions() - traj.positions[-1]
 
-            ok, value = self._run(run, timeout=traj.duration * 20 + t_goal * 20 + 60)
-            if not ok:
-                return fail(R.INVALID_GOAL, str(value))
-            done, final_err = value
-            if violation:
-                return fail(R.PATH_TOLERANCE_VIOLATED, f"{violation[0]}; stopped smoothly")
-            if done < n:
-                result.error_string = f"cancelled after {done} of {n} points; stopped smoothly"
-                goal_handle.canceled()
-                return result
-            if np.any(bad := np.abs(final_err) > goal_tol):
-                j = int(np.argmax(bad))
-                return fail(R.GOAL_TOLERANCE_VIOLATED,
-                            f"{JOINT_NAMES[j]} ends {abs(final_err[j]):.4f} rad from the goal "
-                            f"(goal tolerance {goal_tol[j]:g}, after {t_goal:g} s)")
-            goal_handle.succeed()
+        ok, value = self._run(run, timeout=traj.duration * 20 + t_goal * 20 + 60)
+        if not ok:
+            return fail(R.INVALID_GOAL, str(value))
+        done, final_err = value
+        if monitor.violation:
+            return fail(R.PATH_TOLERANCE_VIOLATED, f"{monitor.violation}; stopped smoothly")
+        if done < n:
+            result.error_string = f"cancelled after {done} of {n} points; stopped smoothly"
+            goal_handle.canceled()
             return result
+        if why := goal_tolerance_problem(final_err, goal_tol, JOINT_NAMES, t_goal):
+            return fail(R.GOAL_TOLERANCE_VIOLATED, why)
+        goal_handle.succeed()
+        return result
 
     def destroy_node(self) -> None:
-        self._running = False
-        if hasattr(self, "_thread"):
-            self._thread.join(5.0)
+        self._physics.stop(timeout=5.0)
         self._action.destroy()
         self._gripper_action.destroy()
         self.cell.close()

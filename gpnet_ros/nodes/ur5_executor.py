@@ -15,7 +15,7 @@ Parameters are read once at start (read-only).
 Bad goals get a result with a reason and the node keeps serving (gpnet_ros.core.request_checks):
 no candidates, a non-finite or negative lift_height / pre_grasp_distance, or an unknown frame
 abort the goal; a bad candidate (non-finite position, a zero or non-finite quaternion, one whose
-norm is more than 0.01 away from 1, a width outside the 2F-85 stroke [0, 0.085] m) is skipped
+norm is more than 0.01 away from 1, a width outside the 2F-85 stroke) is skipped
 with its reason in skipped_indices / skipped_reasons, like an IK failure, and the others are
 still tried. Quaternions within 0.01 of unit norm are normalised (the same rotation).
 
@@ -24,7 +24,7 @@ Robot side, standard ROS 2 interfaces only (the same for sim_robot and a real UR
   ``arm_action``           control_msgs/action/FollowJointTrajectory
                            (/scaled_joint_trajectory_controller/follow_joint_trajectory)
   ``gripper_action``       control_msgs/action/GripperCommand (/robotiq_gripper_controller/gripper_cmd);
-                           an opening w maps to position gripper.position_closed + w / 0.085 *
+                           an opening w maps to position gripper.position_closed + w / stroke *
                            (gripper.position_open - gripper.position_closed): metres by default, a
                            Robotiq driver's knuckle angle when those two are set to its values
   /tf, /tf_static          tf2_msgs/TFMessage: grasps are transformed into ``base_frame`` (``base``,
@@ -32,7 +32,6 @@ Robot side, standard ROS 2 interfaces only (the same for sim_robot and a real UR
 """
 from __future__ import annotations
 
-import threading
 import time
 from dataclasses import replace
 
@@ -48,12 +47,15 @@ from std_msgs.msg import Header
 
 from gpnet_msgs.action import ExecuteGrasp
 from gpnet_ros.core.request_checks import execute_goal_problem, grasp_candidate_problem
+from gpnet_ros.gripper.spec import STROKE
 from gpnet_ros.kinematics.ur5 import JOINT_NAMES, JointLimits
 from gpnet_ros.kinematics.ur_frames import BASE
 from gpnet_ros.nodes.node_runner import StartupError, run_node
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
 from gpnet_ros.ros.endpoint_watch import EndpointWatch
 from gpnet_ros.ros.futures import send_goal, wait_future
+from gpnet_ros.ros.goal_slot import GoalSlot
+from gpnet_ros.ros.names import ARM_ACTION, EXECUTE_GRASP, GRIPPER_ACTION, JOINT_STATES
 from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.robot_messages import pose_to_matrix, to_joint_trajectory
 from gpnet_ros.ros.tf_buffer import TfBuffer, TransformLookupError
@@ -164,14 +166,14 @@ class UR5Executor(Node):
         super().__init__("ur5_executor")
         # all read once at start-up
         v = declare_parameters(self, [Param(*spec, read_only=True) for spec in (
-            ("arm_action", "/scaled_joint_trajectory_controller/follow_joint_trajectory",
+            ("arm_action", ARM_ACTION,
              "the arm's control_msgs/FollowJointTrajectory action"),
-            ("gripper_action", "/robotiq_gripper_controller/gripper_cmd", "the gripper's control_msgs/GripperCommand "
+            ("gripper_action", GRIPPER_ACTION, "the gripper's control_msgs/GripperCommand "
              "action"),
             ("joint_names", list(JOINT_NAMES), "the arm's joint names, shoulder_pan ... wrist_3 (in /joint_states and "
              "the trajectories)"),
             ("base_frame", BASE, "frame of the arm's kinematics (ur_description's 'base': the DH base)"),
-            ("gripper.position_open", 0.085, "GripperCommand position of the fully open 2F-85 (85 mm)", (-10.0, 10.0)),
+            ("gripper.position_open", STROKE, "GripperCommand position of the fully open 2F-85", (-10.0, 10.0)),
             ("gripper.position_closed", 0.0, "GripperCommand position of the closed 2F-85", (-10.0, 10.0)),
             ("transform_timeout", 5.0, "wall s a goal waits for its frame in tf", (0.0, 60.0)),
             ("robot_timeout", 10.0, "wall s without feedback from the robot before a trajectory fails", (0.5, 600.0)),
@@ -188,7 +190,7 @@ class UR5Executor(Node):
             ("grasp_force", 40.0, "finger force, N", (1.0, 200.0)),
             ("open_to_width", False, "open the gripper only to the grasp's width plus open_margin before the approach "
              "(else to the full stroke): in clutter the fingers then touch fewer neighbours", None),
-            ("open_margin", 0.02, "with open_to_width: opening beyond the grasp's width, m", (0.0, 0.085)),
+            ("open_margin", 0.02, "with open_to_width: opening beyond the grasp's width, m", (0.0, STROKE)),
             ("straight_lines", True, "approach and lift along straight TCP lines (IK every cm; else joint-space "
              "moves, whose lift swings the TCP up to 3 cm sideways)", None))])
         self.transform_timeout, self.robot_timeout = v["transform_timeout"], v["robot_timeout"]
@@ -208,14 +210,14 @@ class UR5Executor(Node):
             "grasp_force", "straight_lines")}, open_margin=float(v["open_margin"]) if v["open_to_width"] else None)
         self._joints: np.ndarray | None = None
         self._joints_seq = 0
-        self._busy = threading.Lock()
+        self._slot = GoalSlot()   # one goal at a time, taken when a goal is accepted
         group = ReentrantCallbackGroup()
         self.follow_client = ThreadSafeActionClient(self, FollowJointTrajectory, self.arm_action, callback_group=group)
         self.gripper_client = ThreadSafeActionClient(self, GripperCommand, str(v["gripper_action"]),
                                                      callback_group=group)
-        self.create_subscription(JointState, "joint_states", self._on_joints, 10, callback_group=group)
+        self.create_subscription(JointState, JOINT_STATES, self._on_joints, 10, callback_group=group)
         self._tf = TfBuffer(self, callback_group=group)
-        self._server = ActionServer(self, ExecuteGrasp, "execute_grasp", self._execute, goal_callback=self._on_goal,
+        self._server = ActionServer(self, ExecuteGrasp, EXECUTE_GRASP, self._execute, goal_callback=self._on_goal,
                                     cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=group)
         self.get_logger().info(f"ur5_executor up: arm {self.arm_action}, gripper {v['gripper_action']}; execute_grasp "
                                "ready (goals while busy are rejected)")
@@ -256,14 +258,13 @@ class UR5Executor(Node):
         return None if self._joints is None else self._joints.copy()
 
     def _on_goal(self, _goal) -> GoalResponse:
-        if self._busy.locked():
-            self.get_logger().warning("execute_grasp: busy; new goal rejected")
-            return GoalResponse.REJECT
-        return GoalResponse.ACCEPT
+        return self._slot.accept(self.get_logger(), "execute_grasp")
 
     def _execute(self, goal_handle):
-        with self._busy:
+        try:
             return self._run_goal(goal_handle)
+        finally:
+            self._slot.release()
 
     def _run_goal(self, goal_handle):
         goal = goal_handle.request
@@ -282,7 +283,8 @@ class UR5Executor(Node):
         refused, cands = {}, []
         for i, g in enumerate(goal.grasps.grasps):   # bad candidates are skipped, the rest still tried
             p, q = g.pose.position, g.pose.orientation
-            if why := grasp_candidate_problem((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), g.width):
+            if why := grasp_candidate_problem((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), g.width,
+                                              self._config.gripper.max_width):
                 refused[i] = f"invalid candidate: {why}"
                 cands.append((np.eye(4), float(g.width)))   # placeholder, never read
             else:

@@ -46,7 +46,8 @@ from tf2_msgs.msg import TFMessage
 
 from gpnet_msgs.msg import GraspArray, TablePlane
 from gpnet_ros.core.atomic_io import atomic_write_text
-from gpnet_ros.core.foxglove_scene import (
+from gpnet_ros.nodes.node_runner import LATCHED, StartupError, run_node
+from gpnet_ros.recording.foxglove_scene import (
     OBJECT_CLOUD_RGBA,
     RGBA,
     SCENE_CLOUD_RGBA,
@@ -58,8 +59,8 @@ from gpnet_ros.core.foxglove_scene import (
     point_cloud,
     table_scene,
 )
-from gpnet_ros.nodes.node_runner import LATCHED, StartupError, run_node
 from gpnet_ros.ros.grasp_messages import from_grasp_array
+from gpnet_ros.ros.names import CAMERA_POINTS, GRASPS_SCORED, OBJECT_POINTS, TABLE_PLANE
 from gpnet_ros.ros.parameters import Param, declare_parameters
 from gpnet_ros.ros.pointcloud2 import cloud_to_xyz
 from gpnet_ros.ros.segmentation_messages import from_table_plane
@@ -153,7 +154,7 @@ def _start_server(host: str, port: int, context: foxglove.Context, latest: _Late
 class Viewer(Node):
     def __init__(self) -> None:
         super().__init__("viewer")
-        v = declare_parameters(self, [
+        self._p = v = declare_parameters(self, [
             Param("host", "127.0.0.1", "address the WebSocket server binds (0.0.0.0: every interface)",
                   read_only=True),
             Param("port", 8765, "WebSocket port (0: any free port; the one taken is logged)", (0, 65535),
@@ -181,14 +182,14 @@ class Viewer(Node):
             atomic_write_text(Path(v["address_file"]), address + "\n")
 
     def _subscribe(self) -> None:
-        self.create_subscription(PointCloud2, "camera/points",
+        self.create_subscription(PointCloud2, CAMERA_POINTS,
                                  lambda m: self._on_cloud(m, self._scene_cloud, SCENE_CLOUD, SCENE_CLOUD_RGBA),
                                  qos_profile_sensor_data)
-        self.create_subscription(PointCloud2, "object_points",
+        self.create_subscription(PointCloud2, OBJECT_POINTS,
                                  lambda m: self._on_cloud(m, self._object_cloud, OBJECT_CLOUD, OBJECT_CLOUD_RGBA),
                                  qos_profile_sensor_data)
-        self.create_subscription(TablePlane, "table_plane", self._on_table, LATCHED)
-        self.create_subscription(GraspArray, "grasps/scored", self._on_grasps, 10)
+        self.create_subscription(TablePlane, TABLE_PLANE, self._on_table, LATCHED)
+        self.create_subscription(GraspArray, GRASPS_SCORED, self._on_grasps, 10)
         self.create_subscription(TFMessage, "/tf", lambda m: self._on_tf(m, "/tf"), TF_QOS)
         self.create_subscription(TFMessage, "/tf_static", lambda m: self._on_tf(m, "/tf_static"),
                                  TF_STATIC_LISTENER_QOS)
@@ -198,14 +199,14 @@ class Viewer(Node):
         self._latest.keep(topic, channel, message)
         channel.log(message)
 
-    # -- callbacks (each converts at the boundary, then hands arrays to core.foxglove_scene) --
+    # -- callbacks (each converts at the boundary, then hands arrays to recording.foxglove_scene) --
     def _on_cloud(self, msg: PointCloud2, channel: PointCloudChannel, topic: str, rgba: RGBA) -> None:
         try:
             xyz = cloud_to_xyz(msg)
             if len(xyz) == 0:
                 raise ValueError("no finite points")
             cloud = point_cloud(xyz, msg.header.frame_id, _stamp(msg.header), rgba,
-                                int(self.get_parameter("max_points").value))
+                                int(self._p["max_points"]))
         except BAD_INPUT as exc:
             self._skipped(topic, str(exc))
             return

@@ -32,8 +32,8 @@ def scaled_copy(model: ObjectModel, scale: float, out_dir: Path) -> ObjectModel:
     """``model`` scaled by ``scale`` (> 0) about its model-frame origin, written to ``out_dir``
     as ``<name>_x<scale>`` (mesh, collision parts, JSON); mass times ``scale ** 3``, but not
     below the procedural generator's lightest mass (MASS_RANGE[0], 50 g) unless the model
-    already was: shrunk to 75 mm, a bowl weighed 7-12 g, and PyBullet's contacts then threw it
-    out of a rim grasp that holds the same bowl at 50 g (docs/DESIGN_NOTES.md)."""
+    already was: PyBullet's contacts throw an object far lighter than the fingers out of a grasp
+    that holds it at that mass (docs/DESIGN_NOTES.md, Clutter failures after that)."""
     if not scale > 0:
         raise ValueError(f"scale must be positive, got {scale}")
     out_dir = Path(out_dir)

@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 from gpnet_ros.core.grasp_geometry import GraspPoses, contacts_to_pose
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.gripper.checks import GripperChecks, HeightMap, voxel_downsample
-from gpnet_ros.gripper.spec import GripperSpec
+from gpnet_ros.gripper.spec import STROKE, GripperSpec
 
 _C = GripperChecks  # the gripper checks' defaults are this planner's
 
@@ -61,7 +61,7 @@ class AntipodalPlanner:
     num_samples: int = 300
     num_pitch: int = 9
     friction: float = 0.5
-    max_width: float = 0.085
+    max_width: float = STROKE
     width_clearance: float = 0.005
     min_width: float = 0.005
     voxel_size: float = _C.voxel_size

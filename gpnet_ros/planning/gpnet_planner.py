@@ -12,11 +12,12 @@ import torch
 from gpnet_ros.core.grasp_geometry import contacts_to_pose
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.gripper.checks import GripperChecks
+from gpnet_ros.gripper.spec import STROKE
 from gpnet_ros.model.gpnet import GPNet
+from gpnet_ros.model.preprocess import crop, resample
 from gpnet_ros.model.proposals import anchor_grid, proposal_pairs, prune_anchors
-from gpnet_ros.model.training_data import crop, resample
 
-MAX_WIDTH = 0.085
+MAX_WIDTH = STROKE  # the widest valid grasp
 #: GPNetPlanner.width_bias default, metres (see its docstring).
 WIDTH_BIAS = 0.006
 #: GPNetPlanner.checks values.
@@ -68,9 +69,9 @@ class GPNetPlanner:
     A check that removes every grasp leaves the view without grasps (NO_GRASPS).
 
     width_bias: metres added to every regressed width (the contacts pushed apart symmetrically
-    about the centre, at most to the stroke). The shipped model's widths fall short of the
-    object's width at the contacts by a median 6.6 mm (``gpnet bench widths``, objects with seeds
-    from 7,500,000; docs/DESIGN_NOTES.md), so the default adds 6 mm."""
+    about the centre, at most to the stroke). The default adds 6 mm because the shipped model's
+    widths fall short of the object's width at the contacts (``gpnet bench widths``;
+    docs/DESIGN_NOTES.md, gpnet_ros/planning/gpnet_planner.py: widths)."""
 
     model: GPNet
     num_contacts: int = 256

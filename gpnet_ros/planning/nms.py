@@ -13,8 +13,13 @@ import numpy as np
 from gpnet_ros.core.grasp_geometry import centre_distance, euler_max_difference, rotation_angle
 from gpnet_ros.core.grasp_set import GraspSet
 
+#: The paper's NMS thresholds: the defaults of every planner request, the grasp server and eval.
+NMS_DISTANCE = 0.04            # m
+NMS_ANGLE_DEG = 60.0           # degrees
+NMS_ANGLE = float(np.deg2rad(NMS_ANGLE_DEG))   # radians
 
-def nms_keep(grasps: GraspSet, max_distance: float = 0.04, max_angle: float = np.deg2rad(60.0),
+
+def nms_keep(grasps: GraspSet, max_distance: float = NMS_DISTANCE, max_angle: float = NMS_ANGLE,
              rule: str = "euler", max_keep: int | None = None) -> np.ndarray:
     """Indices (into ``grasps``) of the grasps that survive NMS, best first.
 
@@ -51,7 +56,7 @@ def nms_keep(grasps: GraspSet, max_distance: float = 0.04, max_angle: float = np
     return order[np.array(keep, dtype=int)]
 
 
-def nms(grasps: GraspSet, max_distance: float = 0.04, max_angle: float = np.deg2rad(60.0),
+def nms(grasps: GraspSet, max_distance: float = NMS_DISTANCE, max_angle: float = NMS_ANGLE,
         rule: str = "euler", max_keep: int | None = None) -> GraspSet:
     """The surviving grasps, best first (see :func:`nms_keep`)."""
     return grasps.subset(nms_keep(grasps, max_distance, max_angle, rule, max_keep))

@@ -8,6 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from gpnet_ros.core.grasp_geometry import GraspPoses
 from gpnet_ros.core.grasp_set import GraspSet
+from gpnet_ros.gripper.spec import STROKE
 
 
 @dataclass
@@ -18,7 +19,7 @@ class RandomPlanner:
     num_grasps: int = 500
     centre_noise: float = 0.01
     min_width: float = 0.02
-    max_width: float = 0.085
+    max_width: float = STROKE
     name: str = "random"
 
     def plan(self, points: np.ndarray, rng: np.random.Generator) -> GraspSet:

@@ -17,7 +17,7 @@ import numpy as np
 
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.gripper.checks import GripperChecks
-from gpnet_ros.planning.nms import nms
+from gpnet_ros.planning.nms import NMS_ANGLE, NMS_DISTANCE, nms
 
 log = logging.getLogger(__name__)
 
@@ -66,8 +66,8 @@ class PlanRequest:
     max_grasps: int = 20
     frame: str = "world"
     seed: int = 0
-    nms_distance: float = 0.04
-    nms_angle: float = float(np.deg2rad(60.0))
+    nms_distance: float = NMS_DISTANCE
+    nms_angle: float = NMS_ANGLE
     obstacles: np.ndarray | None = None
     viewpoint: np.ndarray | None = None
 

@@ -16,9 +16,10 @@ from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.planning.registry import Planner, PlanRequest, PlanResult, PlanStatus, plan_grasps
 
 #: NMS (distance m, angle rad) for grasps that a robot executes in clutter: the paper's 4 cm /
-#: 60 deg leaves one to three grasps on a 5-8 cm object (460 grasps -> 2 on a small cuboid), and
-#: when those have no motion plan the attempt fails although hundreds of grasps were found. With
-#: 2 cm / 30 deg the executor has near alternatives (other approach angles) to fall back on.
+#: 60 deg leaves only a few grasps on a small object, and when those have no motion plan the
+#: attempt fails although many grasps were found. With 2 cm / 30 deg the executor has near
+#: alternatives (other approach angles) to fall back on (docs/DESIGN_NOTES.md, Clutter failures
+#: after that).
 CLUTTER_NMS = (0.02, float(np.deg2rad(30.0)))
 
 

@@ -1,7 +1,7 @@
 """gpnet_ros's Fast DDS profile (config/fastdds.xml): 16 MB shared-memory segments, so depth
 clouds (about 0.9 MB) cross processes on one host through shared memory. With Fast DDS's
-built-in 0.5 MB segments they go over UDP loopback in fragments, and best-effort readers lose
-most of them (1 of 20 arrived in a measurement on this machine; 20 of 20 with the profile)."""
+built-in 0.5 MB segments they go over UDP loopback in fragments, and a best-effort reader loses a
+cloud whenever one fragment is lost (docs/DESIGN_NOTES.md, gpnet_ros/ros/dds_profile.py)."""
 from __future__ import annotations
 
 import os

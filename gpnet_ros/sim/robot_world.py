@@ -131,6 +131,12 @@ class RobotCell:
     def joint_positions(self) -> np.ndarray:
         return np.array([s[0] for s in p.getJointStates(self.robot, self.arm_joints, physicsClientId=self.client)])
 
+    def joint_states(self) -> tuple[np.ndarray, np.ndarray]:
+        """(positions (8,), velocities (8,)): the six arm joints, then the left and right finger
+        joints (each finger's opening from the centre, m), as /joint_states lists them."""
+        states = p.getJointStates(self.robot, self.arm_joints + list(self.finger_links), physicsClientId=self.client)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
     def joint_velocities(self) -> np.ndarray:
         return np.array([s[1] for s in p.getJointStates(self.robot, self.arm_joints, physicsClientId=self.client)])
 

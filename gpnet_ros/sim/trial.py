@@ -1,48 +1,41 @@
 """Physics grasp trials in PyBullet (the paper's appendix "Dataset Acquisition Framework").
 
-One code path labels sampled grasps for the dataset and scores predicted grasps
-in the evaluation harness: :func:`run_trials`.
+One code path labels sampled grasps for the dataset and scores predicted grasps in the evaluation
+harness: :func:`run_trials`.
 
 Frames and units
 ----------------
-Grasps are given in the OBJECT frame of a :class:`~gpnet_ros.sim.world.StablePose`
-(origin on the table under the centre of mass, axes parallel to WORLD) as a
-:class:`~gpnet_ros.core.grasp_geometry.GraspPoses` batch: centres (N,3) m,
-rotations (N,3,3) with columns ``[x, y, z]`` = ``[closing, y, approach]``,
-widths (N,) m. The gripper's root frame is the grasp (TCP) frame, so the
-gripper is placed at ``T_world_grasp = T_world_object @ T_object_grasp``.
-Optional contacts ``c1`` / ``c2`` (N,3) are in the OBJECT frame too. A grasp
-turned 180 deg about its z is the same grasp: the pad-to-contact matching takes
-the better of both assignments.
+Grasps are given in the OBJECT frame of a :class:`~gpnet_ros.sim.world.StablePose` (origin on the
+table under the centre of mass, axes parallel to WORLD) as a
+:class:`~gpnet_ros.core.grasp_geometry.GraspPoses` batch: centres (N,3) m, rotations (N,3,3) with
+columns ``[x, y, z]`` = ``[closing, y, approach]``, widths (N,) m. The gripper's root frame is the
+grasp (TCP) frame, so the gripper is placed at ``T_world_grasp = T_world_object @ T_object_grasp``.
+Optional contacts ``c1`` / ``c2`` (N,3) are in the OBJECT frame too. A grasp turned 180 deg about
+its z is the same grasp: the pad-to-contact matching takes the better of both assignments.
 
 Procedure per grasp
 -------------------
-1. Restore the saved world (object resting in its stable pose, ``p.restoreState``).
-2. Place the OPEN gripper at the grasp pose, opening
-   ``min(width + open_margin, max_width)`` (or ``config.open_width``).
-3. COLLISION if ``getClosestPoints`` finds the gripper penetrating the table or
-   the object deeper than ``penetration_tolerance`` (geometry only, no physics).
-4. Close both fingers (velocity control at ``GripperSpec.close_speed``, force
-   limited) until both pads touch the object. Judged at that moment, each pad's
-   stop corrected by its contact depth: UNTOUCHED if a pad does not touch, if
-   the closed width differs from ``width`` by more than ``width_tolerance``,
-   or (contacts given) if a pad stopped farther than ``contact_tolerance``
-   along the closing axis from where its planned contact lies (this catches
-   pads that hit another part of the object first and objects pushed aside).
-5. Squeeze with the finger force (torque control), ramped up over
-   ``squeeze_duration`` and then held through the rest of the trial; lift
-   ``lift_height`` (smooth profile), shake along world x then y, hold.
-   SUCCESS if both pads still touch the object and it has risen at least
+1. Restore the saved world (object resting in its stable pose, ``p.restoreState``): every trial
+   starts from the same state, so a grasp's label does not depend on the other grasps in the
+   batch or their order.
+2. Place the OPEN gripper at the grasp pose, opening ``min(width + open_margin, max_width)`` (or
+   ``config.open_width``). Widths above ``GripperSpec.max_width`` open to ``max_width``; with
+   the width check on they end UNTOUCHED.
+3. COLLISION if ``getClosestPoints`` finds the gripper penetrating the table or the object deeper
+   than ``penetration_tolerance`` (geometry only, no physics).
+4. Close both fingers (velocity control at ``GripperSpec.close_speed``, force limited) until both
+   pads touch the object. Judged at that moment, each pad's stop corrected by its contact depth:
+   UNTOUCHED if a pad does not touch, if the closed width differs from ``width`` by more than
+   ``width_tolerance``, or (contacts given) if a pad stopped farther than ``contact_tolerance``
+   along the closing axis from where its planned contact lies (this catches pads that hit
+   another part of the object first and objects pushed aside).
+5. Squeeze with the finger force (torque control), ramped up over ``squeeze_duration`` and then
+   held through the rest of the trial; lift ``lift_height`` (smooth profile), shake along world
+   x then y, hold. SUCCESS if both pads still touch the object and it has risen at least
    ``success_height_fraction * lift_height``; otherwise FAILURE.
 
-Every trial starts from the same saved state, so a grasp's label does not
-depend on the other grasps in the batch or their order.
-
-Widths above ``GripperSpec.max_width`` open to ``max_width``; with the width
-check on they end UNTOUCHED.
-
-The gripper floats: a JOINT_FIXED constraint to the world (moved with
-``changeConstraint``, force limited) holds it against gravity and moves it.
+The gripper floats: a JOINT_FIXED constraint to the world (moved with ``changeConstraint``, force
+limited) holds it against gravity and moves it.
 """
 
 from __future__ import annotations
@@ -58,7 +51,7 @@ import pybullet as p
 
 from gpnet_ros.core.grasp_geometry import GraspPoses
 from gpnet_ros.core.trial_label import TrialLabel
-from gpnet_ros.gripper.spec import GripperSpec
+from gpnet_ros.gripper.spec import STROKE, GripperSpec
 from gpnet_ros.sim.world import StablePose, TrialWorld, pos_quat
 
 log = logging.getLogger(__name__)
@@ -129,7 +122,7 @@ class TrialConfig:
         return replace(TrialConfig(), timestep=1.0 / 240.0, solver_iterations=50, check_every=1)
 
     @staticmethod
-    def for_predictions(open_width: float = 0.085) -> "TrialConfig":
+    def for_predictions(open_width: float = STROKE) -> "TrialConfig":
         """Settings for scoring predicted grasps (evaluation harness): open to
         ``open_width`` and skip the width / contact checks, which only make
         sense for grasps sampled from known contacts."""

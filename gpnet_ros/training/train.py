@@ -91,7 +91,7 @@ def load_config(path: Path | None) -> tuple[GPNetConfig, TrainConfig]:
     return model, TrainConfig(**(raw.get("train") or {}))
 
 
-SAMPLE_STREAM = 2  # version of _samples' draw (1, before DDP was tested, drew per (seed, rank, step))
+SAMPLE_STREAM = 2  # version of _samples' draw: a checkpoint of another version does not resume bit-identically
 
 
 def _samples(objects, step: int, indices: range, config: TrainConfig, model_config: GPNetConfig) -> list[CloudSample]:

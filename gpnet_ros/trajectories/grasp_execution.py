@@ -2,8 +2,8 @@
 then the phases home -> pre-grasp -> grasp (along the approach axis) -> close -> lift -> return
 to the start joints. Every motion is a Ruckig trajectory (gpnet_ros.trajectories.ruckig_motion);
 the approach and the lift follow straight TCP lines (IK every centimetre, ``straight_lines``): a
-lift interpolated in joint space swings the TCP up to 3 cm sideways on its way up, dragging the
-object against its neighbours in clutter.
+lift interpolated in joint space swings the TCP sideways on its way up, dragging the object
+against its neighbours in clutter (docs/DESIGN_NOTES.md, Clutter failures after that).
 
 The robot is anything with the :class:`Robot` interface (the PyBullet cell in-process, or the
 sim_robot node behind the ur5_executor node). Poses are TCP poses in the arm's ``base`` frame
@@ -71,7 +71,7 @@ class ExecutionConfig:
     table_clearance: float = 0.0     # the open-gripper points are the pads' outer corners at full
                                      # stroke, a box around the fingers; a margin leaves grasps low
                                      # on lying objects without a plan (docs/DESIGN_NOTES.md)
-    max_tracking_error: float = 0.15  # rad; contact in the final approach deflects the arm (see README)
+    max_tracking_error: float = 0.15  # rad; contact in the final approach deflects the arm (docs/DESIGN_NOTES.md)
     max_line_deviation: float = 0.01
     grasp_force: float = 40.0
     open_margin: float | None = None   # None: open to the full stroke before the approach; else to the

@@ -1,47 +1,41 @@
-"""Ferrari-Canny grasp quality for two-finger grasps (GPNet paper, appendix
-"Analytic Score Computation of Grasp Candidates").
+"""Ferrari-Canny grasp quality for two-finger grasps (GPNet paper, appendix "Analytic Score
+Computation of Grasp Candidates").
 
 Model
 -----
-At each contact ``c_i`` (i = 1, 2) the friction cone is approximated by ``L``
-facets with the edge forces::
+At each contact ``c_i`` (i = 1, 2) the friction cone is approximated by ``L`` facets with the
+edge forces::
 
     f_ij = m_i + gamma cos(2 pi j / L) t_i1 + gamma sin(2 pi j / L) t_i2,   j = 1..L
 
-where ``m_i`` is the unit INWARD contact normal (it points into the object: the
-force a finger applies pushes into the object) and ``(t_i1, t_i2)`` is an
-orthonormal tangent basis at ``c_i`` (:func:`tangent_basis`). Each force gives
-the wrench ``w_ij = [f_ij, c (rho_i x f_ij)]`` with ``rho_i = c_i - z`` (``z``
-the centre of mass). With the soft-finger model one more wrench per contact,
-``w_i,L+1 = [0, m_i]`` (a unit torsional moment about the normal), is added.
-The grasp wrench space is ``W = ConvexHull`` of these ``2 (L + 1)`` points in
-6-D (``2 L`` without soft fingers).
+where ``m_i`` is the unit INWARD contact normal (it points into the object: the force a finger
+applies pushes into the object) and ``(t_i1, t_i2)`` is an orthonormal tangent basis at ``c_i``
+(:func:`tangent_basis`). Each force gives the wrench ``w_ij = [f_ij, c (rho_i x f_ij)]`` with
+``rho_i = c_i - z`` (``z`` the centre of mass). With the soft-finger model one more wrench per
+contact, ``w_i,L+1 = [0, m_i]`` (a unit torsional moment about the normal), is added. The grasp
+wrench space is ``W = ConvexHull`` of these ``2 (L + 1)`` points in 6-D (``2 L`` without soft
+fingers).
 
-Score: if the origin is not strictly inside ``W`` (no force closure) the score
-is ``-1``; otherwise it is the radius of the largest origin-centred ball in
-``W``, i.e. the smallest distance from the origin to the hyperplanes of the
-hull facets. (The paper writes the ball as ``||w||^2 < eps``; we return the
-radius, not its square.) A hull that qhull cannot build because the wrenches
-span fewer than 6 dimensions (e.g. ``gamma = 0``) cannot contain a 6-D ball,
-so it also scores ``-1``.
+Score: if the origin is not strictly inside ``W`` (no force closure) the score is ``-1``;
+otherwise it is the radius (not its square, as the paper's ``||w||^2 < eps`` would give) of the
+largest origin-centred ball in ``W``, i.e. the smallest distance from the origin to the
+hyperplanes of the hull facets. A hull that qhull cannot build because the wrenches span fewer
+than 6 dimensions (e.g. ``gamma = 0``) cannot contain a 6-D ball, so it also scores ``-1``.
 
 Conventions
 -----------
-* Units: metres. Wrench components are ``[fx, fy, fz, tx, ty, tz]``: forces are
-  dimensionless (unit normal force), torques are multiplied by the scale
-  factor ``c`` so they are dimensionless too.
-* Normals passed to the functions here are OUTWARD surface normals, exactly as
-  the mesh gives them and as :class:`gpnet_ros.data.candidates.ContactPairs`
-  stores them; they are negated internally to get ``m_i``. Flipping BOTH
-  normals leaves the score unchanged (every wrench is negated, ``W -> -W``,
-  and the inscribed ball about the origin is the same), so the only thing that
-  matters is that both contacts use the same convention.
-* Torque scale ``c`` (the paper's "adaptive parameter to make the torque
-  invariant to the scale of the object"): by default ``c = 1 / max_i |rho_i|``,
-  one per grasp, so scaling contacts and centre of mass by any factor leaves
-  the score unchanged. ``torque_scale`` overrides it (e.g. ``1 / object
-  radius`` to compare grasps of one object on the same footing); if both
-  contacts sit at the centre of mass ``c = 1`` (the torques are zero anyway).
+* Units: metres. Wrench components are ``[fx, fy, fz, tx, ty, tz]``: forces are dimensionless
+  (unit normal force), torques are multiplied by the scale factor ``c`` so they are
+  dimensionless too.
+* Normals passed to the functions here are OUTWARD surface normals, exactly as the mesh gives
+  them and as :class:`gpnet_ros.data.candidates.ContactPairs` stores them; they are negated
+  internally to get ``m_i``. Flipping BOTH normals leaves the score unchanged (why:
+  docs/DESIGN_NOTES.md, gpnet_ros/data/ferrari_canny.py): both contacts must use one convention.
+* Torque scale ``c`` (the paper's "adaptive parameter to make the torque invariant to the scale
+  of the object"): by default ``c = 1 / max_i |rho_i|``, one per grasp, so scaling contacts and
+  centre of mass by any factor leaves the score unchanged. ``torque_scale`` overrides it (e.g.
+  ``1 / object radius`` to compare grasps of one object on the same footing); if both contacts
+  sit at the centre of mass ``c = 1`` (the torques are zero anyway).
 """
 
 from __future__ import annotations

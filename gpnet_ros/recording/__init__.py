@@ -1,0 +1,1 @@
+"""Boundary file formats: rosbag2 (MCAP) recordings and Foxglove scene messages."""

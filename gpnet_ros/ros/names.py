@@ -1,0 +1,33 @@
+"""Topic, service and action names of gpnet_ros: the one place they are spelled.
+
+Relative names resolve in a node's namespace (remap them with --ros-args -r). The robot-side
+action names are those of ur_robot_driver and a Robotiq 2F-85 driver on Jazzy, so the executor
+drives sim_robot and a real cell alike."""
+from __future__ import annotations
+
+# sensors and robot state
+CAMERA_POINTS = "camera/points"              # sensor_msgs/PointCloud2, the depth camera's cloud
+CAMERA_IMAGE = "camera/color/image_raw"      # sensor_msgs/Image (rgb8)
+CAMERA_INFO = "camera/color/camera_info"     # sensor_msgs/CameraInfo
+JOINT_STATES = "joint_states"                # sensor_msgs/JointState
+CLOCK = "/clock"                             # rosgraph_msgs/Clock
+DIAGNOSTICS = "/diagnostics"                 # diagnostic_msgs/DiagnosticArray
+STATS = "~/stats"                            # diagnostic_msgs/DiagnosticArray, a node's own counts
+
+# segmentation -> planning
+OBJECT_POINTS = "object_points"              # sensor_msgs/PointCloud2, the target object
+OBSTACLE_POINTS = "obstacle_points"          # sensor_msgs/PointCloud2, the other objects
+TABLE_PLANE = "table_plane"                  # gpnet_msgs/TablePlane (latched)
+OBJECTS = "objects"                          # gpnet_msgs/SegmentedObjectArray
+
+# planning -> execution
+GRASPS = "grasps"                            # geometry_msgs/PoseArray, best first
+GRASPS_TOOL0 = "grasps/tool0"                # geometry_msgs/PoseArray, tool0 poses
+GRASPS_PRE_GRASP = "grasps/pre_grasp"        # geometry_msgs/PoseArray, pre-grasp tool0 poses
+GRASPS_SCORED = "grasps/scored"              # gpnet_msgs/GraspArray
+GRASPS_MARKERS = "grasps/markers"            # visualization_msgs/MarkerArray
+EXECUTE_GRASP = "execute_grasp"              # gpnet_msgs/action/ExecuteGrasp (ur5_executor)
+
+# the robot's controllers (ur_robot_driver, Robotiq 2F-85 driver)
+ARM_ACTION = "/scaled_joint_trajectory_controller/follow_joint_trajectory"   # control_msgs FollowJointTrajectory
+GRIPPER_ACTION = "/robotiq_gripper_controller/gripper_cmd"                    # control_msgs GripperCommand
