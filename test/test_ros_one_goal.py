@@ -14,6 +14,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from gpnet_msgs.action import ExecuteGrasp
 from gpnet_msgs.msg import Grasp, GraspArray
+from gpnet_ros.gripper.spec import STROKE
 from gpnet_ros.kinematics.ur5 import JOINT_NAMES
 from gpnet_ros.launch.processes import NodeProcess, ros_environment
 from gpnet_ros.ros.names import ARM_ACTION, EXECUTE_GRASP, GRIPPER_ACTION
@@ -61,9 +62,16 @@ def test_sim_robot_rejects_a_second_trajectory_and_gripper_goal(ros_node, ros_do
         arm = ActionClient(ros_node, FollowJointTrajectory, ARM_ACTION)
         assert sorted(_two_at_once(ros_node, arm, hold)) == [False, True]
 
+        gripper = ActionClient(ros_node, GripperCommand, GRIPPER_ACTION)
+        opened = GripperCommand.Goal()
+        opened.command.position = STROKE
+        assert gripper.wait_for_server(timeout_sec=60.0)
+        send = gripper.send_goal_async(opened)
+        assert spin_until(ros_node, send.done, 30.0) and send.result().accepted
+        result = send.result().get_result_async()
+        assert spin_until(ros_node, result.done, 30.0)
         close = GripperCommand.Goal()
         close.command.position, close.command.max_effort = 0.0, 0.0   # from open: most of a second
-        gripper = ActionClient(ros_node, GripperCommand, GRIPPER_ACTION)
         assert sorted(_two_at_once(ros_node, gripper, close)) == [False, True]
     finally:
         sim.stop()
