@@ -51,35 +51,34 @@ def add_parser(sub) -> None:
     p.add_argument("--view", type=int, default=0)
     p.set_defaults(func=_inspect)
 
-    p = dsub.add_parser("verify", help="check every file of a dataset against its manifest checksums")
+    p = dsub.add_parser("verify", help="check every file of a dataset or a committed label set (labels/...) "
+                                       "against its manifest checksums")
     p.add_argument("root", type=Path)
     p.set_defaults(func=_verify)
 
+    p = dsub.add_parser("labels", help="build, label and pack a label set from its recipe (config/labels_*.yaml): "
+                                       "objects, then `generate` without views, then labels/<set>/ (resumable)")
+    p.add_argument("recipe", type=Path, help="the label set's recipe, e.g. config/labels_v2.yaml")
+    p.add_argument("--work", type=Path, required=True, help="folder for the objects and generated shards")
+    p.add_argument("--out", type=Path, required=True, help="the label set folder to write, e.g. labels/gpnet_v2")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes")
+    p.set_defaults(func=_labels)
+
+    p = dsub.add_parser("rebuild", help="build a label set's objects from their recipes and check their checksums")
+    p.add_argument("labels", type=Path, help="the label set folder, e.g. labels/gpnet_v2")
+    p.add_argument("--out", type=Path, required=True, help="objects go to OUT/<shard>/")
+    p.set_defaults(func=_rebuild)
+
 
 def _objects(args: argparse.Namespace) -> int:
-    from gpnet_ros.core.reserved_objects import check_dataset_source
-    from gpnet_ros.objects.families import FAMILIES
-    from gpnet_ros.objects.loaders import load_object
-    from gpnet_ros.objects.model import CATEGORIES, write_object
-    from gpnet_ros.objects.procedural import generate_objects
-    from gpnet_ros.objects.random_urdfs import import_random_urdfs, parse_range
+    from gpnet_ros.objects.build import build_objects
 
     try:  # refused before anything is written
-        indices = parse_range(args.random_urdfs) if args.random_urdfs else range(0)
-        for path in args.from_file:
-            check_dataset_source(str(Path(path).resolve()))
+        models = build_objects(args.out, args.per_category, args.seed, args.categories, args.per_family,
+                               args.random_urdfs or "", args.from_file, progress=True)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    cats = args.categories or list(CATEGORIES)
-    models = generate_objects(args.out, args.per_category, args.seed, cats, progress=True)
-    if args.per_family:
-        models += generate_objects(args.out, args.per_family, args.seed, FAMILIES, progress=True)
-    models += import_random_urdfs(indices, args.out, progress=True)
-    for path in args.from_file:
-        model = load_object(path, args.out)
-        write_object(model, args.out)
-        models.append(model)
     print(f"wrote {len(models)} objects to {args.out}")
     return 0
 
@@ -121,10 +120,11 @@ def _inspect(args: argparse.Namespace) -> int:
 
 
 def _verify(args: argparse.Namespace) -> int:
+    from gpnet_ros.data.labels import is_label_set, verify_labels
     from gpnet_ros.data.storage import DatasetError, verify_dataset
 
     try:
-        problems = verify_dataset(args.root)
+        problems = verify_labels(args.root) if is_label_set(args.root) else verify_dataset(args.root)
     except DatasetError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -132,3 +132,34 @@ def _verify(args: argparse.Namespace) -> int:
         print(line)
     print("OK" if not problems else f"{len(problems)} problem(s)")
     return 0 if not problems else 1
+
+
+def _labels(args: argparse.Namespace) -> int:
+    from gpnet_ros.data.label_recipe import make_label_set, read_recipe
+    from gpnet_ros.data.storage import DatasetError
+
+    try:
+        manifest = make_label_set(read_recipe(args.recipe), args.work, args.out, workers=args.workers)
+    except (DatasetError, ValueError, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    c = manifest["counts"]
+    print(f"label set {args.out}: {c['objects']} objects ({c['train']} train / {c['val']} val / {c['test']} test), "
+          f"{c['grasps']} grasps; manifest id {manifest['manifest_id']}")
+    return 0
+
+
+def _rebuild(args: argparse.Namespace) -> int:
+    from gpnet_ros.data.labels import read_label_manifest, rebuild_objects
+    from gpnet_ros.data.storage import DatasetError
+
+    try:
+        manifest = read_label_manifest(args.labels)
+        for s in manifest["shards"]:
+            name = s["recipe"]["name"]
+            rebuild_objects(args.labels, name, args.out / name, manifest, progress=True)
+            print(f"{name}: {len(s['objects'])} objects rebuilt in {args.out / name}, checksums match")
+    except (DatasetError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0

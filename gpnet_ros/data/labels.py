@@ -1,0 +1,251 @@
+"""The committed grasp labels (``labels/<set>/``): compact, versioned, checksummed, rebuildable.
+
+A label set is what ``gpnet data generate`` computed for its objects, without views: one file
+per shard (``<shard>.npz``: every object's grasps concatenated, with per-object offsets, poses
+and definitions) and ``manifest.json`` (format and version, the generator's config, each
+shard's object recipe, i.e. the ``gpnet data objects`` arguments that build its objects, each
+shard file's sha256, and per object its split, counts and the checksum of its mesh and convex
+parts). Objects are not committed: :func:`rebuild_objects` builds them again from the recipe
+and refuses one whose mesh checksum differs from the manifest's, naming it (another trimesh,
+another pybullet_data). Views are not stored at all: training renders them online.
+
+Shard files are written byte for byte the same from the same labels (zip entries with a fixed
+date), so a label set regenerated from scratch has the committed checksums.
+
+Arrays of a shard file (K objects, G grasps in all; object frame, metres, quaternions x, y, z, w):
+``names``, ``categories``, ``splits`` (K,) str; ``definitions`` (K,) JSON str (the object's
+description without machine paths); ``meta`` (K,) JSON str (seed, settled, generator version);
+``offsets`` (K + 1,) int64 (object k's grasps are rows offsets[k]:offsets[k + 1]);
+``T_world_model``, ``T_world_object`` (K, 4, 4); and the grasp arrays of
+:data:`gpnet_ros.data.storage.GRASP_KEYS` plus ``grasp_depths``, (G, ...).
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import zipfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gpnet_ros.core.atomic_io import atomic_write_bytes
+from gpnet_ros.data.storage import GRASP_KEYS, DatasetError, canonical_json, read_manifest, read_record, sha256_file
+
+LABELS_FORMAT = "gpnet_ros.labels"
+LABELS_VERSION = 1
+LABEL_KEYS = GRASP_KEYS + ("grasp_depths",)
+OBJECT_KEYS = ("names", "categories", "splits", "definitions", "meta", "offsets", "T_world_model", "T_world_object")
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+class LabelError(DatasetError):
+    """A label file or manifest is missing, corrupt or of another version, or an object cannot be
+    rebuilt as the manifest describes it; the message names the file or the object."""
+
+
+@dataclass(frozen=True)
+class ShardRecipe:
+    """How a shard's objects are built (gpnet_ros.objects.build.build_objects's arguments)."""
+
+    name: str
+    seed: int = 0
+    per_category: int = 0
+    per_family: int = 0
+    random_urdfs: str = ""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def object_checksum(objects_dir: Path, definition: dict) -> str:
+    """sha256 of an object's mesh and its convex parts, in order (what the physics and the
+    renderer load)."""
+    h = hashlib.sha256()
+    for rel in [definition["mesh_path"], *definition.get("collision_paths", [])]:
+        path = Path(objects_dir) / rel
+        if not path.is_file():
+            raise LabelError(f"object {definition['name']}: {path} is missing")
+        h.update(Path(rel).name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def portable_definition(definition: dict) -> dict:
+    """The object's description without what depends on the machine: the mesh's file name only,
+    no convex-part paths (the rebuild makes them), pybullet_data sources relative to it."""
+    d = {k: v for k, v in definition.items() if k != "collision_paths"}
+    d["mesh_path"] = Path(d["mesh_path"]).name
+    source = str(d.get("source", ""))
+    if "pybullet_data/" in source:
+        d["source"] = "pybullet_data/" + source.split("pybullet_data/", 1)[1]
+    return d
+
+
+def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """An .npz that np.load reads, the same bytes for the same arrays (fixed entry dates)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for key in sorted(arrays):
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.asarray(arrays[key]), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            zf.writestr(info, member.getvalue())
+    return buf.getvalue()
+
+
+def pack_shard(dataset: Path) -> tuple[dict[str, np.ndarray], list[dict]]:
+    """The arrays of one shard file from a generated dataset folder (its manifest, grasps and
+    objects), and per object its manifest entry (name, category, split, grasps, positives,
+    mesh checksum). Objects without grasps are kept (they tell the rebuild what to expect)."""
+    dataset = Path(dataset)
+    manifest = read_manifest(dataset)
+    cols: dict[str, list] = {k: [] for k in LABEL_KEYS}
+    objs: dict[str, list] = {k: [] for k in OBJECT_KEYS if k != "offsets"}
+    offsets, entries = [0], []
+    for e in sorted(manifest["objects"], key=lambda e: e["name"]):
+        rec = read_record(dataset / e["file"], e["sha256"])
+        info = rec.object_info
+        for k in LABEL_KEYS:
+            cols[k].append(rec.arrays[k])
+        offsets.append(offsets[-1] + rec.num_grasps)
+        definition = portable_definition(info)
+        objs["names"].append(e["name"])
+        objs["categories"].append(e["category"])
+        objs["splits"].append(e["split"])
+        objs["definitions"].append(json.dumps(definition, sort_keys=True))
+        objs["meta"].append(json.dumps(rec.meta, sort_keys=True))
+        objs["T_world_model"].append(rec.arrays["T_world_model"])
+        objs["T_world_object"].append(rec.arrays["T_world_object"])
+        entries.append({"name": e["name"], "category": e["category"], "split": e["split"], "grasps": rec.num_grasps,
+                        "positives": int(e.get("positives", 0)),
+                        "mesh_sha256": object_checksum(dataset / Path(e["object"]).parent, info)})
+    arrays = {k: np.concatenate(v) if v else np.zeros(0, np.float32) for k, v in cols.items()}
+    arrays.update({k: np.array(v) for k, v in objs.items()})
+    arrays["offsets"] = np.array(offsets, dtype=np.int64)
+    return arrays, entries
+
+
+def write_label_set(root: Path, shards: list[tuple[ShardRecipe, Path]], generator: dict) -> dict:
+    """Pack every (recipe, generated dataset folder) into ``root/<shard>.npz`` and write
+    ``root/manifest.json``; returns the manifest. ``generator``: the GenerateConfig (as a dict)
+    the datasets were made with."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    shard_entries = []
+    for recipe, dataset in shards:
+        arrays, objects = pack_shard(dataset)
+        data = _npz_bytes(arrays)
+        atomic_write_bytes(root / f"{recipe.name}.npz", data)
+        shard_entries.append({"recipe": recipe.to_dict(), "file": f"{recipe.name}.npz",
+                              "sha256": hashlib.sha256(data).hexdigest(), "objects": objects,
+                              "grasps": int(len(arrays["grasp_labels"]))})
+    manifest = {"format": LABELS_FORMAT, "version": LABELS_VERSION, "generator": generator, "shards": shard_entries,
+                "counts": _counts(shard_entries)}
+    manifest["manifest_id"] = hashlib.sha256(canonical_json(manifest).encode()).hexdigest()[:16]
+    atomic_write_bytes(root / "manifest.json", canonical_json(manifest).encode())
+    return manifest
+
+
+def _counts(shards: list[dict]) -> dict:
+    objects = [o for s in shards for o in s["objects"]]
+    by_split = {sp: sum(o["split"] == sp for o in objects) for sp in ("train", "val", "test")}
+    return {"objects": len(objects), **by_split, "grasps": sum(o["grasps"] for o in objects),
+            "positives": sum(o["positives"] for o in objects)}
+
+
+def is_label_set(root: Path) -> bool:
+    """Whether ``root`` has a label-set manifest (else it may be a generated dataset)."""
+    try:
+        return json.loads((Path(root) / "manifest.json").read_text()).get("format") == LABELS_FORMAT
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def read_label_manifest(root: Path) -> dict:
+    """``root/manifest.json`` of a label set; LabelError naming it when missing, corrupt or of
+    another format or version."""
+    path = Path(root) / "manifest.json"
+    if not path.is_file():
+        raise LabelError(f"{path} is missing: is {root} a gpnet_ros label set?")
+    try:
+        manifest = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise LabelError(f"{path} is corrupt: {exc}") from exc
+    if not isinstance(manifest, dict) or manifest.get("format") != LABELS_FORMAT:
+        raise LabelError(f"{path} is not a gpnet_ros label manifest")
+    if manifest.get("version") != LABELS_VERSION:
+        raise LabelError(f"{path} has label version {manifest.get('version')}; this gpnet_ros reads "
+                         f"{LABELS_VERSION}")
+    return manifest
+
+
+def shard_entry(manifest: dict, shard: str) -> dict:
+    for s in manifest["shards"]:
+        if s["recipe"]["name"] == shard:
+            return s
+    raise LabelError(f"no shard '{shard}' in the label set (shards: {[s['recipe']['name'] for s in manifest['shards']]})")
+
+
+def load_shard(root: Path, shard: str, manifest: dict | None = None) -> dict[str, np.ndarray]:
+    """The arrays of ``root/<shard>.npz``, checked against the manifest (checksum, keys, counts)."""
+    manifest = manifest or read_label_manifest(root)
+    entry = shard_entry(manifest, shard)
+    path = Path(root) / entry["file"]
+    if not path.is_file():
+        raise LabelError(f"label file {path} is missing")
+    if sha256_file(path) != entry["sha256"]:
+        raise LabelError(f"label file {path} is corrupt: its sha256 differs from {Path(root) / 'manifest.json'}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except Exception as exc:  # a checksum collision aside, only a manifest written for another file
+        raise LabelError(f"label file {path} cannot be read ({exc.__class__.__name__}: {exc})") from exc
+    missing = [k for k in LABEL_KEYS + OBJECT_KEYS if k not in arrays]
+    if missing:
+        raise LabelError(f"label file {path} lacks {missing}")
+    names = [o["name"] for o in entry["objects"]]
+    if list(arrays["names"]) != names or int(arrays["offsets"][-1]) != len(arrays["grasp_labels"]):
+        raise LabelError(f"label file {path} does not hold the objects its manifest lists")
+    return arrays
+
+
+def verify_labels(root: Path) -> list[str]:
+    """Every shard file of the label set read and checked against the manifest; the problems
+    (empty: all good). A manifest that cannot be read raises LabelError."""
+    manifest = read_label_manifest(root)
+    problems = []
+    for s in manifest["shards"]:
+        try:
+            load_shard(root, s["recipe"]["name"], manifest)
+        except LabelError as exc:
+            problems.append(str(exc))
+    return problems
+
+
+def rebuild_objects(root: Path, shard: str, out: Path, manifest: dict | None = None, progress: bool = False) -> Path:
+    """Build the objects of ``shard`` into ``out`` from its recipe (nothing is rebuilt when
+    ``out`` already holds them) and check each one's mesh checksum against the manifest;
+    returns ``out``. LabelError naming the object when one is missing or differs."""
+    from gpnet_ros.objects.build import build_objects
+
+    manifest = manifest or read_label_manifest(root)
+    entry = shard_entry(manifest, shard)
+    out = Path(out)
+    done = out / ".built"
+    recipe = entry["recipe"]
+    if not done.is_file() or done.read_text() != canonical_json(recipe):
+        build_objects(out, recipe["per_category"], recipe["seed"], None, recipe["per_family"], recipe["random_urdfs"],
+                      progress=progress)
+        done.write_text(canonical_json(recipe))
+    for o in entry["objects"]:
+        path = out / f"{o['name']}.json"
+        if not path.is_file():
+            raise LabelError(f"object {o['name']} of shard '{shard}' was not rebuilt (no {path})")
+        got = object_checksum(out, json.loads(path.read_text()))
+        if got != o["mesh_sha256"]:
+            raise LabelError(f"object {o['name']} of shard '{shard}' rebuilt differently: its mesh checksum "
+                             f"{got[:16]} differs from the manifest's {o['mesh_sha256'][:16]} ({path})")
+    return out
