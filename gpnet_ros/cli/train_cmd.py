@@ -11,7 +11,10 @@ from pathlib import Path
 def add_parser(sub) -> None:
     p = sub.add_parser("train", help="train GPNet (resumable, checkpoints, validation, curves)")
     p.add_argument("--data", type=Path, required=True, nargs="+",
-                   help="dataset folder(s) (manifest.json each): several are pooled (shards)")
+                   help="dataset folder(s) (manifest.json each): several are pooled (shards); or one committed "
+                        "label set (labels/gpnet_v2): its views are rendered online")
+    p.add_argument("--objects", type=Path, default=None,
+                   help="with a label set: where its objects are rebuilt (default data/objects/<set>)")
     p.add_argument("--config", type=Path, default=None, help="YAML with model: and train: sections")
     p.add_argument("--out", type=Path, required=True, help="run folder (last.pt, best.pt, curves.png)")
     p.add_argument("--resume", action="store_true", help="continue from <out>/last.pt")
@@ -41,7 +44,7 @@ def _run(args: argparse.Namespace) -> int:
         return 2
     try:
         best = train(args.data, args.out, model_config, train_config, device=args.device, resume=args.resume,
-                     init=args.init)
+                     init=args.init, objects=args.objects)
     except (CheckpointError, DatasetError, TrainingError, ValueError) as exc:
         print(f"gpnet train: error: {exc}", file=sys.stderr)
         return 2

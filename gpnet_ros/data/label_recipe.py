@@ -58,8 +58,8 @@ def make_label_set(recipe: LabelRecipe, work: Path, out: Path, workers: int = 2)
         objects = work / shard.name / "objects"
         t0 = time.perf_counter()
         if not (objects / ".done").is_file():
-            build_objects(objects, shard.per_category, shard.seed, None, shard.per_family, shard.random_urdfs,
-                          progress=True)
+            build_objects(objects, shard.per_category, shard.seed, shard.categories or None, shard.per_family,
+                          shard.random_urdfs, progress=True)
             (objects / ".done").touch()
         t1 = time.perf_counter()
         generate_dataset(objects, work / shard.name, recipe.generator, workers=workers)

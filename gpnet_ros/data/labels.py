@@ -52,11 +52,15 @@ class ShardRecipe:
     name: str
     seed: int = 0
     per_category: int = 0
+    categories: tuple[str, ...] = ()   # () = all eight
     per_family: int = 0
     random_urdfs: str = ""
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "categories", tuple(self.categories))
+
     def to_dict(self) -> dict:
-        return asdict(self)
+        return {**asdict(self), "categories": list(self.categories)}
 
 
 def object_checksum(objects_dir: Path, definition: dict) -> str:
@@ -237,8 +241,8 @@ def rebuild_objects(root: Path, shard: str, out: Path, manifest: dict | None = N
     done = out / ".built"
     recipe = entry["recipe"]
     if not done.is_file() or done.read_text() != canonical_json(recipe):
-        build_objects(out, recipe["per_category"], recipe["seed"], None, recipe["per_family"], recipe["random_urdfs"],
-                      progress=progress)
+        build_objects(out, recipe["per_category"], recipe["seed"], recipe.get("categories") or None,
+                      recipe["per_family"], recipe["random_urdfs"], progress=progress)
         done.write_text(canonical_json(recipe))
     for o in entry["objects"]:
         path = out / f"{o['name']}.json"

@@ -14,14 +14,18 @@ so every planner scores 0 there; the paper's test objects all have positives).
 """
 from __future__ import annotations
 
+import io
+import json
 import logging
 import statistics
 import time
+import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from gpnet_ros.core.atomic_io import atomic_write_bytes
 from gpnet_ros.core.grasp_geometry import backed_off, quat_xyzw_to_rotation
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.core.progress import Progress
@@ -94,6 +98,55 @@ def dataset_objects(root: Path, split: str = "test", views: int = 4) -> list[Eva
                               viewpoints=[a["view_T_object_camera"][v][:3, 3].astype(float) for v in range(n)]))
     if not out:
         raise ValueError(f"dataset {root} has no objects in split '{split}'")
+    return out
+
+
+#: Seed of the validation and test views of a label set (fixed: every run sees the same views).
+LABEL_VIEW_SEED = 20261220
+
+
+def label_objects(labels: Path, objects: Path, split: str = "val", views: int = 4) -> list[EvalObject]:
+    """Objects of a split of a committed label set (gpnet_ros.data.labels), rebuilt into
+    ``objects/<shard>/``, with their resting pose, positive ground truth and ``views`` views
+    fixed by seed (:data:`LABEL_VIEW_SEED` and the object's name), rendered on first use and
+    cached in ``objects/<shard>/views/``."""
+    from gpnet_ros.data.labels import load_shard, read_label_manifest, rebuild_objects
+    from gpnet_ros.objects.model import read_object
+    from gpnet_ros.sim.views import render_views
+
+    manifest = read_label_manifest(labels)
+    out = []
+    for shard in manifest["shards"]:
+        folder = rebuild_objects(labels, shard["recipe"]["name"], Path(objects) / shard["recipe"]["name"], manifest)
+        a = load_shard(labels, shard["recipe"]["name"], manifest)
+        for k, name in enumerate(map(str, a["names"])):
+            if a["splits"][k] != split:
+                continue
+            rows = slice(int(a["offsets"][k]), int(a["offsets"][k + 1]))
+            model = read_object(folder / f"{name}.json")
+            meta = json.loads(str(a["meta"][k]))
+            stable = StablePose(name, int(meta["seed"]), a["T_world_model"][k], a["T_world_object"][k])
+            cache = folder / "views" / f"{name}_{views}.npz"
+            if not cache.is_file():
+                rng = np.random.default_rng([LABEL_VIEW_SEED, zlib.crc32(name.encode())])
+                rendered = render_views(model.mesh_path, stable.T_world_model, stable.T_world_object, views, rng)
+                arrays = {f"points_{v}": view.points for v, view in enumerate(rendered)}
+                arrays.update({f"eye_{v}": view.T_object_camera[:3, 3] for v, view in enumerate(rendered)})
+                buf = io.BytesIO()
+                np.savez(buf, **arrays)
+                cache.parent.mkdir(parents=True, exist_ok=True)
+                atomic_write_bytes(cache, buf.getvalue())
+            with np.load(cache) as z:
+                clouds = [z[f"points_{v}"].astype(float) for v in range(views)]
+                eyes = [z[f"eye_{v}"].astype(float) for v in range(views)]
+            pos = a["grasp_labels"][rows] == TrialLabel.SUCCESS
+            rotations = quat_xyzw_to_rotation(a["grasp_quats_xyzw"][rows][pos].astype(float)).reshape(-1, 3, 3)
+            centres = backed_off(a["grasp_centres"][rows][pos].astype(float), rotations,
+                                 a["grasp_depths"][rows][pos])
+            out.append(EvalObject(name, model.category, model, stable, clouds, centres, rotations,
+                                  source=f"{labels}:{shard['recipe']['name']}", viewpoints=eyes))
+    if not out:
+        raise ValueError(f"label set {labels} has no objects in split '{split}'")
     return out
 
 

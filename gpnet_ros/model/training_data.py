@@ -32,6 +32,15 @@ from gpnet_ros.model.proposals import (
 )
 
 
+@dataclass(frozen=True)
+class RenderSource:
+    """What renders an object's views online: its mesh (model frame) and resting pose."""
+
+    mesh_path: str
+    T_world_model: np.ndarray    # (4, 4)
+    T_world_object: np.ndarray   # (4, 4)
+
+
 @dataclass
 class ObjectData:
     name: str
@@ -41,7 +50,8 @@ class ObjectData:
     centres: np.ndarray
     pitch: np.ndarray     # (K,)
     positive: np.ndarray  # (K,) bool
-    views: list[np.ndarray]
+    views: list[np.ndarray]   # stored views (object frame); empty when they are rendered online
+    render: RenderSource | None = None
 
 
 def load_split(root: Path, split: str) -> tuple[list[ObjectData], dict]:
@@ -65,6 +75,34 @@ def load_split(root: Path, split: str) -> tuple[list[ObjectData], dict]:
                               [a["view_points"][off[v]:off[v + 1]].astype(float) for v in range(len(off) - 1)]))
     if not out:
         raise ValueError(f"no objects with grasps in split '{split}' of {root}")
+    return out, manifest
+
+
+def load_label_split(labels: Path, objects: Path, split: str) -> tuple[list[ObjectData], dict]:
+    """All objects of a split of a committed label set (gpnet_ros.data.labels), ground truth and
+    what renders their views (the objects rebuilt into ``objects/<shard>/``), and the manifest."""
+    from gpnet_ros.data.labels import load_shard, read_label_manifest, rebuild_objects
+
+    manifest = read_label_manifest(labels)
+    out = []
+    for shard in manifest["shards"]:
+        name = shard["recipe"]["name"]
+        folder = rebuild_objects(labels, name, Path(objects) / name, manifest)
+        a = load_shard(labels, name, manifest)
+        for k, obj in enumerate(a["names"]):
+            if a["splits"][k] != split or a["offsets"][k] == a["offsets"][k + 1]:
+                continue
+            check_dataset_source(str(obj))
+            check_dataset_source(json.loads(str(a["definitions"][k])).get("source", ""))
+            rows = slice(int(a["offsets"][k]), int(a["offsets"][k + 1]))
+            mesh = json.loads((folder / f"{obj}.json").read_text())["mesh_path"]
+            out.append(ObjectData(str(obj), str(a["categories"][k]), a["grasp_contacts1"][rows].astype(float),
+                                  a["grasp_contacts2"][rows].astype(float), a["grasp_centres"][rows].astype(float),
+                                  a["grasp_pitch"][rows].astype(float),
+                                  a["grasp_labels"][rows] == TrialLabel.SUCCESS, [],
+                                  RenderSource(str(folder / mesh), a["T_world_model"][k], a["T_world_object"][k])))
+    if not out:
+        raise ValueError(f"no objects with grasps in split '{split}' of {labels}")
     return out, manifest
 
 
@@ -97,8 +135,16 @@ def _rot_z(angle: float) -> np.ndarray:
 def make_sample(obj: ObjectData, view: int, num_points: int, num_contacts: int, config: ProposalConfig,
                 rng: np.random.Generator, augment: bool = True, num_ap: int = 600,
                 num_reg: int = 256) -> CloudSample | None:
-    """A training sample, or None when the view has too few points or no usable proposal."""
-    pts = crop(obj.views[view])
+    """A training sample from stored view ``view``, or None when the view has too few points or
+    no usable proposal."""
+    return sample_from_cloud(obj, obj.views[view], num_points, num_contacts, config, rng, augment, num_ap, num_reg)
+
+
+def sample_from_cloud(obj: ObjectData, cloud: np.ndarray, num_points: int, num_contacts: int,
+                      config: ProposalConfig, rng: np.random.Generator, augment: bool = True, num_ap: int = 600,
+                      num_reg: int = 256) -> CloudSample | None:
+    """A training sample from ``cloud`` (N, 3), a view of ``obj`` in its object frame, or None."""
+    pts = crop(cloud)
     if len(pts) < 32:
         return None
     pts = resample(pts, num_points, rng)

@@ -420,25 +420,42 @@ def render_views(
     """
     gen = _as_rng(rng)
     intrinsics = intrinsics or CameraIntrinsics()
+    target = view_target(mesh_path, T_world_model, T_world_object)
+    with ViewRenderer(mesh_path, T_world_model, render_table=render_table) as renderer:
+        return [render_random_view(renderer, target, T_world_object, gen, intrinsics, depth_noise_std, min_points,
+                                   max_attempts_per_view, **camera_kwargs) for _ in range(num_views)]
+
+
+def view_target(mesh_path: Union[str, Path], T_world_model: np.ndarray, T_world_object: np.ndarray) -> np.ndarray:
+    """The point (3,) cameras look at, in the object frame: the middle of the object's height
+    (from the mesh's bounds once placed at ``T_world_model``) above the object frame's origin."""
     mesh = trimesh.load(str(mesh_path), force="mesh")
     mesh.apply_transform(np.asarray(T_world_model, dtype=float))
     z_mid_world = 0.5 * (mesh.bounds[0, 2] + mesh.bounds[1, 2])
     target = np.linalg.inv(np.asarray(T_world_object, dtype=float)) @ np.array(
         [*np.asarray(T_world_object)[:2, 3], z_mid_world, 1.0]
     )
-    views: list[View] = []
-    with ViewRenderer(mesh_path, T_world_model, render_table=render_table) as renderer:
-        for _ in range(num_views):
-            for _attempt in range(max_attempts_per_view):
-                T_oc = sample_hemisphere_cameras(1, gen, target[:3], **camera_kwargs)[0]
-                view = renderer.render(
-                    T_oc, intrinsics, T_world_object, depth_noise_std=depth_noise_std, rng=gen
-                )
-                if len(view.points) >= min_points:
-                    views.append(view)
-                    break
-            else:
-                raise RuntimeError(
-                    f"no view with >= {min_points} points in {max_attempts_per_view} attempts"
-                )
-    return views
+    return target[:3]
+
+
+def render_random_view(
+    renderer: "ViewRenderer",
+    target: np.ndarray,
+    T_world_object: np.ndarray,
+    rng: np.random.Generator,
+    intrinsics: CameraIntrinsics,
+    depth_noise_std: float = 0.0,
+    min_points: int = 50,
+    max_attempts: int = 10,
+    **camera_kwargs,
+) -> View:
+    """One view from a random hemisphere camera aimed at ``target`` (object frame), drawn from
+    ``rng`` (camera, then noise); a camera whose view has fewer than ``min_points`` points is
+    replaced by a new one, up to ``max_attempts`` (then RuntimeError). What :func:`render_views`
+    does per view, and what training renders online."""
+    for _attempt in range(max_attempts):
+        T_oc = sample_hemisphere_cameras(1, rng, target, **camera_kwargs)[0]
+        view = renderer.render(T_oc, intrinsics, T_world_object, depth_noise_std=depth_noise_std, rng=rng)
+        if len(view.points) >= min_points:
+            return view
+    raise RuntimeError(f"no view with >= {min_points} points in {max_attempts} attempts")

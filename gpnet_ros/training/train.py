@@ -35,11 +35,19 @@ import torch
 from gpnet_ros.core.atomic_io import atomic_write_text
 from gpnet_ros.core.figures import pyplot, save_figure
 from gpnet_ros.core.progress import Progress
+from gpnet_ros.data.labels import is_label_set
 from gpnet_ros.model.checkpoint import read_checkpoint, save_checkpoint
 from gpnet_ros.model.gpnet import GPNet, GPNetConfig
 from gpnet_ros.model.losses import antipodal_loss, classification_loss, regression_loss
 from gpnet_ros.model.tiny_weights import zero_tiny_weights
-from gpnet_ros.model.training_data import CloudSample, classification_labels, load_split, make_sample
+from gpnet_ros.model.training_data import (
+    CloudSample,
+    classification_labels,
+    load_label_split,
+    load_split,
+    make_sample,
+)
+from gpnet_ros.training.online_views import SamplePrefetcher
 
 log = logging.getLogger(__name__)
 
@@ -71,6 +79,7 @@ class TrainConfig:
     grad_clip_norm: float = 10.0   # gradients clipped to this global norm
     seed: int = 0
     threads: int = 2
+    render_workers: int = 1        # processes rendering online views beside the step (label sets)
 
 
 #: What validate() reports; select_on picks one of them.
@@ -255,13 +264,16 @@ def _global_means(losses: dict, world: int, dev: torch.device) -> dict:
 
 
 def train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, config: TrainConfig,
-          device: str = "cpu", resume: bool = False, progress: bool = True, init: Path | None = None) -> dict:
+          device: str = "cpu", resume: bool = False, progress: bool = True, init: Path | None = None,
+          objects: Path | None = None) -> dict:
     """Train (or resume) into ``out``: last.pt, best.pt, history.jsonl, curves.png. Returns the
     best validation metrics (on DDP rank 0; the others return ``{}``). ``data``: one dataset
     folder or several (shards: their train splits are pooled, validation objects are drawn
     from every shard's val split in turn; the test splits are never read). ``init``: start from that
     checkpoint's weights (same model config) with a fresh optimiser and schedule (fine-tuning);
-    a resumable ``out/last.pt`` wins over it."""
+    a resumable ``out/last.pt`` wins over it. ``data`` may instead be one committed label set
+    (labels/<set>, gpnet_ros.data.labels): its objects are rebuilt into ``objects`` (default
+    data/objects/<set>) and every training cloud is rendered online (training.online_views)."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
     if config.batch_size % world:
@@ -284,12 +296,33 @@ def train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, con
             torch.cuda.set_device(torch.device(device))
         torch.distributed.init_process_group("nccl" if device.startswith("cuda") else "gloo")
     try:
-        return _train(data, out, model_config, config, device, resume, progress, init, rank, world)
+        return _train(data, out, model_config, config, device, resume, progress, init, rank, world, objects)
     finally:
         if world > 1:
             torch.distributed.destroy_process_group()
         if lock:
             lock.close()
+
+
+def label_validation_objects(labels: Path, objects: Path, count: int, views: int) -> list:
+    """Up to ``count`` objects of a label set's val split, spread evenly over each shard's val
+    objects (shards in turn), with views fixed by seed (eval.harness.label_objects)."""
+    from gpnet_ros.eval.harness import label_objects
+
+    try:
+        pool = label_objects(labels, objects, "val", views=views)
+    except ValueError as exc:
+        raise TrainingError(f"no validation objects in {labels}: {exc}") from exc
+    by_shard: dict[str, list] = {}
+    for o in pool:
+        by_shard.setdefault(o.source, []).append(o)
+    groups = list(by_shard.values())
+    per = [count // len(groups) + (i < count % len(groups)) for i in range(len(groups))]
+    out = []
+    for group, k in zip(groups, per, strict=True):
+        idx = np.unique(np.linspace(0, len(group) - 1, min(k, len(group))).round().astype(int))
+        out += [group[i] for i in idx]
+    return out
 
 
 def validation_objects(roots: Sequence[Path], count: int, views: int) -> list:
@@ -316,18 +349,27 @@ def validation_objects(roots: Sequence[Path], count: int, views: int) -> list:
 
 
 def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, config: TrainConfig, device: str,
-           resume: bool, progress: bool, init: Path | None, rank: int, world: int) -> dict:
+           resume: bool, progress: bool, init: Path | None, rank: int, world: int,
+           objects_dir: Path | None = None) -> dict:
 
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     dev = torch.device(device)
     roots = [Path(data)] if isinstance(data, (str, Path)) else [Path(d) for d in data]
+    online = len(roots) == 1 and is_label_set(roots[0])
     objects, manifests = [], []
-    for root in roots:
-        objs, manifest = load_split(root, "train")
-        objects += objs
+    if online:
+        objects_dir = Path(objects_dir or Path("data") / "objects" / roots[0].name)
+        objects, manifest = load_label_split(roots[0], objects_dir, "train")
         manifests.append(manifest)
-    val_objects = validation_objects(roots, config.val_objects, config.val_views) if rank == 0 else []
+        val_objects = label_validation_objects(roots[0], objects_dir, config.val_objects, config.val_views) \
+            if rank == 0 else []
+    else:
+        for root in roots:
+            objs, manifest = load_split(root, "train")
+            objects += objs
+            manifests.append(manifest)
+        val_objects = validation_objects(roots, config.val_objects, config.val_views) if rank == 0 else []
     model = GPNet(model_config).to(dev)
     optim = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
     if config.select_on not in VAL_METRICS or (config.select_on == "sim_success@10" and not config.val_sim):
@@ -393,11 +435,13 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
     if rank == 0:  # rewritten atomically from the kept rows, then appended to line by line
         atomic_write_text(hist_path, "".join(json.dumps(h) + "\n" for h in history))
         hist_file = open(hist_path, "a", buffering=1)
+    prefetch = SamplePrefetcher(objects, config.seed, config, model_config, mine, start, config.steps,
+                                workers=config.render_workers) if online else None
     try:
         for step in bar:
             for g in optim.param_groups:
                 g["lr"] = _lr(step, config)
-            batch = _samples(objects, step, mine, config, model_config)
+            batch = prefetch.batch(step) if prefetch else _samples(objects, step, mine, config, model_config)
             losses = training_step(net, batch, config, dev)
             total = losses["total"]
             if world > 1:
@@ -410,6 +454,8 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
                 zero_tiny_weights(model)
             rec = {"step": step, **_global_means(losses, world, dev), "lr": _lr(step, config),
                    "elapsed_s": time.time() - t0}
+            if prefetch:
+                rec["data_wait_s"] = prefetch.waited_s
             done = step + 1
             if rank != 0:
                 if done % config.val_every == 0 and _stop_together(False, world, dev):
@@ -446,4 +492,6 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
     finally:
         if hist_file:
             hist_file.close()
+        if prefetch:
+            prefetch.close()
     return best if rank == 0 else {}

@@ -1,0 +1,120 @@
+"""Training from a committed label set with views rendered online: each cloud a function of
+(seed, step, index) whichever process renders it, a resumed run bit-identical to an
+uninterrupted one, and online views geometrically the stored views' (same camera, same points)."""
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from gpnet_ros.data.generate import GenerateConfig, generate_dataset
+from gpnet_ros.data.storage import read_manifest, read_record
+from gpnet_ros.model.checkpoint import read_checkpoint
+from gpnet_ros.model.training_data import load_label_split
+from gpnet_ros.objects.procedural import generate_objects
+from gpnet_ros.sim.views import CameraIntrinsics, ViewRenderer
+from gpnet_ros.training.online_views import OnlineViewConfig, SamplePrefetcher, _Renderers, online_sample
+from gpnet_ros.training.train import TrainConfig, train
+
+FIXTURE = Path(__file__).resolve().parent / "fixtures" / "labels_tiny"
+CONFIG = TrainConfig(steps=4, batch_size=2, num_contacts=32, num_ap=60, num_reg=32, checkpoint_every=2, val_every=2,
+                     val_objects=1, val_views=1, threads=1)
+
+
+@pytest.fixture(scope="module")
+def small():
+    from test_training import SMALL
+
+    return SMALL
+
+
+@pytest.fixture(scope="module")
+def objects_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("objects")
+
+
+def _same_sample(a, b) -> bool:
+    return all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("points", "contact_idx", "pair_contact",
+                                                                      "pair_anchor", "ap_sel", "reg_sel"))
+
+
+def test_an_online_cloud_depends_on_seed_step_and_index_only(small, objects_dir):
+    objects, _ = load_label_split(FIXTURE, objects_dir, "train")
+    assert objects and all(o.render is not None and not o.views for o in objects)
+    views = OnlineViewConfig()
+    a = online_sample(objects, 0, 5, 1, CONFIG, small, views, _Renderers(4))
+    b = online_sample(objects, 0, 5, 1, CONFIG, small, views, _Renderers(1))   # other worker state
+    c = online_sample(objects, 0, 6, 1, CONFIG, small, views, _Renderers(4))
+    assert _same_sample(a, b) and not _same_sample(a, c)
+    with SamplePrefetcher(objects, 0, CONFIG, small, range(2), start=5, stop=7, workers=2) as pool:
+        rendered = pool.batch(5)
+    assert _same_sample(rendered[1], a)   # a spawned worker renders the same cloud
+
+
+def test_two_steps_from_the_committed_labels(small, objects_dir, tmp_path):
+    out = tmp_path / "run"
+    best = train(FIXTURE, out, small, replace(CONFIG, steps=2), progress=False, objects=objects_dir)
+    assert 0.0 <= best["success@10"] <= 1.0
+    rows = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows if "total" in r] == [0, 1]
+    assert all(r["data_wait_s"] >= 0 for r in rows if "total" in r)
+    ckpt = read_checkpoint(out / "last.pt")
+    assert ckpt["dataset"]["manifest_id"] == json.loads((FIXTURE / "manifest.json").read_text())["manifest_id"]
+
+
+def test_killed_online_training_resumes_bit_identically(small, objects_dir, tmp_path):
+    """`gpnet train --data <label set>` killed with SIGKILL past a checkpoint and resumed: the
+    rows and the final weights of an uninterrupted run (the stored-view run's test, online)."""
+    from cli_runs import gpnet, kill_when, run
+    from test_training import KILL, _history, _write_config
+
+    def timeless(rows):
+        return [{k: v for k, v in r.items() if k not in ("elapsed_s", "data_wait_s")} for r in rows]
+
+    ref = tmp_path / "ref"
+    train(FIXTURE, ref, small, KILL, progress=False, objects=objects_dir)
+    cfg = _write_config(tmp_path / "cfg.yaml", small, KILL)
+    out, hist = tmp_path / "run", tmp_path / "run" / "history.jsonl"
+    args = ("train", "--data", FIXTURE, "--objects", objects_dir, "--config", cfg, "--out", out)
+    kill_when(gpnet(*args), lambda: any(r["step"] == 4 and "total" in r for r in _history(hist)))
+    assert read_checkpoint(out / "last.pt")["step"] < KILL.steps
+    resumed = run(gpnet(*args, "--resume"))
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert timeless(_history(hist)) == timeless(_history(ref / "history.jsonl"))
+    a, b = read_checkpoint(ref / "last.pt"), read_checkpoint(out / "last.pt")
+    assert a["step"] == b["step"] == KILL.steps
+    assert all(torch.equal(a["state_dict"][k], b["state_dict"][k]) for k in a["state_dict"])
+
+
+def test_validation_views_are_fixed_by_seed_and_cached(small, objects_dir):
+    from gpnet_ros.eval.harness import label_objects
+
+    first = label_objects(FIXTURE, objects_dir, "val", views=2)
+    cached = sorted((objects_dir / "tiny" / "views").glob("*_2.npz"))
+    assert len(cached) == len(first) == 2
+    shutil.rmtree(objects_dir / "tiny" / "views")
+    again = label_objects(FIXTURE, objects_dir, "val", views=2)   # rendered anew: the same clouds
+    assert all(np.array_equal(u, v) for a, b in zip(first, again, strict=True)
+               for u, v in zip(a.views, b.views, strict=True))
+
+
+def test_online_views_match_the_stored_views(tmp_path):
+    """The online renderer at a stored view's camera gives that view's points: the geometry
+    training sees is the stored datasets'."""
+    objects = tmp_path / "objects"
+    generate_objects(objects, 1, seed=0, categories=("mug", "bottle"))
+    data = tmp_path / "data"
+    generate_dataset(objects, data, GenerateConfig(grasps_per_object=20, views=2, seed=3), workers=1, progress=False)
+    for entry in read_manifest(data)["objects"]:
+        rec = read_record(data / entry["file"])
+        info, a = rec.object_info, rec.arrays
+        with ViewRenderer(info["mesh_path"], a["T_world_model"]) as renderer:
+            for v in range(rec.num_views):
+                online = renderer.render(a["view_T_object_camera"][v], CameraIntrinsics(), a["T_world_object"])
+                assert online.points.shape == rec.view(v).shape
+                assert np.allclose(online.points, rec.view(v), atol=1e-6)
