@@ -14,6 +14,13 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--high-fidelity", action="store_true", help="use the slow reference trial settings")
     p.set_defaults(func=_data)
+    p = bsub.add_parser("online", help="online training views: render and sample cost, the step's wait for data")
+    p.add_argument("--labels", type=Path, default=Path("labels/gpnet_v2"), help="a committed label set")
+    p.add_argument("--objects", type=Path, default=None, help="its rebuilt objects (default data/objects/<set>)")
+    p.add_argument("--samples", type=int, default=40)
+    p.add_argument("--steps", type=int, default=30)
+    p.add_argument("--workers", type=int, default=1, help="render processes beside the step")
+    p.set_defaults(func=_online)
     p = bsub.add_parser("planners", help="median planning latency per cloud (1024 and 4096 points)")
     p.add_argument("--planner", action="append", default=None, help="planner name (repeatable; default all)")
     p.add_argument("--repeats", type=int, default=3)
@@ -64,6 +71,13 @@ def _data(args: argparse.Namespace) -> int:
     from gpnet_ros.bench.data_bench import print_data_bench, run_data_bench
 
     print_data_bench(run_data_bench(args.grasps_per_object, args.views, args.seed, args.high_fidelity))
+    return 0
+
+
+def _online(args: argparse.Namespace) -> int:
+    from gpnet_ros.bench.online_bench import print_online_bench, run_online_bench
+
+    print_online_bench(run_online_bench(args.labels, args.objects, args.samples, args.steps, args.workers))
     return 0
 
 

@@ -30,7 +30,8 @@ def add_parser(sub) -> None:
     p.add_argument("--objects", type=Path, required=True, help="folder of object .json files")
     p.add_argument("--out", type=Path, required=True, help="dataset folder (resumes if it exists)")
     p.add_argument("--grasps-per-object", type=int, default=2000)
-    p.add_argument("--views", type=int, default=32)
+    p.add_argument("--views", type=int, default=0,
+                   help="depth views stored per object (default 0: training renders its views online)")
     p.add_argument("--pitch-per-pair", type=int, default=4)
     p.add_argument("--depth-noise", type=float, default=0.0, help="depth noise std, metres")
     p.add_argument("--test-fraction", type=float, default=0.2, help="test share of each procedural category")

@@ -15,7 +15,7 @@ Per object, following the paper's appendix "The Dataset Acquisition Framework":
      are kept (most sampled approaches only collide, docs/DESIGN_NOTES.md);
   5. Ferrari-Canny score per contact pair (core.ferrari_canny), shared by its pitch angles;
   6. one physics trial per grasp at its depth (sim.trial), label stored (TrialLabel);
-  7. depth views from random hemisphere cameras, back-projected to object-frame clouds
+  7. when ``views`` > 0, depth views from random hemisphere cameras, back-projected to object-frame clouds
      (data.views);
   8. one atomic .npz per object (data.storage). ``grasp_centres`` stay the contacts' midpoints
      (what the network regresses); ``grasp_depths`` holds each trial's depth.
@@ -66,7 +66,7 @@ class GenerateConfig:
     dedupe_distance: float = 0.004  # m
     dedupe_angle_deg: float = 10.0
     min_contact_height: float = 0.005  # m; pairs with a contact lower than this are dropped
-    views: int = 32
+    views: int = 0                  # stored views per object; 0: none (training renders them online)
     depth_noise_std: float = 0.0    # m, Gaussian, along the ray
     depth_step: float = 0.004       # m; grasp depths tried: 0, depth_step, ... max_depth
     max_depth: float = 0.016        # m; contacts stay >= 2.5 mm inside the 37 mm pads
