@@ -44,7 +44,7 @@ def _same_sample(a, b) -> bool:
 
 
 def test_an_online_cloud_depends_on_seed_step_and_index_only(small, objects_dir):
-    objects, _ = load_label_split(FIXTURE, objects_dir, "train")
+    objects, _ = load_label_split(FIXTURE, objects_dir / FIXTURE.name, "train")
     assert objects and all(o.render is not None and not o.views for o in objects)
     views = OnlineViewConfig()
     a = online_sample(objects, 0, 5, 1, CONFIG, small, views, _Renderers(4))
@@ -94,11 +94,12 @@ def test_killed_online_training_resumes_bit_identically(small, objects_dir, tmp_
 def test_validation_views_are_fixed_by_seed_and_cached(small, objects_dir):
     from gpnet_ros.eval.harness import label_objects
 
-    first = label_objects(FIXTURE, objects_dir, "val", views=2)
-    cached = sorted((objects_dir / "tiny" / "views").glob("*_2.npz"))
+    folder = objects_dir / FIXTURE.name
+    first = label_objects(FIXTURE, folder, "val", views=2)
+    cached = sorted((folder / "tiny" / "views").glob("*_2.npz"))
     assert len(cached) == len(first) == 2
-    shutil.rmtree(objects_dir / "tiny" / "views")
-    again = label_objects(FIXTURE, objects_dir, "val", views=2)   # rendered anew: the same clouds
+    shutil.rmtree(folder / "tiny" / "views")
+    again = label_objects(FIXTURE, folder, "val", views=2)   # rendered anew: the same clouds
     assert all(np.array_equal(u, v) for a, b in zip(first, again, strict=True)
                for u, v in zip(a.views, b.views, strict=True))
 
@@ -118,3 +119,27 @@ def test_online_views_match_the_stored_views(tmp_path):
                 online = renderer.render(a["view_T_object_camera"][v], CameraIntrinsics(), a["T_world_object"])
                 assert online.points.shape == rec.view(v).shape
                 assert np.allclose(online.points, rec.view(v), atol=1e-6)
+
+
+def test_own_objects_are_labelled_and_trained_on_beside_the_committed_set(small, objects_dir, tmp_path):
+    """The user's path: a folder of their meshes -> `gpnet data labels --files` -> a label set,
+    then `gpnet train` on it and the committed set together, then `gpnet eval` on it."""
+    from cli_runs import gpnet, run
+
+    meshes = tmp_path / "my_parts"
+    generate_objects(tmp_path / "made", 2, seed=5, categories=("bottle", "tissue_box"))
+    meshes.mkdir()
+    for obj in sorted((tmp_path / "made").glob("*.obj")):
+        shutil.copy(obj, meshes / obj.name)
+    mine = tmp_path / "labels" / "mine"
+    res = run(gpnet("data", "labels", "--files", meshes, "--work", tmp_path / "work", "--out", mine, "--workers", "1"))
+    assert res.returncode == 0, res.stderr[-3000:]
+    manifest = json.loads((mine / "manifest.json").read_text())
+    assert manifest["counts"]["objects"] == 4 and manifest["shards"][0]["recipe"]["files"]
+    out = tmp_path / "run"
+    best = train([FIXTURE, mine], out, small, replace(CONFIG, steps=2), progress=False, objects=objects_dir)
+    assert 0.0 <= best["success@10"] <= 1.0
+    assert len(read_checkpoint(out / "last.pt")["dataset"]["shards"]) == 2
+    res = run(gpnet("eval", "--planner", "random", "--data", mine, "--objects", objects_dir, "--split", "test",
+                    "--views", "1", "--no-sim", "--out", tmp_path / "eval"))
+    assert res.returncode == 0 and (tmp_path / "eval" / "results.json").is_file(), res.stderr[-3000:]

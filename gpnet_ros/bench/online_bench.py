@@ -21,8 +21,8 @@ from gpnet_ros.training.train import TrainConfig, train
 
 def run_online_bench(labels: Path, objects: Path | None = None, samples: int = 40, steps: int = 30,
                      workers: int = 1, seed: int = 0) -> dict:
-    objects = Path(objects or Path("data") / "objects" / Path(labels).name)
-    train_objects, manifest = load_label_split(labels, objects, "train")
+    objects = Path(objects or Path("data") / "objects")
+    train_objects, manifest = load_label_split(labels, objects / Path(labels).name, "train")
     model_config, config = GPNetConfig(), TrainConfig()
     views, renderers = OnlineViewConfig(), _Renderers(OnlineViewConfig().cache_objects)
     rng = np.random.default_rng(seed)

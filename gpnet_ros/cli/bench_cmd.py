@@ -16,7 +16,8 @@ def add_parser(sub) -> None:
     p.set_defaults(func=_data)
     p = bsub.add_parser("online", help="online training views: render and sample cost, the step's wait for data")
     p.add_argument("--labels", type=Path, default=Path("labels/gpnet_v2"), help="a committed label set")
-    p.add_argument("--objects", type=Path, default=None, help="its rebuilt objects (default data/objects/<set>)")
+    p.add_argument("--objects", type=Path, default=None,
+                   help="rebuilt objects go under OBJECTS/<set> (default data/objects)")
     p.add_argument("--samples", type=int, default=40)
     p.add_argument("--steps", type=int, default=30)
     p.add_argument("--workers", type=int, default=1, help="render processes beside the step")

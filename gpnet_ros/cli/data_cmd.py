@@ -59,7 +59,11 @@ def add_parser(sub) -> None:
 
     p = dsub.add_parser("labels", help="build, label and pack a label set from its recipe (config/labels_*.yaml): "
                                        "objects, then `generate` without views, then labels/<set>/ (resumable)")
-    p.add_argument("recipe", type=Path, help="the label set's recipe, e.g. config/labels_v2.yaml")
+    p.add_argument("recipe", type=Path, nargs="?", default=None,
+                   help="the label set's recipe, e.g. config/labels_v2.yaml (or --files)")
+    p.add_argument("--files", type=Path, nargs="+", default=None,
+                   help="instead of a recipe: your own meshes / URDFs (files, or folders of them), labelled as "
+                        "dataset v2 (200 grasps each, 20%% validation, 20%% test)")
     p.add_argument("--work", type=Path, required=True, help="folder for the objects and generated shards")
     p.add_argument("--out", type=Path, required=True, help="the label set folder to write, e.g. labels/gpnet_v2")
     p.add_argument("--workers", type=int, default=2, help="parallel processes")
@@ -136,11 +140,15 @@ def _verify(args: argparse.Namespace) -> int:
 
 
 def _labels(args: argparse.Namespace) -> int:
-    from gpnet_ros.data.label_recipe import make_label_set, read_recipe
+    from gpnet_ros.data.label_recipe import make_label_set, own_objects_recipe, read_recipe
     from gpnet_ros.data.storage import DatasetError
 
+    if (args.recipe is None) == (args.files is None):
+        print("error: give a recipe or --files, not both", file=sys.stderr)
+        return 2
     try:
-        manifest = make_label_set(read_recipe(args.recipe), args.work, args.out, workers=args.workers)
+        recipe = read_recipe(args.recipe) if args.recipe else own_objects_recipe(args.files, args.out.name)
+        manifest = make_label_set(recipe, args.work, args.out, workers=args.workers)
     except (DatasetError, ValueError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

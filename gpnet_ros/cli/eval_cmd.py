@@ -13,7 +13,10 @@ def add_parser(sub) -> None:
     p = sub.add_parser("eval", help="rule-based and simulation success/coverage@k%% of planners")
     p.add_argument("--planner", action="append", default=[], help="planner name (repeatable)")
     p.add_argument("--data", type=Path, default=None, nargs="+",
-                   help="dataset folder(s) (with manifest.json); the split's objects of each, one after another")
+                   help="dataset folder(s) (with manifest.json) or committed label sets (labels/...: views fixed "
+                        "by seed, rendered once and cached); the split's objects of each, one after another")
+    p.add_argument("--objects", type=Path, default=Path("data/objects"),
+                   help="label sets: their objects are rebuilt into OBJECTS/<set>")
     p.add_argument("--split", default="test", help="train, val or test")
     p.add_argument("--max-objects", type=int, default=None,
                    help="at most this many of the split's objects, spread evenly over them")
@@ -36,7 +39,9 @@ def add_parser(sub) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from gpnet_ros.eval.harness import EvalConfig, dataset_objects, evaluate, file_objects
+    from gpnet_ros.data.labels import is_label_set
+    from gpnet_ros.data.storage import DatasetError
+    from gpnet_ros.eval.harness import EvalConfig, dataset_objects, evaluate, file_objects, label_objects
     from gpnet_ros.eval.report import markdown_table, write_report
     from gpnet_ros.planning.registry import available_planners
 
@@ -60,8 +65,10 @@ def _run(args: argparse.Namespace) -> int:
     sections = []
     if args.data is not None:
         try:
-            objects = [o for root in args.data for o in dataset_objects(root, args.split, args.views)]
-        except (ValueError, RuntimeError) as exc:
+            objects = [o for root in args.data for o in (
+                label_objects(root, args.objects / root.name, args.split, args.views) if is_label_set(root)
+                else dataset_objects(root, args.split, args.views))]
+        except (ValueError, RuntimeError, DatasetError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         if args.max_objects is not None and len(objects) > args.max_objects:

@@ -12,9 +12,9 @@ def add_parser(sub) -> None:
     p = sub.add_parser("train", help="train GPNet (resumable, checkpoints, validation, curves)")
     p.add_argument("--data", type=Path, required=True, nargs="+",
                    help="dataset folder(s) (manifest.json each): several are pooled (shards); or one committed "
-                        "label set (labels/gpnet_v2): its views are rendered online")
+                        "or more committed label sets (labels/gpnet_v2, your own): views are rendered online")
     p.add_argument("--objects", type=Path, default=None,
-                   help="with a label set: where its objects are rebuilt (default data/objects/<set>)")
+                   help="with label sets: objects are rebuilt into OBJECTS/<set> (default data/objects)")
     p.add_argument("--config", type=Path, default=None, help="YAML with model: and train: sections")
     p.add_argument("--out", type=Path, required=True, help="run folder (last.pt, best.pt, curves.png)")
     p.add_argument("--resume", action="store_true", help="continue from <out>/last.pt")

@@ -46,6 +46,27 @@ def read_recipe(path: Path) -> LabelRecipe:
     return LabelRecipe(GenerateConfig(**generator), tuple(ShardRecipe(**s) for s in shards))
 
 
+#: Mesh and robot files a folder of the user's own objects may hold.
+OWN_SUFFIXES = (".obj", ".stl", ".ply", ".urdf")
+
+
+def own_objects_recipe(paths: list[Path], name: str = "own", grasps_per_object: int = 200) -> LabelRecipe:
+    """A recipe for the user's own objects: the given files, or every mesh / URDF in the given
+    folders (sorted), labelled as dataset v2 is (no views), 20 % validation and 20 % test."""
+    files = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            files += sorted(str(f) for f in p.iterdir() if f.suffix.lower() in OWN_SUFFIXES)
+        elif p.is_file():
+            files.append(str(p))
+        else:
+            raise ValueError(f"{p}: no such file or folder")
+    if not files:
+        raise ValueError(f"no {'/'.join(OWN_SUFFIXES)} files in {[str(p) for p in paths]}")
+    return LabelRecipe(GenerateConfig(grasps_per_object=grasps_per_object, views=0, test_fraction=0.2,
+                                      val_fraction=0.2), (ShardRecipe(name, files=tuple(files)),))
+
+
 def make_label_set(recipe: LabelRecipe, work: Path, out: Path, workers: int = 2) -> dict:
     """Build every shard's objects into ``work/<shard>/objects``, label them into
     ``work/<shard>`` (resuming what an earlier run did) and pack the set into ``out``; returns
@@ -59,7 +80,7 @@ def make_label_set(recipe: LabelRecipe, work: Path, out: Path, workers: int = 2)
         t0 = time.perf_counter()
         if not (objects / ".done").is_file():
             build_objects(objects, shard.per_category, shard.seed, shard.categories or None, shard.per_family,
-                          shard.random_urdfs, progress=True)
+                          shard.random_urdfs, [Path(f) for f in shard.files], progress=True)
             (objects / ".done").touch()
         t1 = time.perf_counter()
         generate_dataset(objects, work / shard.name, recipe.generator, workers=workers)

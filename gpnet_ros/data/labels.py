@@ -55,12 +55,14 @@ class ShardRecipe:
     categories: tuple[str, ...] = ()   # () = all eight
     per_family: int = 0
     random_urdfs: str = ""
+    files: tuple[str, ...] = ()         # the user's own meshes / URDFs, as given (relative to the working folder)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "categories", tuple(self.categories))
+        object.__setattr__(self, "files", tuple(str(f) for f in self.files))
 
     def to_dict(self) -> dict:
-        return {**asdict(self), "categories": list(self.categories)}
+        return {**asdict(self), "categories": list(self.categories), "files": list(self.files)}
 
 
 def object_checksum(objects_dir: Path, definition: dict) -> str:
@@ -242,7 +244,8 @@ def rebuild_objects(root: Path, shard: str, out: Path, manifest: dict | None = N
     recipe = entry["recipe"]
     if not done.is_file() or done.read_text() != canonical_json(recipe):
         build_objects(out, recipe["per_category"], recipe["seed"], recipe.get("categories") or None,
-                      recipe["per_family"], recipe["random_urdfs"], progress=progress)
+                      recipe["per_family"], recipe["random_urdfs"], [Path(f) for f in recipe.get("files", [])],
+                      progress=progress)
         done.write_text(canonical_json(recipe))
     for o in entry["objects"]:
         path = out / f"{o['name']}.json"

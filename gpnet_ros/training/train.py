@@ -271,9 +271,10 @@ def train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, con
     folder or several (shards: their train splits are pooled, validation objects are drawn
     from every shard's val split in turn; the test splits are never read). ``init``: start from that
     checkpoint's weights (same model config) with a fresh optimiser and schedule (fine-tuning);
-    a resumable ``out/last.pt`` wins over it. ``data`` may instead be one committed label set
-    (labels/<set>, gpnet_ros.data.labels): its objects are rebuilt into ``objects`` (default
-    data/objects/<set>) and every training cloud is rendered online (training.online_views)."""
+    a resumable ``out/last.pt`` wins over it. ``data`` may instead be committed label sets
+    (labels/<set>, gpnet_ros.data.labels; several are pooled, e.g. the shipped one and the
+    user's own): their objects are rebuilt into ``objects/<set>`` (default data/objects) and
+    every training cloud is rendered online (training.online_views)."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
     if config.batch_size % world:
@@ -356,14 +357,20 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
     torch.manual_seed(config.seed)
     dev = torch.device(device)
     roots = [Path(data)] if isinstance(data, (str, Path)) else [Path(d) for d in data]
-    online = len(roots) == 1 and is_label_set(roots[0])
+    online = all(is_label_set(r) for r in roots)
+    if not online and any(is_label_set(r) for r in roots):
+        raise TrainingError("give either label sets (labels/...) or generated datasets, not both")
     objects, manifests = [], []
     if online:
-        objects_dir = Path(objects_dir or Path("data") / "objects" / roots[0].name)
-        objects, manifest = load_label_split(roots[0], objects_dir, "train")
-        manifests.append(manifest)
-        val_objects = label_validation_objects(roots[0], objects_dir, config.val_objects, config.val_views) \
-            if rank == 0 else []
+        base = Path(objects_dir or Path("data") / "objects")
+        val_objects = []
+        for i, root in enumerate(roots):
+            objs, manifest = load_label_split(root, base / root.name, "train")
+            objects += objs
+            manifests.append(manifest)
+            share = config.val_objects // len(roots) + (i < config.val_objects % len(roots))
+            if rank == 0 and share:
+                val_objects += label_validation_objects(root, base / root.name, share, config.val_views)
     else:
         for root in roots:
             objs, manifest = load_split(root, "train")
