@@ -125,9 +125,10 @@ def pack_shard(dataset: Path) -> tuple[dict[str, np.ndarray], list[dict]]:
         objs["meta"].append(json.dumps(rec.meta, sort_keys=True))
         objs["T_world_model"].append(rec.arrays["T_world_model"])
         objs["T_world_object"].append(rec.arrays["T_world_object"])
+        object_json = dataset / e["object"]   # its paths are relative to its folder
         entries.append({"name": e["name"], "category": e["category"], "split": e["split"], "grasps": rec.num_grasps,
                         "positives": int(e.get("positives", 0)),
-                        "mesh_sha256": object_checksum(dataset / Path(e["object"]).parent, info)})
+                        "mesh_sha256": object_checksum(object_json.parent, json.loads(object_json.read_text()))})
     arrays = {k: np.concatenate(v) if v else np.zeros(0, np.float32) for k, v in cols.items()}
     arrays.update({k: np.array(v) for k, v in objs.items()})
     arrays["offsets"] = np.array(offsets, dtype=np.int64)
