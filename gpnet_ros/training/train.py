@@ -317,12 +317,16 @@ def label_validation_objects(labels: Path, objects: Path, count: int, views: int
     by_shard: dict[str, list] = {}
     for o in pool:
         by_shard.setdefault(o.source, []).append(o)
-    groups = list(by_shard.values())
-    per = [count // len(groups) + (i < count % len(groups)) for i in range(len(groups))]
+    return _spread(list(by_shard.values()), count)
+
+
+def _spread(pools: list[list], count: int) -> list:
+    """Up to ``count`` items from the pools in turn, each pool's share spread evenly over it."""
+    per = [count // len(pools) + (i < count % len(pools)) for i in range(len(pools))]
     out = []
-    for group, k in zip(groups, per, strict=True):
-        idx = np.unique(np.linspace(0, len(group) - 1, min(k, len(group))).round().astype(int))
-        out += [group[i] for i in idx]
+    for pool, k in zip(pools, per, strict=True):
+        idx = np.unique(np.linspace(0, len(pool) - 1, min(k, len(pool))).round().astype(int))
+        out += [pool[i] for i in idx]
     return out
 
 
@@ -341,12 +345,7 @@ def validation_objects(roots: Sequence[Path], count: int, views: int) -> list:
     if not pools:
         raise TrainingError(f"no validation objects: none of {[str(r) for r in roots]} has a val split "
                             f"(model selection never uses the test split; regenerate with --val-fraction > 0)")
-    per = [count // len(pools) + (i < count % len(pools)) for i in range(len(pools))]
-    out = []
-    for pool, k in zip(pools, per, strict=True):
-        idx = np.unique(np.linspace(0, len(pool) - 1, min(k, len(pool))).round().astype(int))
-        out += [pool[i] for i in idx]
-    return out
+    return _spread(pools, count)
 
 
 def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, config: TrainConfig, device: str,
