@@ -143,3 +143,13 @@ def test_own_objects_are_labelled_and_trained_on_beside_the_committed_set(small,
     res = run(gpnet("eval", "--planner", "random", "--data", mine, "--objects", objects_dir, "--split", "test",
                     "--views", "1", "--no-sim", "--out", tmp_path / "eval"))
     assert res.returncode == 0 and (tmp_path / "eval" / "results.json").is_file(), res.stderr[-3000:]
+
+
+def test_the_stored_views_baseline_trains_on_fixed_views(small, objects_dir, tmp_path):
+    """stored_views=N: N views per object rendered once (cached) and sampled as stored views."""
+    out = tmp_path / "run"
+    train(FIXTURE, out, small, replace(CONFIG, steps=2, stored_views=2), progress=False, objects=objects_dir)
+    cached = sorted((objects_dir / FIXTURE.name / "views_train").glob("*_2.npz"))
+    assert len(cached) == 2   # the two training objects
+    rows = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows if "total" in r] == [0, 1] and not any("data_wait_s" in r for r in rows)

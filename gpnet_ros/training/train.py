@@ -80,6 +80,8 @@ class TrainConfig:
     seed: int = 0
     threads: int = 2
     render_workers: int = 1        # processes rendering online views beside the step (label sets)
+    stored_views: int = 0          # label sets: 0 renders every cloud online; N > 0 renders N fixed views per
+                                   # object once (no noise, cached) and trains on those: the stored-views baseline
 
 
 #: What validate() reports; select_on picks one of them.
@@ -320,6 +322,28 @@ def label_validation_objects(labels: Path, objects: Path, count: int, views: int
     return _spread(list(by_shard.values()), count)
 
 
+def fixed_views(obj, objects: Path, views: int) -> list[np.ndarray]:
+    """``views`` views of a label-set object (object frame), fixed by its name, without noise
+    (as the stored datasets rendered them), rendered once and cached in ``objects/views_train/``."""
+    import io
+    import zlib
+
+    from gpnet_ros.core.atomic_io import atomic_write_bytes
+    from gpnet_ros.sim.views import render_views
+
+    cache = Path(objects) / "views_train" / f"{obj.name}_{views}.npz"
+    if not cache.is_file():
+        rng = np.random.default_rng([1, zlib.crc32(obj.name.encode())])
+        src = obj.render
+        rendered = render_views(src.mesh_path, src.T_world_model, src.T_world_object, views, rng)
+        buf = io.BytesIO()
+        np.savez(buf, **{f"v{i}": v.points for i, v in enumerate(rendered)})
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(cache, buf.getvalue())
+    with np.load(cache) as z:
+        return [z[f"v{i}"].astype(float) for i in range(views)]
+
+
 def _spread(pools: list[list], count: int) -> list:
     """Up to ``count`` items from the pools in turn, each pool's share spread evenly over it."""
     per = [count // len(pools) + (i < count % len(pools)) for i in range(len(pools))]
@@ -365,6 +389,9 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
         val_objects = []
         for i, root in enumerate(roots):
             objs, manifest = load_label_split(root, base / root.name, "train")
+            if config.stored_views:
+                for obj in objs:
+                    obj.views = fixed_views(obj, base / root.name, config.stored_views)
             objects += objs
             manifests.append(manifest)
             share = config.val_objects // len(roots) + (i < config.val_objects % len(roots))
@@ -442,7 +469,7 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
         atomic_write_text(hist_path, "".join(json.dumps(h) + "\n" for h in history))
         hist_file = open(hist_path, "a", buffering=1)
     prefetch = SamplePrefetcher(objects, config.seed, config, model_config, mine, start, config.steps,
-                                workers=config.render_workers) if online else None
+                                workers=config.render_workers) if online and not config.stored_views else None
     try:
         for step in bar:
             for g in optim.param_groups:
