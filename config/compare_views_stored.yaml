@@ -1,0 +1,12 @@
+# The stored-views side of config/compare_views.yaml (same seed and schedule):
+#   gpnet train --data labels/gpnet_v2 --config config/compare_views.yaml --out runs/cmp_online
+#   gpnet train --data labels/gpnet_v2 --config config/compare_views_stored.yaml --out runs/cmp_stored
+# (defaults: GPNetConfig, TrainConfig; a file names only what it changes)
+model: {}
+train:
+  stored_views: 8           # 8 fixed views per training object, rendered once (no noise)
+  steps: 800
+  val_every: 400
+  checkpoint_every: 200
+  val_objects: 48
+  seed: 3
