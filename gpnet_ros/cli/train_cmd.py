@@ -32,7 +32,11 @@ def _run(args: argparse.Namespace) -> int:
     from gpnet_ros.model.checkpoint import CheckpointError
     from gpnet_ros.training.train import TrainingError, load_config, train
 
-    model_config, train_config = load_config(args.config)
+    try:
+        model_config, train_config = load_config(args.config)
+    except (OSError, ValueError) as exc:
+        print(f"gpnet train: error: {exc}", file=sys.stderr)
+        return 2
     if args.naive:
         model_config = replace(model_config, naive=True)
     if args.steps is not None:
