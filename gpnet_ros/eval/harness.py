@@ -14,18 +14,15 @@ so every planner scores 0 there; the paper's test objects all have positives).
 """
 from __future__ import annotations
 
-import io
 import json
 import logging
 import statistics
 import time
-import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from gpnet_ros.core.atomic_io import atomic_write_bytes
 from gpnet_ros.core.grasp_geometry import backed_off, quat_xyzw_to_rotation
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.core.progress import Progress
@@ -112,7 +109,7 @@ def label_objects(labels: Path, objects: Path, split: str = "val", views: int = 
     cached in ``objects/<shard>/views/``."""
     from gpnet_ros.data.labels import load_shard, read_label_manifest, rebuild_objects
     from gpnet_ros.objects.model import read_object
-    from gpnet_ros.sim.views import render_views
+    from gpnet_ros.sim.views import cached_views
 
     manifest = read_label_manifest(labels)
     out = []
@@ -126,19 +123,8 @@ def label_objects(labels: Path, objects: Path, split: str = "val", views: int = 
             model = read_object(folder / f"{name}.json")
             meta = json.loads(str(a["meta"][k]))
             stable = StablePose(name, int(meta["seed"]), a["T_world_model"][k], a["T_world_object"][k])
-            cache = folder / "views" / f"{name}_{views}.npz"
-            if not cache.is_file():
-                rng = np.random.default_rng([LABEL_VIEW_SEED, zlib.crc32(name.encode())])
-                rendered = render_views(model.mesh_path, stable.T_world_model, stable.T_world_object, views, rng)
-                arrays = {f"points_{v}": view.points for v, view in enumerate(rendered)}
-                arrays.update({f"eye_{v}": view.T_object_camera[:3, 3] for v, view in enumerate(rendered)})
-                buf = io.BytesIO()
-                np.savez(buf, **arrays)
-                cache.parent.mkdir(parents=True, exist_ok=True)
-                atomic_write_bytes(cache, buf.getvalue())
-            with np.load(cache) as z:
-                clouds = [z[f"points_{v}"].astype(float) for v in range(views)]
-                eyes = [z[f"eye_{v}"].astype(float) for v in range(views)]
+            clouds, eyes = cached_views(folder / "views" / f"{name}_{views}.npz", name, LABEL_VIEW_SEED,
+                                        model.mesh_path, stable.T_world_model, stable.T_world_object, views)
             pos = a["grasp_labels"][rows] == TrialLabel.SUCCESS
             rotations = quat_xyzw_to_rotation(a["grasp_quats_xyzw"][rows][pos].astype(float)).reshape(-1, 3, 3)
             centres = backed_off(a["grasp_centres"][rows][pos].astype(float), rotations,

@@ -459,3 +459,30 @@ def render_random_view(
         if len(view.points) >= min_points:
             return view
     raise RuntimeError(f"no view with >= {min_points} points in {max_attempts} attempts")
+
+
+def cached_views(cache: Path, name: str, seed: int, mesh_path: Union[str, Path], T_world_model: np.ndarray,
+                 T_world_object: np.ndarray, num_views: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """(clouds (N, 3) in the object frame, camera positions (3,)) of ``num_views`` noise-free views
+    fixed by (``seed``, the object's ``name``): rendered with :func:`render_views` on first use and
+    kept in the ``cache`` file (.npz, written atomically; a file of another layout is rendered anew)."""
+    import io
+    import zlib
+
+    from gpnet_ros.core.atomic_io import atomic_write_bytes
+
+    keys = [f"points_{v}" for v in range(num_views)] + [f"eye_{v}" for v in range(num_views)]
+    if cache.is_file():
+        with np.load(cache) as z:
+            if all(k in z.files for k in keys):
+                return ([z[f"points_{v}"].astype(float) for v in range(num_views)],
+                        [z[f"eye_{v}"].astype(float) for v in range(num_views)])
+    rng = np.random.default_rng([seed, zlib.crc32(name.encode())])
+    rendered = render_views(mesh_path, T_world_model, T_world_object, num_views, rng)
+    buf = io.BytesIO()
+    np.savez(buf, **{f"points_{v}": view.points for v, view in enumerate(rendered)},
+             **{f"eye_{v}": view.T_object_camera[:3, 3] for v, view in enumerate(rendered)})
+    Path(cache).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(Path(cache), buf.getvalue())
+    return ([view.points.astype(float) for view in rendered],
+            [view.T_object_camera[:3, 3].astype(float) for view in rendered])

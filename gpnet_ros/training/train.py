@@ -325,23 +325,11 @@ def label_validation_objects(labels: Path, objects: Path, count: int, views: int
 def fixed_views(obj, objects: Path, views: int) -> list[np.ndarray]:
     """``views`` views of a label-set object (object frame), fixed by its name, without noise
     (as the stored datasets rendered them), rendered once and cached in ``objects/views_train/``."""
-    import io
-    import zlib
+    from gpnet_ros.sim.views import cached_views
 
-    from gpnet_ros.core.atomic_io import atomic_write_bytes
-    from gpnet_ros.sim.views import render_views
-
-    cache = Path(objects) / "views_train" / f"{obj.name}_{views}.npz"
-    if not cache.is_file():
-        rng = np.random.default_rng([1, zlib.crc32(obj.name.encode())])
-        src = obj.render
-        rendered = render_views(src.mesh_path, src.T_world_model, src.T_world_object, views, rng)
-        buf = io.BytesIO()
-        np.savez(buf, **{f"v{i}": v.points for i, v in enumerate(rendered)})
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_bytes(cache, buf.getvalue())
-    with np.load(cache) as z:
-        return [z[f"v{i}"].astype(float) for i in range(views)]
+    src = obj.render
+    return cached_views(Path(objects) / "views_train" / f"{obj.name}_{views}.npz", obj.name, 1, src.mesh_path,
+                        src.T_world_model, src.T_world_object, views)[0]
 
 
 def _spread(pools: list[list], count: int) -> list:
