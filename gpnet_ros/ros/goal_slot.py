@@ -25,7 +25,3 @@ class GoalSlot:
 
     def release(self) -> None:
         self._lock.release()
-
-    @property
-    def busy(self) -> bool:
-        return self._lock.locked()
