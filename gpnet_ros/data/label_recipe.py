@@ -10,7 +10,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 from gpnet_ros.data.generate import GenerateConfig, generate_dataset
-from gpnet_ros.data.labels import ShardRecipe, write_label_set
+from gpnet_ros.data.labels import ShardRecipe, build_recipe_objects, write_label_set
 
 log = logging.getLogger(__name__)
 
@@ -71,17 +71,11 @@ def make_label_set(recipe: LabelRecipe, work: Path, out: Path, workers: int = 2)
     """Build every shard's objects into ``work/<shard>/objects``, label them into
     ``work/<shard>`` (resuming what an earlier run did) and pack the set into ``out``; returns
     the label manifest. Seconds per stage are logged."""
-    from gpnet_ros.objects.build import build_objects
-
     work = Path(work)
     done = []
     for shard in recipe.shards:
-        objects = work / shard.name / "objects"
         t0 = time.perf_counter()
-        if not (objects / ".done").is_file():
-            build_objects(objects, shard.per_category, shard.seed, shard.categories or None, shard.per_family,
-                          shard.random_urdfs, [Path(f) for f in shard.files], progress=True)
-            (objects / ".done").touch()
+        objects = build_recipe_objects(shard, work / shard.name / "objects", progress=True)
         t1 = time.perf_counter()
         generate_dataset(objects, work / shard.name, recipe.generator, workers=workers)
         log.info("shard %s: objects %.0f s, labels %.0f s", shard.name, t1 - t0, time.perf_counter() - t1)

@@ -232,22 +232,27 @@ def verify_labels(root: Path) -> list[str]:
     return problems
 
 
+def build_recipe_objects(recipe: ShardRecipe, out: Path, progress: bool = False) -> Path:
+    """Build ``recipe``'s objects into ``out`` unless ``out`` already holds them (its ``.built``
+    file names the recipe it was built from); returns ``out``."""
+    from gpnet_ros.objects.build import build_objects
+
+    out = Path(out)
+    done = out / ".built"
+    if not done.is_file() or done.read_text() != canonical_json(recipe.to_dict()):
+        build_objects(out, recipe.per_category, recipe.seed, recipe.categories or None, recipe.per_family,
+                      recipe.random_urdfs, [Path(f) for f in recipe.files], progress=progress)
+        done.write_text(canonical_json(recipe.to_dict()))
+    return out
+
+
 def rebuild_objects(root: Path, shard: str, out: Path, manifest: dict | None = None, progress: bool = False) -> Path:
     """Build the objects of ``shard`` into ``out`` from its recipe (nothing is rebuilt when
     ``out`` already holds them) and check each one's mesh checksum against the manifest;
     returns ``out``. LabelError naming the object when one is missing or differs."""
-    from gpnet_ros.objects.build import build_objects
-
     manifest = manifest or read_label_manifest(root)
     entry = shard_entry(manifest, shard)
-    out = Path(out)
-    done = out / ".built"
-    recipe = entry["recipe"]
-    if not done.is_file() or done.read_text() != canonical_json(recipe):
-        build_objects(out, recipe["per_category"], recipe["seed"], recipe.get("categories") or None,
-                      recipe["per_family"], recipe["random_urdfs"], [Path(f) for f in recipe.get("files", [])],
-                      progress=progress)
-        done.write_text(canonical_json(recipe))
+    out = build_recipe_objects(ShardRecipe(**entry["recipe"]), out, progress)
     for o in entry["objects"]:
         path = out / f"{o['name']}.json"
         if not path.is_file():
