@@ -103,6 +103,27 @@ def test_protocol_command_writes_the_table(tmp_path, capsys):
     assert "unknown planner" in capsys.readouterr().out
 
 
+def test_pad_torsion_is_a_switch_of_the_protocol_and_clutter_commands(tmp_path):
+    """--pad-torsion gives the cell's pads pad_spinning_friction() (default 0), says so in the
+    protocol's results.md, and the clutter command takes it too."""
+    import argparse
+
+    from gpnet_ros.cli.main import build_parser, main
+    from gpnet_ros.cli.protocol_cmd import cell_config
+    from gpnet_ros.sim.robot_world import pad_spinning_friction
+
+    assert cell_config(argparse.Namespace()).pad_spinning_friction == 0.0
+    assert cell_config(argparse.Namespace(pad_torsion=True)).pad_spinning_friction == pad_spinning_friction()
+    out = tmp_path / "proto"
+    assert main(["protocol", "--object", "soda_can:1001", "--trials", "1", "--planner", "antipodal",
+                 "--pad-torsion", "--out", str(out)]) == 0
+    assert "pads' torsional friction 3.86 mm" in (out / "results.md").read_text()
+    for command in ("protocol", "clutter"):
+        args = build_parser().parse_args([command, "--pad-torsion"])
+        assert cell_config(args).pad_spinning_friction == pad_spinning_friction()
+        assert cell_config(build_parser().parse_args([command])).pad_spinning_friction == 0.0
+
+
 @pytest.mark.parametrize("move, words", [(3, "slipped out of the gripper during the lift"),
                                          (4, "dropped before the arm was back")])
 def test_losing_the_object_is_named_by_phase(cell, can, move, words):

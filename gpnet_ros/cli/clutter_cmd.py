@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 def add_parser(sub) -> None:
-    from gpnet_ros.cli.protocol_cmd import _positive_int
+    from gpnet_ros.cli.protocol_cmd import _positive_int, add_pad_torsion_argument
 
     p = sub.add_parser("clutter", help="clutter removal in one process, without ROS: piles or packed rows of "
                                        "procedural objects, grasp success and declutter rates")
@@ -23,11 +23,12 @@ def add_parser(sub) -> None:
                         "over 75 mm, so that every rest pose fits the 85 mm stroke; gpnet_ros.objects.scaling)")
     p.add_argument("--model", type=Path, default=None, help="GPNet checkpoint (default: the shipped model)")
     p.add_argument("--out", type=Path, default=Path("out/clutter"), help="where results.json and results.md go")
+    add_pad_torsion_argument(p)
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from gpnet_ros.cli.protocol_cmd import planner_factories
+    from gpnet_ros.cli.protocol_cmd import cell_config, planner_factories
     from gpnet_ros.core.progress import Progress
     from gpnet_ros.eval.clutter_protocol import round_models, run_round
     from gpnet_ros.eval.clutter_report import round_strip, write_results
@@ -41,13 +42,14 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rounds_by: dict[str, list] = {}
+    config = cell_config(args)
     for name in names:
         planner = factories[name]()
         rounds = []
         bar = Progress(total=args.rounds, desc=f"clutter {name}", unit="round")
         for r in range(args.rounds):
             models = round_models(r, args.objects, args.seed, cache, fit=not args.full_size)
-            cell = RobotCell(cache_dir=cache)   # a fresh cell per round: rounds do not depend on each other
+            cell = RobotCell(config, cache_dir=cache)   # a fresh cell per round: rounds do not depend on each other
             try:
                 def line(rec, a, name=name, bar=bar):
                     bar.write(f"  {name}: round {rec.round + 1} attempt {a.attempt + 1}: "
@@ -65,6 +67,7 @@ def _run(args: argparse.Namespace) -> int:
             bar.update(1)
         bar.close()
         rounds_by[name] = rounds
-        write_results(rounds_by, out, args.scene, args.objects, complete=name == names[-1], full_size=args.full_size)
+        write_results(rounds_by, out, args.scene, args.objects, complete=name == names[-1], full_size=args.full_size,
+                      pad_spinning_friction=config.pad_spinning_friction)
     print("\n" + (out / "results.md").read_text())
     return 0

@@ -32,6 +32,20 @@ def add_protocol_arguments(p, out_default: Path) -> None:
     p.add_argument("--out", type=Path, default=out_default, help="where results.json, results.md and PNGs go")
 
 
+def add_pad_torsion_argument(p) -> None:
+    """``--pad-torsion``: the cell's pads get torsional friction (gpnet protocol, gpnet clutter)."""
+    p.add_argument("--pad-torsion", action="store_true",
+                   help="give the cell's finger pads the torsional friction of a soft pad's contact patch "
+                        "(sim.robot_world.pad_spinning_friction(), 3.86 mm; default 0, as the label trial's pads)")
+
+
+def cell_config(args: argparse.Namespace):
+    """The RobotCell configuration ``args`` ask for (``--pad-torsion``)."""
+    from gpnet_ros.sim.robot_world import CellConfig, pad_spinning_friction
+
+    return CellConfig(pad_spinning_friction=pad_spinning_friction() if getattr(args, "pad_torsion", False) else 0.0)
+
+
 def planner_factories(args: argparse.Namespace, command: str) -> tuple[dict, list[str]] | None:
     """(the planner factories with ``args.model``, the names ``args.planner`` asks for (default
     gpnet and antipodal)); None, after a line saying which, when a name is unknown."""
@@ -56,6 +70,7 @@ def add_parser(sub) -> None:
     p.add_argument("--label-replay", action="store_true",
                    help="replay every executed grasp in the label trial (gpnet eval's free gripper) on the same "
                         "rest pose, and report how often the two agree")
+    add_pad_torsion_argument(p)
     p.set_defaults(func=_run)
 
 
@@ -83,7 +98,8 @@ def _run(args: argparse.Namespace) -> int:
             print(f"gpnet protocol: object '{spec}': {exc}")
             return 2
     results: dict[str, list[dict]] = {}
-    with RobotCell(cache_dir=cache) as cell, ExitStack() as stack:
+    config = cell_config(args)
+    with RobotCell(config, cache_dir=cache) as cell, ExitStack() as stack:
         label_world = None
         if args.label_replay:   # the label trial's world, beside the cell's
             label_world = stack.enter_context(TrialWorld(cell.config.gripper, cache_dir=cache,
@@ -111,7 +127,9 @@ def _run(args: argparse.Namespace) -> int:
                     bar.set_postfix(success=f"{sum(r['success'] for r in recs)}/{len(recs)}")
                     bar.update(1)
             bar.close()
-    write_report(results, args.out, "Lift protocol in simulation, in one process (gpnet protocol)")
+    spin = config.pad_spinning_friction
+    torsion = f", pads' torsional friction {spin * 1e3:.2f} mm" if spin else ""
+    write_report(results, args.out, f"Lift protocol in simulation, in one process (gpnet protocol{torsion})")
     print(markdown_table(results))
     print(f"results: {args.out / 'results.md'}, {args.out / 'results.json'}")
     return 0

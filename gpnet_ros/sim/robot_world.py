@@ -57,9 +57,9 @@ class CellConfig:
     every trial, clear of the object and out of the camera's view of it. ``pad_spinning_friction``:
     the fingers' torsional friction, m (Bullet's spinningFriction). 0 by default, as in the label
     trial. :func:`pad_spinning_friction`'s 3.86 mm held 5 of 7 protocol grasps that pivoted out
-    of the pads, but in clutter it made single objects slip out during the lift (v2, pile of 5 x
-    20 rounds: 90.3 % grasp success against 97.0 % without; docs/CELL_PARAMETERS.md). That is
-    a Bullet behaviour not yet understood, so the default stays where the labels were made."""
+    of the pads, but in clutter (v2, piles of 5 x 20 rounds) it cost 5-7 points of grasp success
+    on one seed, in two repeats, and nothing on another (docs/CELL_PARAMETERS.md). Not explained
+    yet, so the default stays where the labels were made (``gpnet protocol --pad-torsion``)."""
 
     T_world_base: np.ndarray = field(default_factory=base_pose)
     camera: CameraPose = CameraPose(distance=0.6, elevation_deg=55.0, azimuth_deg=-90.0)
