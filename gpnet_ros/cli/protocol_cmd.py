@@ -43,7 +43,9 @@ def cell_config(args: argparse.Namespace):
     """The RobotCell configuration ``args`` ask for (``--pad-torsion``)."""
     from gpnet_ros.sim.robot_world import CellConfig, pad_spinning_friction
 
-    return CellConfig(pad_spinning_friction=pad_spinning_friction() if getattr(args, "pad_torsion", False) else 0.0)
+    if getattr(args, "pad_torsion", False):
+        return CellConfig(pad_spinning_friction=pad_spinning_friction())
+    return CellConfig()
 
 
 def planner_factories(args: argparse.Namespace, command: str) -> tuple[dict, list[str]] | None:
