@@ -122,6 +122,8 @@ def test_pad_torsion_is_a_switch_of_the_protocol_and_clutter_commands(tmp_path):
         args = build_parser().parse_args([command, "--pad-torsion"])
         assert cell_config(args).pad_spinning_friction == pad_spinning_friction()
         assert cell_config(build_parser().parse_args([command])).pad_spinning_friction == 0.0
+        assert cell_config(build_parser().parse_args([command, "--coupled-fingers"])).coupled_fingers
+        assert not cell_config(build_parser().parse_args([command])).coupled_fingers
 
 
 @pytest.mark.parametrize("move, words", [(3, "slipped out of the gripper during the lift"),
@@ -327,3 +329,33 @@ def test_the_cell_pads_resist_torsion_as_a_hertz_patch(cell, tmp_path):
     config = dataclasses.replace(cell.config, pad_spinning_friction=pad_spinning_friction())
     with RobotCell(config, cache_dir=tmp_path) as torsion:
         assert spinning(torsion) == pytest.approx([pad_spinning_friction()] * 2)
+
+
+def test_coupled_fingers_move_together_as_the_linkage_makes_them(cell, tmp_path):
+    """With ``coupled_fingers`` a gear holds the two prismatic fingers equally far from the centre:
+    the left one driven closed alone takes the right one along. The default cell's fingers are
+    independent (the right one stays open)."""
+    import dataclasses
+
+    import pybullet as p
+
+    from gpnet_ros.sim.robot_world import RobotCell
+
+    def close_left_only(c) -> list[float]:
+        c.reset_robot(c.q_home, width=c.config.gripper.max_width)
+        left, right = c.finger_links
+        p.setJointMotorControl2(c.robot, left, p.POSITION_CONTROL, targetPosition=0.01, force=40.0,
+                                maxVelocity=0.1, physicsClientId=c.client)
+        p.setJointMotorControl2(c.robot, right, p.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0,
+                                physicsClientId=c.client)
+        c.step(120)   # 1 s
+        return [s[0] for s in p.getJointStates(c.robot, [left, right], physicsClientId=c.client)]
+
+    try:
+        q = close_left_only(cell)
+        assert q[0] == pytest.approx(0.01, abs=1e-3) and q[1] > 0.04      # independent: right stays open
+    finally:
+        cell.reset_robot(cell.q_home)
+    with RobotCell(dataclasses.replace(cell.config, coupled_fingers=True), cache_dir=tmp_path) as coupled:
+        q = close_left_only(coupled)
+        assert q == pytest.approx([0.01, 0.01], abs=1e-3)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 def add_parser(sub) -> None:
-    from gpnet_ros.cli.protocol_cmd import _positive_int, add_pad_torsion_argument
+    from gpnet_ros.cli.protocol_cmd import _positive_int, add_cell_arguments
 
     p = sub.add_parser("clutter", help="clutter removal in one process, without ROS: piles or packed rows of "
                                        "procedural objects, grasp success and declutter rates")
@@ -23,7 +23,7 @@ def add_parser(sub) -> None:
                         "over 75 mm, so that every rest pose fits the 85 mm stroke; gpnet_ros.objects.scaling)")
     p.add_argument("--model", type=Path, default=None, help="GPNet checkpoint (default: the shipped model)")
     p.add_argument("--out", type=Path, default=Path("out/clutter"), help="where results.json and results.md go")
-    add_pad_torsion_argument(p)
+    add_cell_arguments(p)
     p.set_defaults(func=_run)
 
 
@@ -68,6 +68,6 @@ def _run(args: argparse.Namespace) -> int:
         bar.close()
         rounds_by[name] = rounds
         write_results(rounds_by, out, args.scene, args.objects, complete=name == names[-1], full_size=args.full_size,
-                      pad_spinning_friction=config.pad_spinning_friction)
+                      pad_spinning_friction=config.pad_spinning_friction, coupled_fingers=config.coupled_fingers)
     print("\n" + (out / "results.md").read_text())
     return 0

@@ -32,20 +32,29 @@ def add_protocol_arguments(p, out_default: Path) -> None:
     p.add_argument("--out", type=Path, default=out_default, help="where results.json, results.md and PNGs go")
 
 
-def add_pad_torsion_argument(p) -> None:
-    """``--pad-torsion``: the cell's pads get torsional friction (gpnet protocol, gpnet clutter)."""
+def add_cell_arguments(p) -> None:
+    """``--pad-torsion`` and ``--coupled-fingers``: the cell's gripper as configured (gpnet protocol,
+    gpnet clutter)."""
     p.add_argument("--pad-torsion", action="store_true",
                    help="give the cell's finger pads the torsional friction of a soft pad's contact patch "
                         "(sim.robot_world.pad_spinning_friction(), 3.86 mm; default 0, as the label trial's pads)")
+    p.add_argument("--coupled-fingers", action="store_true",
+                   help="couple the cell's fingers as the 2F-85's linkage does (both always equally far from the "
+                        "centre; default: independent fingers, as the label trial's)")
 
 
 def cell_config(args: argparse.Namespace):
-    """The RobotCell configuration ``args`` ask for (``--pad-torsion``)."""
+    """The RobotCell configuration ``args`` ask for (``--pad-torsion``, ``--coupled-fingers``)."""
+    from dataclasses import replace
+
     from gpnet_ros.sim.robot_world import CellConfig, pad_spinning_friction
 
+    config = CellConfig()
     if getattr(args, "pad_torsion", False):
-        return CellConfig(pad_spinning_friction=pad_spinning_friction())
-    return CellConfig()
+        config = replace(config, pad_spinning_friction=pad_spinning_friction())
+    if getattr(args, "coupled_fingers", False):
+        config = replace(config, coupled_fingers=True)
+    return config
 
 
 def planner_factories(args: argparse.Namespace, command: str) -> tuple[dict, list[str]] | None:
@@ -72,7 +81,7 @@ def add_parser(sub) -> None:
     p.add_argument("--label-replay", action="store_true",
                    help="replay every executed grasp in the label trial (gpnet eval's free gripper) on the same "
                         "rest pose, and report how often the two agree")
-    add_pad_torsion_argument(p)
+    add_cell_arguments(p)
     p.set_defaults(func=_run)
 
 
@@ -130,7 +139,8 @@ def _run(args: argparse.Namespace) -> int:
                     bar.update(1)
             bar.close()
     spin = config.pad_spinning_friction
-    torsion = f", pads' torsional friction {spin * 1e3:.2f} mm" if spin else ""
+    torsion = (f", pads' torsional friction {spin * 1e3:.2f} mm" if spin else "") \
+        + (", coupled fingers" if config.coupled_fingers else "")
     write_report(results, args.out, f"Lift protocol in simulation, in one process (gpnet protocol{torsion})")
     print(markdown_table(results))
     print(f"results: {args.out / 'results.md'}, {args.out / 'results.json'}")

@@ -51,6 +51,11 @@ def pad_spinning_friction(force: float = 40.0, radius: float = 0.025, modulus: f
     return 3.0 * np.pi / 16.0 * a
 
 
+#: Force limit of the finger coupling (``CellConfig.coupled_fingers``), N: far above the grip force, so
+#: the linkage does not give.
+COUPLING_FORCE = 1000.0
+
+
 @dataclass(frozen=True)
 class CellConfig:
     """The robot cell. ``home_tcp``: world position of the TCP (pointing down) at the start of
@@ -72,6 +77,7 @@ class CellConfig:
     gripper: GripperSpec = GripperSpec()
     pad_friction: float = 1.0
     pad_spinning_friction: float = 0.0   # pad_spinning_friction() for a Hertz patch (not the default: docstring)
+    coupled_fingers: bool = False        # the 2F-85's linkage: both fingers always equally far from the centre
 
     @property
     def control_period(self) -> float:
@@ -99,6 +105,10 @@ class RobotCell:
         for link in self.finger_links:
             p.changeDynamics(self.robot, link, lateralFriction=config.pad_friction,
                              spinningFriction=config.pad_spinning_friction, physicsClientId=cid)
+        if config.coupled_fingers:   # a gear between the two prismatic joints: q_left = q_right
+            gear = p.createConstraint(self.robot, self.finger_links[0], self.robot, self.finger_links[1], p.JOINT_GEAR,
+                                      [1, 0, 0], [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+            p.changeConstraint(gear, gearRatio=-1.0, maxForce=COUPLING_FORCE, physicsClientId=cid)
         self.q_home = self.home_configuration()
         self.reset_robot(self.q_home)
         self._target = self.q_home.copy()
