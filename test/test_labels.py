@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import logging
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -122,3 +123,13 @@ def test_the_committed_v2_recipe_parses():
     recipe = read_recipe(Path(__file__).resolve().parents[1] / "config" / "labels_v2.yaml")
     assert [s.name for s in recipe.shards] == ["random_urdfs", "families", "categories"]
     assert recipe.generator.views == 0 and np.isclose(recipe.generator.val_fraction, 0.05)
+
+
+def test_the_v3_categories_recipe_is_v2s_categories_shard_with_shape_version_3():
+    config = Path(__file__).resolve().parents[1] / "config"
+    v2, v3 = read_recipe(config / "labels_v2.yaml"), read_recipe(config / "labels_v3_categories.yaml")
+    assert v3.generator == v2.generator
+    assert v3.shards == (replace(v2.shards[2], shape_version=3),)
+    # a manifest stores shape_version only where it is not 2: the v2 recipes read back unchanged
+    assert "shape_version" not in v2.shards[2].to_dict() and v3.shards[0].to_dict()["shape_version"] == 3
+    assert ShardRecipe(**v3.shards[0].to_dict()) == v3.shards[0]

@@ -125,6 +125,28 @@ def test_deterministic_and_seed_dependent(category: str, tmp_path: Path) -> None
     )
 
 
+def test_shape_version_3_makes_cylinders_no_flatter_than_wide_and_nothing_else_new() -> None:
+    """Version 3's cylinders have their diameter as the shortest side (within the stroke after
+    the size rule); every other category is the same mesh as version 2's; an unknown version is
+    refused."""
+    from gpnet_ros.objects.procedural import sample_shape
+
+    flat_v2 = 0
+    for seed in range(1000, 1012):
+        e2 = np.sort(sample_shape("cylinder", seed, 2)[0].extents)
+        e3 = np.sort(sample_shape("cylinder", seed, 3)[0].extents)
+        flat_v2 += not np.isclose(e2[0], e2[1])          # version 2: the height is the shortest side
+        assert np.isclose(e3[0], e3[1], rtol=1e-3) and e3[0] < 0.085, (seed, e3)
+        assert e3.max() < MAX_SIDE and e3.min() > MIN_SIDE
+    assert flat_v2 > 0
+    for category in CATEGORIES:
+        if category != "cylinder":
+            a, b = sample_shape(category, 1003, 2)[0], sample_shape(category, 1003, 3)[0]
+            assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces), category
+    with pytest.raises(ValueError, match="shape_version"):
+        sample_shape("cylinder", 1000, 4)
+
+
 def test_categories_with_equal_seeds_differ() -> None:
     draws = {c: category_rng(c, 0).random() for c in CATEGORIES}
     assert len(set(draws.values())) == len(CATEGORIES)

@@ -60,13 +60,19 @@ class ShardRecipe:
     per_family: int = 0
     random_urdfs: str = ""
     files: tuple[str, ...] = ()         # the user's own meshes / URDFs, as given (relative to the working folder)
+    shape_version: int = 2              # the procedural builders' (objects.procedural.SHAPE_VERSIONS)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "categories", tuple(self.categories))
         object.__setattr__(self, "files", tuple(str(f) for f in self.files))
 
     def to_dict(self) -> dict:
-        return {**asdict(self), "categories": list(self.categories), "files": list(self.files)}
+        """The recipe as stored in a manifest; ``shape_version`` only when it is not 2, so that
+        the recipes of the label sets made before it existed read back unchanged."""
+        d = {**asdict(self), "categories": list(self.categories), "files": list(self.files)}
+        if d["shape_version"] == 2:
+            del d["shape_version"]
+        return d
 
 
 def object_files(objects_dir: Path, definition: dict) -> list[Path]:
@@ -263,7 +269,8 @@ def build_recipe_objects(recipe: ShardRecipe, out: Path, progress: bool = False)
     done = out / ".built"
     if not done.is_file() or done.read_text() != canonical_json(recipe.to_dict()):
         build_objects(out, recipe.per_category, recipe.seed, recipe.categories or None, recipe.per_family,
-                      recipe.random_urdfs, [Path(f) for f in recipe.files], progress=progress)
+                      recipe.random_urdfs, [Path(f) for f in recipe.files], progress=progress,
+                      shape_version=recipe.shape_version)
         done.write_text(canonical_json(recipe.to_dict()))
     return out
 

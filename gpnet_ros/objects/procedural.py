@@ -258,9 +258,19 @@ def _mug(rng: Rng) -> Shape:
 
 
 def _cylinder_shape(rng: Rng) -> Shape:
-    """Solid cylinder; height/diameter log-uniform in [1/2.3, 2.3]."""
+    """Solid cylinder; height/diameter log-uniform in [1/2.3, 2.3] (shape version 2)."""
     radius = 0.04
     ratio = _log_uniform(rng, 1 / 2.3, 2.3)
+    return _cylinder(radius, 2 * radius * ratio, sections=64), None
+
+
+def _cylinder_shape_v3(rng: Rng) -> Shape:
+    """Solid cylinder; height/diameter log-uniform in [1, 2.3] (shape version 3). The diameter
+    is then the shortest side, which the size rule puts at 60-78 mm: inside the 85 mm stroke.
+    Version 2's flatter ones became 88-150 mm wide and stand on their base, where only
+    off-centre chords near the friction limit fit between the fingers (models/README.md)."""
+    radius = 0.04
+    ratio = _log_uniform(rng, 1.0, 2.3)
     return _cylinder(radius, 2 * radius * ratio, sections=64), None
 
 
@@ -358,6 +368,15 @@ BUILDERS: dict[str, Callable[[Rng], Shape]] = {
 }
 assert tuple(BUILDERS) == CATEGORIES
 
+#: Shape versions and what each changes against the one before: 2, the label sets up to
+#: labels/gpnet_v2; 3, cylinders no flatter than they are wide (:func:`_cylinder_shape_v3`).
+SHAPE_VERSIONS = (2, 3)
+_BUILDERS_V3 = {**BUILDERS, "cylinder": _cylinder_shape_v3}
+
+
+def _builder(category: str, shape_version: int) -> Callable[[Rng], Shape]:
+    return (_BUILDERS_V3 if shape_version >= 3 else BUILDERS)[category]
+
 
 # ----------------------------------------------------------------------------- pipeline
 
@@ -374,14 +393,17 @@ def size_rule_scale_range(extents: Iterable[float]) -> tuple[float, float]:
 
 
 def sample_shape(
-    category: str, seed: int
+    category: str, seed: int, shape_version: int = 2
 ) -> tuple[trimesh.Trimesh, list[trimesh.Trimesh] | None, Rng]:
-    """Build the normalised mesh of ``(category, seed)`` in the MODEL FRAME.
+    """Build the normalised mesh of ``(category, seed)`` in the MODEL FRAME, as shape version
+    ``shape_version`` (:data:`SHAPE_VERSIONS`) builds it.
 
     Returns the mesh (metres, centre of mass at the origin), its exact convex parts in
     the same frame when the builder knows them (else None), and the generator positioned
     after the shape draws (mass and friction are drawn from it next).
     """
+    if shape_version not in SHAPE_VERSIONS:
+        raise ValueError(f"shape_version must be one of {SHAPE_VERSIONS}, got {shape_version}")
     if category in FAMILY_BUILDERS:
         rng = category_rng(category, seed)
         mesh, parts = FAMILY_BUILDERS[category](rng)
@@ -392,7 +414,7 @@ def sample_shape(
         raise ValueError(f"unknown category {category!r}; expected one of {CATEGORIES + FAMILIES}")
     rng = category_rng(category, seed)
     for _ in range(50):
-        mesh, parts = BUILDERS[category](rng)
+        mesh, parts = _builder(category, shape_version)(rng)
         e = np.asarray(mesh.extents)
         if e.max() / e.min() <= MAX_ASPECT:
             break
@@ -432,7 +454,7 @@ def object_name(category: str, seed: int) -> str:
 
 
 def generate_object(
-    category: str, seed: int, out_dir: Path, *, decompose: bool = True
+    category: str, seed: int, out_dir: Path, *, decompose: bool = True, shape_version: int = 2
 ) -> ObjectModel:
     """Generate one object, write its mesh, collision parts and JSON into ``out_dir``.
 
@@ -443,11 +465,12 @@ def generate_object(
         out_dir: folder for ``<name>.obj``, ``<name>.json`` and ``collision/``.
         decompose: write convex collision parts (see the module docstring); when
             False the model's ``collision_paths`` is empty.
+        shape_version: which builders (:data:`SHAPE_VERSIONS`); 2 by default.
 
     Returns the model, also written as ``<out_dir>/<name>.json``.
     """
     out_dir = Path(out_dir)
-    mesh, known_parts, rng = sample_shape(category, seed)
+    mesh, known_parts, rng = sample_shape(category, seed, shape_version)
     density = rng.uniform(*DENSITY_RANGE)
     mass = float(np.clip(density * mesh.volume, *MASS_RANGE))
     friction = float(rng.uniform(*FRICTION_RANGE))
@@ -482,8 +505,10 @@ def generate_objects(
     *,
     progress: bool = False,
     decompose: bool = True,
+    shape_version: int = 2,
 ) -> list[ObjectModel]:
-    """Generate ``per_category`` objects of every category into ``out_dir``.
+    """Generate ``per_category`` objects of every category into ``out_dir`` (builders of
+    ``shape_version``).
 
     Object ``i`` of a category gets the seed ``seed * 1000 + i`` (so runs with different
     ``seed`` never share objects); ``per_category`` must be at most 1000.
@@ -499,4 +524,4 @@ def generate_objects(
     jobs = [(c, seed * 1000 + i) for c in categories for i in range(per_category)]
     if progress:
         jobs = Progress(jobs, desc="objects", unit="obj")
-    return [generate_object(c, s, out_dir, decompose=decompose) for c, s in jobs]
+    return [generate_object(c, s, out_dir, decompose=decompose, shape_version=shape_version) for c, s in jobs]
