@@ -6,11 +6,16 @@
 # (about 3 minutes). Log: runs/gpnet_v3.log.
 # Usage: bash scripts/make_model_v3.sh          (train; STEPS=N to stop earlier)
 #        bash scripts/make_model_v3.sh save     (the run, pruned, into checkpoints/v3/ for a commit)
+# DATA, RUN and KEPT override the label sets, the run folder and its committed copy, e.g. the
+# shape-version-3 cylinders (docs/DATASETS.md):
+#   DATA="labels/gpnet_v2:random_urdfs,families labels/gpnet_v3_categories" RUN=runs/gpnet_v3s \
+#   KEPT=checkpoints/v3/gpnet_v3s bash scripts/make_model_v3.sh
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 GPNET=.venv/bin/gpnet
-RUN=runs/gpnet_v3
-KEPT=checkpoints/v3/gpnet_v3
+RUN="${RUN:-runs/gpnet_v3}"
+KEPT="${KEPT:-checkpoints/v3/gpnet_v3}"
+read -r -a DATA_SETS <<< "${DATA:-labels/gpnet_v2}"
 if [ "${1:-}" = save ]; then  # last.pt without the optimiser state, best.pt, history.jsonl
   .venv/bin/python -m gpnet_ros.training.prune "$RUN" "$KEPT"
   exit 0
@@ -20,6 +25,6 @@ if [ ! -f "$RUN/last.pt" ] && [ -f "$KEPT/last.pt" ]; then  # a committed run re
 fi
 extra=(); [ -n "${STEPS:-}" ] && extra=(--steps "$STEPS")
 mkdir -p runs
-"$GPNET" train --data labels/gpnet_v2 --objects data/objects --config config/gpnet_v3.yaml \
-  --init checkpoints/v2/gpnet_v2/best.pt --out "$RUN" --resume "${extra[@]}" >> runs/gpnet_v3.log 2>&1
+"$GPNET" train --data "${DATA_SETS[@]}" --objects data/objects --config config/gpnet_v3.yaml \
+  --init checkpoints/v2/gpnet_v2/best.pt --out "$RUN" --resume "${extra[@]}" >> "$RUN.log" 2>&1
 echo "done: $RUN/best.pt"

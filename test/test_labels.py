@@ -133,3 +133,27 @@ def test_the_v3_categories_recipe_is_v2s_categories_shard_with_shape_version_3()
     # a manifest stores shape_version only where it is not 2: the v2 recipes read back unchanged
     assert "shape_version" not in v2.shards[2].to_dict() and v3.shards[0].to_dict()["shape_version"] == 3
     assert ShardRecipe(**v3.shards[0].to_dict()) == v3.shards[0]
+
+
+def test_a_label_set_can_lend_some_of_its_shards():
+    """``labels/<set>:<shard>,...`` reads as the set with those shards only (in the set's order),
+    under an id that names them, with their counts; files resolve in the set's folder; an
+    unknown or missing shard name is refused."""
+    from gpnet_ros.data.labels import LabelError, is_label_set, label_set_folder, load_shard, read_label_manifest
+
+    root = Path(__file__).resolve().parents[1] / "labels" / "gpnet_v2"
+    whole = read_label_manifest(root)
+    part = read_label_manifest(f"{root}:families,random_urdfs")
+    assert [s["recipe"]["name"] for s in part["shards"]] == ["random_urdfs", "families"]
+    assert part["manifest_id"] == f"{whole['manifest_id']}:random_urdfs,families"
+    categories = [s for s in whole["shards"] if s["recipe"]["name"] == "categories"][0]
+    assert part["counts"]["objects"] == whole["counts"]["objects"] - len(categories["objects"])
+    assert is_label_set(f"{root}:families") and label_set_folder(f"{root}:families") == root
+    spec = f"{root}:families"
+    assert len(load_shard(spec, "families", read_label_manifest(spec))["names"]) == 1200
+    with pytest.raises(LabelError, match="no shard 'categories'"):
+        load_shard(spec, "categories", read_label_manifest(spec))
+    with pytest.raises(LabelError, match="no shard"):
+        read_label_manifest(f"{root}:nosuch")
+    with pytest.raises(LabelError, match="no shard names"):
+        read_label_manifest(f"{root}:")

@@ -57,7 +57,7 @@ def _checkpoint_planner(name: str, path: Path, contacts: int | None = None):
 
 def _run(args: argparse.Namespace) -> int:
     from gpnet_ros.cli.checkpoint_specs import parse_contacts
-    from gpnet_ros.data.labels import is_label_set
+    from gpnet_ros.data.labels import is_label_set, label_set_folder
     from gpnet_ros.data.storage import DatasetError
     from gpnet_ros.eval.harness import EvalConfig, dataset_objects, evaluate, file_objects, label_objects
     from gpnet_ros.eval.report import markdown_table, write_report
@@ -95,7 +95,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.data is not None:
         try:
             objects = [o for root in args.data for o in (
-                label_objects(root, args.objects / root.name, args.split, args.views) if is_label_set(root)
+                label_objects(root, args.objects / label_set_folder(root).name, args.split, args.views)
+                if is_label_set(root)
                 else dataset_objects(root, args.split, args.views))]
         except (ValueError, RuntimeError, DatasetError) as exc:
             print(f"error: {exc}", file=sys.stderr)

@@ -191,20 +191,43 @@ def _counts(shards: list[dict]) -> dict:
             "positives": sum(o["positives"] for o in objects)}
 
 
+def label_set_folder(root: Path | str) -> Path:
+    """The folder of a label set given as ``labels/<set>`` or, to use some of its shards only,
+    ``labels/<set>:<shard>,<shard>`` (:func:`read_label_manifest`)."""
+    return Path(str(root).partition(":")[0])
+
+
+def _shard_selection(root: Path | str) -> tuple[str, ...]:
+    """The shard names after ``:`` in ``root`` (() = every shard); LabelError when ``:`` names none."""
+    text = str(root)
+    if ":" not in text:
+        return ()
+    names = tuple(n for n in text.partition(":")[2].split(",") if n)
+    if not names:
+        raise LabelError(f"{text}: no shard names after ':' (labels/<set>:<shard>,<shard>)")
+    return names
+
+
 def is_label_set(root: Path) -> bool:
-    """Whether ``root`` has a label-set manifest (else it may be a generated dataset)."""
+    """Whether ``root`` (a folder, or ``folder:shard,...``) has a label-set manifest (else it may
+    be a generated dataset)."""
     try:
-        return json.loads((Path(root) / "manifest.json").read_text()).get("format") == LABELS_FORMAT
+        return json.loads((label_set_folder(root) / "manifest.json").read_text()).get("format") == LABELS_FORMAT
     except (OSError, ValueError, AttributeError):
         return False
 
 
 def read_label_manifest(root: Path) -> dict:
     """``root/manifest.json`` of a label set; LabelError naming it when missing, corrupt or of
-    another format or version."""
-    path = Path(root) / "manifest.json"
+    another format or version. ``root`` may name some shards only, ``labels/<set>:<shard>,...``:
+    the manifest then lists those shards, in its own order, under the id
+    ``<manifest id>:<shard>,...`` (e.g. one set's shards beside another set that replaces the
+    rest: ``--data labels/gpnet_v2:random_urdfs,families labels/gpnet_v3_categories``)."""
+    selection = _shard_selection(root)
+    folder = label_set_folder(root)
+    path = folder / "manifest.json"
     if not path.is_file():
-        raise LabelError(f"{path} is missing: is {root} a gpnet_ros label set?")
+        raise LabelError(f"{path} is missing: is {folder} a gpnet_ros label set?")
     try:
         manifest = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
@@ -214,6 +237,13 @@ def read_label_manifest(root: Path) -> dict:
     if manifest.get("version") != LABELS_VERSION:
         raise LabelError(f"{path} has label version {manifest.get('version')}; this gpnet_ros reads "
                          f"{LABELS_VERSION}")
+    if selection:
+        have = [s["recipe"]["name"] for s in manifest["shards"]]
+        if unknown := [n for n in selection if n not in have]:
+            raise LabelError(f"{root}: no shard {unknown} in {folder} (shards: {have})")
+        shards = [s for s in manifest["shards"] if s["recipe"]["name"] in selection]
+        manifest = {**manifest, "shards": shards, "counts": _counts(shards),
+                    "manifest_id": f"{manifest['manifest_id']}:{','.join(n for n in have if n in selection)}"}
     return manifest
 
 
@@ -228,11 +258,12 @@ def load_shard(root: Path, shard: str, manifest: dict | None = None) -> dict[str
     """The arrays of ``root/<shard>.npz``, checked against the manifest (checksum, keys, counts)."""
     manifest = manifest or read_label_manifest(root)
     entry = shard_entry(manifest, shard)
-    path = Path(root) / entry["file"]
+    path = label_set_folder(root) / entry["file"]
     if not path.is_file():
         raise LabelError(f"label file {path} is missing")
     if sha256_file(path) != entry["sha256"]:
-        raise LabelError(f"label file {path} is corrupt: its sha256 differs from {Path(root) / 'manifest.json'}")
+        raise LabelError(f"label file {path} is corrupt: its sha256 differs from "
+                         f"{label_set_folder(root) / 'manifest.json'}")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}

@@ -35,7 +35,7 @@ import torch
 from gpnet_ros.core.atomic_io import atomic_write_text
 from gpnet_ros.core.figures import pyplot, save_figure
 from gpnet_ros.core.progress import Progress
-from gpnet_ros.data.labels import is_label_set
+from gpnet_ros.data.labels import is_label_set, label_set_folder
 from gpnet_ros.model.checkpoint import read_checkpoint, save_checkpoint
 from gpnet_ros.model.gpnet import GPNet, GPNetConfig, _tuplify
 from gpnet_ros.model.losses import antipodal_loss, classification_loss, regression_loss
@@ -407,15 +407,16 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
         base = Path(objects_dir or Path("data") / "objects")
         val_objects = []
         for i, root in enumerate(roots):
-            objs, manifest = load_label_split(root, base / root.name, "train")
+            objects_dir = base / label_set_folder(root).name   # one folder per set, whichever shards are used
+            objs, manifest = load_label_split(root, objects_dir, "train")
             if config.stored_views:
                 for obj in objs:
-                    obj.views = fixed_views(obj, base / root.name, config.stored_views)
+                    obj.views = fixed_views(obj, objects_dir, config.stored_views)
             objects += objs
             manifests.append(manifest)
             share = config.val_objects // len(roots) + (i < config.val_objects % len(roots))
             if rank == 0 and share:
-                val_objects += label_validation_objects(root, base / root.name, share, config.val_views)
+                val_objects += label_validation_objects(root, objects_dir, share, config.val_views)
     else:
         for root in roots:
             objs, manifest = load_split(root, "train")
