@@ -258,12 +258,12 @@ def load_shard(root: Path, shard: str, manifest: dict | None = None) -> dict[str
     """The arrays of ``root/<shard>.npz``, checked against the manifest (checksum, keys, counts)."""
     manifest = manifest or read_label_manifest(root)
     entry = shard_entry(manifest, shard)
-    path = label_set_folder(root) / entry["file"]
+    folder = label_set_folder(root)
+    path = folder / entry["file"]
     if not path.is_file():
         raise LabelError(f"label file {path} is missing")
     if sha256_file(path) != entry["sha256"]:
-        raise LabelError(f"label file {path} is corrupt: its sha256 differs from "
-                         f"{label_set_folder(root) / 'manifest.json'}")
+        raise LabelError(f"label file {path} is corrupt: its sha256 differs from {folder / 'manifest.json'}")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}

@@ -257,10 +257,10 @@ def _mug(rng: Rng) -> Shape:
     return mesh, parts
 
 
-def _cylinder_shape(rng: Rng) -> Shape:
-    """Solid cylinder; height/diameter log-uniform in [1/2.3, 2.3] (shape version 2)."""
+def _cylinder_shape(rng: Rng, min_ratio: float = 1 / 2.3) -> Shape:
+    """Solid cylinder; height/diameter log-uniform in [min_ratio, 2.3] (shape version 2)."""
     radius = 0.04
-    ratio = _log_uniform(rng, 1 / 2.3, 2.3)
+    ratio = _log_uniform(rng, min_ratio, 2.3)
     return _cylinder(radius, 2 * radius * ratio, sections=64), None
 
 
@@ -269,9 +269,7 @@ def _cylinder_shape_v3(rng: Rng) -> Shape:
     is then the shortest side, which the size rule puts at 60-78 mm: inside the 85 mm stroke.
     Version 2's flatter ones became 88-150 mm wide and stand on their base, where only
     off-centre chords near the friction limit fit between the fingers (models/README.md)."""
-    radius = 0.04
-    ratio = _log_uniform(rng, 1.0, 2.3)
-    return _cylinder(radius, 2 * radius * ratio, sections=64), None
+    return _cylinder_shape(rng, min_ratio=1.0)
 
 
 def _cuboid(rng: Rng) -> Shape:
