@@ -204,3 +204,43 @@ def test_a_thin_stick_lying_down_is_found():
     rng = np.random.default_rng(5)
     stray = np.c_[rng.uniform(-0.2, 0.2, (25, 2)), rng.uniform(0.02, 0.1, 25)]
     assert segment_tabletop(np.concatenate([_table(), stray])).status is SegmentationStatus.NO_OBJECT
+
+
+def test_the_table_plane_repeats_exactly_call_after_call():
+    """The same cloud gives the same plane and objects on every call. Open3D 0.20's seeded
+    segment_plane gave 3 different planes in 40 calls on this scene (about 1e-5 apart), and
+    every object frame and grasp moved with them (gpnet_ros.segmentation.plane_fit)."""
+    points = procedural_scene("bowl", 3, depth_noise_std=0.001).points
+    first = segment_tabletop(points)
+    assert first.ok, first.reason
+    for _ in range(40):
+        again = segment_tabletop(points)
+        assert np.array_equal(again.plane, first.plane)
+        assert np.array_equal(again.object_points, first.object_points)
+
+
+def test_ransac_plane_finds_the_plane_among_outliers():
+    from gpnet_ros.segmentation.plane_fit import fit_plane, ransac_plane
+
+    rng = np.random.default_rng(3)
+    normal = np.array([0.1, -0.2, 1.0]) / np.linalg.norm([0.1, -0.2, 1.0])
+    u = np.cross(normal, [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    ab = rng.uniform(-0.3, 0.3, size=(6000, 2))
+    on = ab[:, :1] * u + ab[:, 1:] * v + 0.5 * normal + rng.normal(0, 0.001, size=(6000, 1)) * normal
+    off = rng.uniform(-0.3, 0.3, size=(3000, 3)) + [0.0, 0.0, 0.8]   # a box of clutter above it
+    pts = rng.permutation(np.vstack([on, off]))
+    plane, inliers = ransac_plane(pts, 0.006, 300, seed=0)
+    assert abs(abs(plane[:3] @ normal) - 1.0) < 1e-4
+    assert abs(np.linalg.norm(plane[:3]) - 1.0) < 1e-12
+    assert abs(plane[3] * np.sign(plane[:3] @ normal) + 0.5) < 1e-3
+    assert 5900 <= len(inliers) <= 6300 and np.all(np.diff(inliers) > 0)
+    again = ransac_plane(pts, 0.006, 300, seed=0)
+    assert np.array_equal(again[0], plane) and np.array_equal(again[1], inliers)
+    assert np.allclose(np.abs(fit_plane(on)[:3] @ normal), 1.0, atol=1e-4)
+    line = np.outer(np.linspace(0, 1, 10), [1.0, 2.0, 3.0])   # no three points span a plane
+    plane, inliers = ransac_plane(np.vstack([line, [[0.0, 0.0, 1.0]]]), 0.001, 20)
+    assert np.all(np.isfinite(plane)) and len(inliers) >= 10
+    with pytest.raises(ValueError):
+        ransac_plane(np.zeros((2, 3)), 0.01, 10)

@@ -4,7 +4,8 @@ Steps (all in the cloud's own frame, metres):
   1. finite points inside the workspace box (``crop_min``/``crop_max``) and ``max_range`` of
      the frame origin (the sensor, for camera frames);
   2. voxel down-sampling (``voxel_size``);
-  3. RANSAC plane (Open3D ``segment_plane``, seeded); the normal is oriented "up", towards the
+  3. RANSAC plane (gpnet_ros.segmentation.plane_fit: seeded and repeatable, which Open3D's
+     ``segment_plane`` is not); the normal is oriented "up", towards the
      object side: towards the frame origin when the origin lies off the plane (a camera frame:
      the sensor looks down at the table), else along the frame's +z (a world/base frame whose
      origin is on the table);
@@ -38,6 +39,7 @@ from typing import Optional
 import numpy as np
 
 from gpnet_ros.segmentation.concave_split import SplitConfig, normals_towards, split_cluster, suspect
+from gpnet_ros.segmentation.plane_fit import ransac_plane
 
 
 class SegmentationStatus(enum.Enum):
@@ -172,11 +174,10 @@ def segment_tabletop(points: np.ndarray, config: SegmentationConfig = Segmentati
     pcd = pcd.voxel_down_sample(config.voxel_size)
     t["downsample"] = time.perf_counter()
 
-    o3d.utility.random.seed(int(config.seed))
     down = np.asarray(pcd.points)
     if len(down) < 3:
         return done(SegmentationStatus.NO_POINTS, f"{len(down)} points after voxel down-sampling")
-    plane, inliers = pcd.segment_plane(config.plane_distance, 3, config.plane_iterations)
+    plane, inliers = ransac_plane(down, config.plane_distance, config.plane_iterations, int(config.seed))
     t["plane"] = time.perf_counter()
     if len(inliers) < config.min_plane_points:
         return done(SegmentationStatus.NO_PLANE,
