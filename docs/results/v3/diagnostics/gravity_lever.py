@@ -74,7 +74,8 @@ def main(paths: list[str]) -> None:
                         continue
                     true_l, seen_l, angle = levers(cell, cache, t)
                     lost = "slipped" in t["reason"] or "dropped" in t["reason"]
-                    rows.setdefault(planner, []).append((t["success"], "lost" if lost else t["reason"], true_l, seen_l, angle))
+                    why = "lost" if lost else t["reason"]
+                    rows.setdefault(planner, []).append((t["success"], why, true_l, seen_l, angle))
                     print(f"{planner} {t['object']} trial {t['trial']}: {'held' if t['success'] else t['reason']}; "
                           f"lever {1000 * true_l:.1f} mm (visible centroid {1000 * seen_l:.1f} mm), "
                           f"normal angle {angle:.1f} deg", flush=True)
@@ -91,8 +92,8 @@ def main(paths: list[str]) -> None:
             med = np.median(v[ok & known])
             above = known & (v > med)
             below = known & (v <= med)
-            print(f"  {what}: median held {scale * med:.1f} {unit}, lost "
-                  f"{scale * np.median(v[lost_mask & known]) if (lost_mask & known).any() else float('nan'):.1f} {unit}; "
+            lost_med = np.median(v[lost_mask & known]) if (lost_mask & known).any() else float("nan")
+            print(f"  {what}: median held {scale * med:.1f} {unit}, lost {scale * lost_med:.1f} {unit}; "
                   f"lost among grasps above the held median {lost_mask[above].sum()}/{above.sum()}, "
                   f"at or below {lost_mask[below].sum()}/{below.sum()}")
 
