@@ -83,7 +83,8 @@ def test_every_object_is_published_and_the_target_follows_the_rule(ros_node, ros
 
 
 def test_grasp_server_keeps_grasps_clear_of_the_other_objects(ros_node, ros_domain, tmp_path):
-    """Two boxes 2.5 cm apart along x: segmentation_node publishes the smaller one as
+    """Two boxes 1.5 cm apart along x (at 2.5 cm, whether any grasp reached the second box hung
+    on the table plane's last digits): segmentation_node publishes the smaller one as
     /obstacle_points, and grasp_server drops every grasp whose finger would enter it; with
     avoid_obstacles off, such grasps come back."""
     from diagnostic_msgs.msg import DiagnosticArray
@@ -100,7 +101,7 @@ def test_grasp_server_keeps_grasps_clear_of_the_other_objects(ros_node, ros_doma
         table = np.c_[rng.uniform(-0.3, 0.3, (20000, 2)), np.zeros(20000)]
 
         pts = np.concatenate([table, box_surface((0.0, 0.0, 0.0), (0.05, 0.05, 0.08), 4000, rng),
-                              box_surface((0.075, 0.0, 0.0), (0.05, 0.05, 0.10), 2500, rng)])
+                              box_surface((0.065, 0.0, 0.0), (0.05, 0.05, 0.10), 2500, rng)])
         grasps: list[GraspArray] = []
         diags: list[DiagnosticArray] = []
         ros_node.create_subscription(GraspArray, "grasps/scored", grasps.append, 10)
@@ -128,7 +129,7 @@ def test_grasp_server_keeps_grasps_clear_of_the_other_objects(ros_node, ros_doma
             for side in (-1.0, 1.0):
                 local = np.c_[side * (0.0425 + u[:, 0]), u[:, 1], u[:, 2]]          # (K, 3), grasp frame
                 world = np.einsum("gij,kj->gki", g.rotations, local) + g.centres[:, None]
-                hit |= ((world[..., 0] > 0.055) & (world[..., 0] < 0.095) & (np.abs(world[..., 1]) < 0.02)
+                hit |= ((world[..., 0] > 0.045) & (world[..., 0] < 0.085) & (np.abs(world[..., 1]) < 0.02)
                         & (world[..., 2] < 0.095)).any(axis=1)
             return hit
 
