@@ -6,8 +6,11 @@ follows the object in the TCP frame at every executed sample. For each trial it 
 motion (lift or return) in which the object first moved 10 mm from where it sat in the grip at
 the start of the lift, the time into that motion, the TCP's acceleration then (m/s^2, largest
 over the 0.1 s before) and how far gravity had turned in the grasp frame since the lift (deg).
-Usage: .venv/bin/python docs/results/v3/diagnostics/drops.py RESULTS.json [PLANNER]
-(e.g. docs/results/v3/protocol_odd/results.json -> drops_odd.txt)
+Usage: .venv/bin/python docs/results/v3/diagnostics/drops.py RESULTS.json [PLANNER] [all]
+(e.g. docs/results/v3/protocol_odd/results.json -> drops_odd.txt). With ``all``, every executed
+trial is re-run, held ones too, and each line also says how far the approach and the closing
+moved the object from its rest pose before the lift (mm and deg), with the medians for held and
+lost trials at the end.
 """
 import json
 import sys
@@ -67,14 +70,29 @@ def analyse(log: list, period: float) -> str:
     return "never moved 10 mm in the TCP frame"
 
 
-def main(path: str, planner_name: str = "gpnet") -> None:
+def pushed(log: list) -> tuple[float, float]:
+    """(mm, deg) the object moved between the first executed sample (the arm still at home) and
+    the start of the lift (the fingers closed)."""
+    motions = sorted({m for m, *_ in log})
+    if len(motions) < 3:
+        return float("nan"), float("nan")
+    T0 = log[0][3]
+    T1 = next(T for m, _, _, T in log if m == motions[2])
+    R = T0[:3, :3].T @ T1[:3, :3]
+    angle = np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
+    return 1000 * float(np.linalg.norm(T1[:3, 3] - T0[:3, 3])), float(angle)
+
+
+def main(path: str, planner_name: str = "gpnet", which: str = "lost") -> None:
     results = json.loads(Path(path).read_text())
     cache = Path(tempfile.mkdtemp())
     planner = available_planners()[planner_name]()
     with RobotCell(cache_dir=cache) as cell:
         period = cell.config.control_period
+        moved: dict[str, list[tuple[float, float]]] = {"held": [], "lost": []}
         for t in results["trials"][planner_name]:
-            if t["success"] or not ("slipped" in t["reason"] or "dropped" in t["reason"]):
+            lost = "slipped" in t["reason"] or "dropped" in t["reason"]
+            if not (lost or (which == "all" and t["success"])):
                 continue
             name = t["object"]
             model = load_object_spec(*parse_object_spec(f"pybullet_data/random_urdfs/{name}/{name}.urdf"),
@@ -88,7 +106,19 @@ def main(path: str, planner_name: str = "gpnet") -> None:
                 cell.follow = original
             same = "same outcome" if rec.success == t["success"] and rec.reason == t["reason"] else \
                 f"OTHER OUTCOME ({rec.reason or 'success'})"
-            print(f"{name} trial {t['trial']} ({t['reason']}; rerun: {same}): {analyse(log, period)}")
+            if which != "all":
+                print(f"{name} trial {t['trial']} ({t['reason']}; rerun: {same}): {analyse(log, period)}")
+                continue
+            mm, deg = pushed(log)
+            moved["lost" if lost else "held"].append((mm, deg))
+            print(f"{name} trial {t['trial']} ({t['reason'] or 'held'}; rerun: {same}): moved {mm:.1f} mm, "
+                  f"{deg:.1f} deg before the lift" + (f"; {analyse(log, period)}" if lost else ""), flush=True)
+        for k, v in moved.items():
+            if v:
+                a = np.array(v)
+                over = int(((a[:, 0] > 5) | (a[:, 1] > 5)).sum())
+                print(f"{k}: {len(a)} trials, moved before the lift: median {np.median(a[:, 0]):.1f} mm, "
+                      f"{np.median(a[:, 1]):.1f} deg; over 5 mm or 5 deg in {over}")
 
 
 if __name__ == "__main__":

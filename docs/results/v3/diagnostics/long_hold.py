@@ -1,0 +1,73 @@
+"""Would a label trial that holds as long as the cell tell the cell's lost grasps apart? (issue 32)
+
+The label trial (sim/trial.py, the settings `gpnet eval` scores with) lifts 0.1 m in 0.3 s,
+shakes, and holds for 0.1 s. The cell carries a grasped object for 4-6 s (a 0.32 m lift, then the
+return), and its failures slide in the first 0.2-0.7 s of the lift and fall later
+(docs/CELL_PARAMETERS.md). For every executed grasp of `gpnet protocol` results.json files
+(random_urdfs objects), this re-creates the rest pose (cell.reset_scene is a function of object
+and seed), runs the recorded grasp in the label trial with its default hold and with a hold of
+HOLD seconds (the time the cell carries an object, not a fitted value), and counts agreement with
+the cell's outcome. Only the hold changes; the labels of labels/ were made with the default.
+Usage: .venv/bin/python docs/results/v3/diagnostics/long_hold.py RESULTS.json [RESULTS.json ...]
+"""
+import json
+import sys
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from gpnet_ros.core.grasp_geometry import GraspPoses
+from gpnet_ros.core.trial_label import TrialLabel
+from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
+from gpnet_ros.sim.robot_world import RobotCell
+from gpnet_ros.sim.trial import TrialConfig, run_trials
+from gpnet_ros.sim.world import StablePose, TrialWorld
+
+HOLD = 4.0   # s: the cell carries an object 4-6 s (lift and return)
+
+
+def verdicts(world: TrialWorld, model, T_wm: np.ndarray, T_wg: np.ndarray) -> tuple[str, str]:
+    """(default label trial, label trial holding HOLD s) for one grasp in the world frame."""
+    stable = StablePose.from_model_pose(model.name, T_wm)
+    T_og = np.linalg.inv(stable.T_world_object) @ T_wg
+    poses = GraspPoses(T_og[None, :3, 3], T_og[None, :3, :3], np.array([0.085]))
+    out = []
+    for config in (TrialConfig.for_predictions(), replace(TrialConfig.for_predictions(), hold_duration=HOLD)):
+        world.load_object(model)
+        world.set_object_pose(T_wm)
+        out.append(TrialLabel(int(run_trials(world, stable, poses, config).labels[0])).name)
+    return out[0], out[1]
+
+
+def main(paths: list[str]) -> None:
+    cache = Path(tempfile.mkdtemp())
+    table: dict[str, dict[tuple[bool, str], int]] = {}
+    with RobotCell(cache_dir=cache) as cell, TrialWorld(cell.config.gripper, cache_dir=cache,
+                                                        pad_friction=cell.config.pad_friction) as world:
+        for path in paths:
+            for planner, trials in json.loads(Path(path).read_text())["trials"].items():
+                for t in trials:
+                    if not t.get("grasp_camera") or t["reason"].startswith("planner"):
+                        continue
+                    name = t["object"]
+                    model = load_object_spec(*parse_object_spec(f"pybullet_data/random_urdfs/{name}/{name}.urdf"),
+                                             cache / "objects")
+                    T_wm = cell.reset_scene(model, t["seed"])
+                    T_wg = cell.config.camera.matrix() @ np.asarray(t["grasp_camera"])
+                    short, long = verdicts(world, model, T_wm, T_wg)
+                    counts = table.setdefault(planner, {})
+                    for key in ((t["success"], f"default {short}"), (t["success"], f"hold {long}")):
+                        counts[key] = counts.get(key, 0) + 1
+                    cell_says = "held" if t["success"] else t["reason"]
+                    print(f"{planner} {name} trial {t['trial']}: cell {cell_says}; label trial {short}, "
+                          f"held {HOLD:.0f} s {long}", flush=True)
+    for planner, counts in table.items():
+        print(f"\n{planner}: label verdict by the cell's outcome (held / failed)")
+        for what in sorted({k for _, k in counts}):
+            print(f"  {what}: {counts.get((True, what), 0)} / {counts.get((False, what), 0)}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
