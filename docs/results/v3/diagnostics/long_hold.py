@@ -8,7 +8,11 @@ return), and its failures slide in the first 0.2-0.7 s of the lift and fall late
 and seed), runs the recorded grasp in the label trial with its default hold and with a hold of
 HOLD seconds (the time the cell carries an object, not a fitted value), and counts agreement with
 the cell's outcome. Only the hold changes; the labels of labels/ were made with the default.
-Usage: .venv/bin/python docs/results/v3/diagnostics/long_hold.py RESULTS.json [RESULTS.json ...]
+Usage: .venv/bin/python docs/results/v3/diagnostics/long_hold.py [close_speed=V] RESULTS.json [...]
+``close_speed=V``: the label trial's fingers close at V m/s each instead of GripperSpec's 0.1
+(for cell runs made at another speed, docs/results/v3/closing_speed/). At the end, per planner,
+the agreement of cell and label trial: trials where the cell held exactly when the label trial
+says SUCCESS.
 """
 import json
 import sys
@@ -41,32 +45,50 @@ def verdicts(world: TrialWorld, model, T_wm: np.ndarray, T_wg: np.ndarray) -> tu
     return out[0], out[1]
 
 
-def main(paths: list[str]) -> None:
+def main(args: list[str]) -> None:
+    speeds = [float(a.split("=", 1)[1]) for a in args if a.startswith("close_speed=")]
+    paths = [a for a in args if not a.startswith("close_speed=")]
     cache = Path(tempfile.mkdtemp())
     table: dict[str, dict[tuple[bool, str], int]] = {}
-    with RobotCell(cache_dir=cache) as cell, TrialWorld(cell.config.gripper, cache_dir=cache,
-                                                        pad_friction=cell.config.pad_friction) as world:
-        for path in paths:
-            for planner, trials in json.loads(Path(path).read_text())["trials"].items():
-                for t in trials:
-                    if not t.get("grasp_camera") or t["reason"].startswith("planner"):
-                        continue
-                    name = t["object"]
-                    model = load_object_spec(*parse_object_spec(f"pybullet_data/random_urdfs/{name}/{name}.urdf"),
-                                             cache / "objects")
-                    T_wm = cell.reset_scene(model, t["seed"])
-                    T_wg = cell.config.camera.matrix() @ np.asarray(t["grasp_camera"])
-                    short, long = verdicts(world, model, T_wm, T_wg)
-                    counts = table.setdefault(planner, {})
-                    for key in ((t["success"], f"default {short}"), (t["success"], f"hold {long}")):
-                        counts[key] = counts.get(key, 0) + 1
-                    cell_says = "held" if t["success"] else t["reason"]
-                    print(f"{planner} {name} trial {t['trial']}: cell {cell_says}; label trial {short}, "
-                          f"held {HOLD:.0f} s {long}", flush=True)
+    with RobotCell(cache_dir=cache) as cell:
+        spec = replace(cell.config.gripper, close_speed=speeds[-1]) if speeds else cell.config.gripper
+        with TrialWorld(spec, cache_dir=cache, pad_friction=cell.config.pad_friction) as world:
+            run(cell, world, cache, paths, table)
+    report(table)
+
+
+def run(cell: RobotCell, world: TrialWorld, cache: Path, paths: list[str],
+        table: dict[str, dict[tuple[bool, str], int]]) -> None:
+    """Every executed trial of ``paths`` in both label trials; counts into ``table``."""
+    for path in paths:
+        for planner, trials in json.loads(Path(path).read_text())["trials"].items():
+            for t in trials:
+                if not t.get("grasp_camera") or t["reason"].startswith("planner"):
+                    continue
+                name = t["object"]
+                model = load_object_spec(*parse_object_spec(f"pybullet_data/random_urdfs/{name}/{name}.urdf"),
+                                         cache / "objects")
+                T_wm = cell.reset_scene(model, t["seed"])
+                T_wg = cell.config.camera.matrix() @ np.asarray(t["grasp_camera"])
+                short, long = verdicts(world, model, T_wm, T_wg)
+                counts = table.setdefault(planner, {})
+                for key in ((t["success"], f"default {short}"), (t["success"], f"hold {long}")):
+                    counts[key] = counts.get(key, 0) + 1
+                cell_says = "held" if t["success"] else t["reason"]
+                print(f"{planner} {name} trial {t['trial']}: cell {cell_says}; label trial {short}, "
+                      f"held {HOLD:.0f} s {long}", flush=True)
+
+
+def report(table: dict[str, dict[tuple[bool, str], int]]) -> None:
     for planner, counts in table.items():
         print(f"\n{planner}: label verdict by the cell's outcome (held / failed)")
         for what in sorted({k for _, k in counts}):
             print(f"  {what}: {counts.get((True, what), 0)} / {counts.get((False, what), 0)}")
+        for hold in ("default", "hold"):
+            n = sum(v for (_, k), v in counts.items() if k.startswith(hold + " "))
+            agree = counts.get((True, f"{hold} SUCCESS"), 0) + sum(
+                v for (ok, k), v in counts.items() if not ok and k.startswith(hold + " ") and k != f"{hold} SUCCESS")
+            print(f"  agreement, {hold}: {agree}/{n}")
 
 
 if __name__ == "__main__":
