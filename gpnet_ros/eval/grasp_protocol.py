@@ -129,16 +129,17 @@ def _attempt(cell: RobotCell, model, planner, trial: int, seed: int, rng: np.ran
     return rec, cloud, width
 
 
-def label_trial(world: TrialWorld, model, T_world_model: np.ndarray, T_world_grasp: np.ndarray, width: float) -> str:
+def label_trial(world: TrialWorld, model, T_world_model: np.ndarray, T_world_grasp: np.ndarray, width: float,
+                config: TrialConfig | None = None) -> str:
     """The label trial's verdict (TrialLabel name) on one grasp (world frame, the cell's: table
-    at z = 0) with ``model`` resting at ``T_world_model``: the settings ``gpnet eval`` scores
-    predictions with (TrialConfig.for_predictions)."""
+    at z = 0) with ``model`` resting at ``T_world_model``: by default the settings ``gpnet eval``
+    scores predictions with (TrialConfig.for_predictions)."""
     stable = StablePose.from_model_pose(model.name, T_world_model)
     world.load_object(model)
     world.set_object_pose(T_world_model)
     T_og = np.linalg.inv(stable.T_world_object) @ T_world_grasp
     poses = GraspPoses(T_og[None, :3, 3], T_og[None, :3, :3], np.array([width]))
-    label = run_trials(world, stable, poses, TrialConfig.for_predictions()).labels[0]
+    label = run_trials(world, stable, poses, config or TrialConfig.for_predictions()).labels[0]
     return TrialLabel(int(label)).name
 
 

@@ -18,9 +18,9 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from replay import random_urdf
 
 from gpnet_ros.eval.grasp_protocol import run_trial
-from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
 from gpnet_ros.planning.registry import available_planners
 from gpnet_ros.sim.robot_world import RobotCell
 
@@ -95,8 +95,7 @@ def main(path: str, planner_name: str = "gpnet", which: str = "lost") -> None:
             if not (lost or (which == "all" and t["success"])):
                 continue
             name = t["object"]
-            model = load_object_spec(*parse_object_spec(f"pybullet_data/random_urdfs/{name}/{name}.urdf"),
-                                     cache / "objects")
+            model = random_urdf(name, cache)
             log: list = []
             original = cell.follow
             cell.follow = follow_recording(cell, log)

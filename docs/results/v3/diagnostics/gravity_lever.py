@@ -17,15 +17,14 @@ objects). Then per planner the lever's median over held grasps and over slipped/
 share of those failures among grasps above and below the held grasps' median.
 Usage: .venv/bin/python docs/results/v3/diagnostics/gravity_lever.py RESULTS.json [RESULTS.json ...]
 """
-import json
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 import pybullet as p
+from replay import executed_trials
 
-from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
 from gpnet_ros.segmentation.tabletop import segment_tabletop
 from gpnet_ros.sim.robot_world import RobotCell
 
@@ -49,15 +48,11 @@ def normal_angle(cell: RobotCell, T_wg: np.ndarray, reach: float = 0.06) -> floa
     return max(angles) if len(angles) == 2 else float("nan")
 
 
-def levers(cell: RobotCell, cache: Path, trial: dict) -> tuple[float, float, float]:
-    """(true centre of mass lever, visible centroid lever, normal angle) of one trial's grasp."""
-    name = trial["object"]
-    model = load_object_spec(*parse_object_spec(f"pybullet_data/random_urdfs/{name}/{name}.urdf"),
-                             cache / "objects")
-    T_wm = cell.reset_scene(model, trial["seed"])
+def levers(cell: RobotCell, T_wm: np.ndarray, T_wg: np.ndarray, seed: int) -> tuple[float, float, float]:
+    """(true centre of mass lever, visible centroid lever, normal angle) of one trial's grasp,
+    with the object at rest at ``T_wm`` in ``cell`` (the trial's cloud is rendered again)."""
     T_wc = cell.config.camera.matrix()
-    T_wg = T_wc @ np.asarray(trial["grasp_camera"])
-    cloud = cell.render_cloud(DEPTH_NOISE, np.random.default_rng(trial["seed"]))
+    cloud = cell.render_cloud(DEPTH_NOISE, np.random.default_rng(seed))
     seg = segment_tabletop(cloud)
     seen = T_wc[:3, :3] @ seg.object_points.mean(axis=0) + T_wc[:3, 3] if seg.ok else T_wm[:3, 3]
     return lever(T_wg, T_wm[:3, 3]), lever(T_wg, seen), normal_angle(cell, T_wg)
@@ -67,18 +62,14 @@ def main(paths: list[str]) -> None:
     cache = Path(tempfile.mkdtemp())
     rows: dict[str, list[tuple[bool, str, float, float, float]]] = {}
     with RobotCell(cache_dir=cache) as cell:
-        for path in paths:
-            for planner, trials in json.loads(Path(path).read_text())["trials"].items():
-                for t in trials:
-                    if not t.get("grasp_camera") or t["reason"].startswith("planner"):
-                        continue
-                    true_l, seen_l, angle = levers(cell, cache, t)
-                    lost = "slipped" in t["reason"] or "dropped" in t["reason"]
-                    why = "lost" if lost else t["reason"]
-                    rows.setdefault(planner, []).append((t["success"], why, true_l, seen_l, angle))
-                    print(f"{planner} {t['object']} trial {t['trial']}: {'held' if t['success'] else t['reason']}; "
-                          f"lever {1000 * true_l:.1f} mm (visible centroid {1000 * seen_l:.1f} mm), "
-                          f"normal angle {angle:.1f} deg", flush=True)
+        for planner, t, _, T_wm, T_wg in executed_trials(cell, cache, paths):
+            true_l, seen_l, angle = levers(cell, T_wm, T_wg, t["seed"])
+            lost = "slipped" in t["reason"] or "dropped" in t["reason"]
+            why = "lost" if lost else t["reason"]
+            rows.setdefault(planner, []).append((t["success"], why, true_l, seen_l, angle))
+            print(f"{planner} {t['object']} trial {t['trial']}: {'held' if t['success'] else t['reason']}; "
+                  f"lever {1000 * true_l:.1f} mm (visible centroid {1000 * seen_l:.1f} mm), "
+                  f"normal angle {angle:.1f} deg", flush=True)
     for planner, r in rows.items():
         values = np.array([row[2:] for row in r], dtype=float)
         ok = np.array([row[0] for row in r])

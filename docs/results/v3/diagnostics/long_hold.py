@@ -14,35 +14,19 @@ Usage: .venv/bin/python docs/results/v3/diagnostics/long_hold.py [close_speed=V]
 the agreement of cell and label trial: trials where the cell held exactly when the label trial
 says SUCCESS.
 """
-import json
 import sys
 import tempfile
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
+from replay import executed_trials
 
-from gpnet_ros.core.grasp_geometry import GraspPoses
-from gpnet_ros.core.trial_label import TrialLabel
-from gpnet_ros.objects.loaders import load_object_spec, parse_object_spec
+from gpnet_ros.eval.grasp_protocol import label_trial
 from gpnet_ros.sim.robot_world import RobotCell
-from gpnet_ros.sim.trial import TrialConfig, run_trials
-from gpnet_ros.sim.world import StablePose, TrialWorld
+from gpnet_ros.sim.trial import TrialConfig
+from gpnet_ros.sim.world import TrialWorld
 
 HOLD = 4.0   # s: the cell carries an object 4-6 s (lift and return)
-
-
-def verdicts(world: TrialWorld, model, T_wm: np.ndarray, T_wg: np.ndarray) -> tuple[str, str]:
-    """(default label trial, label trial holding HOLD s) for one grasp in the world frame."""
-    stable = StablePose.from_model_pose(model.name, T_wm)
-    T_og = np.linalg.inv(stable.T_world_object) @ T_wg
-    poses = GraspPoses(T_og[None, :3, 3], T_og[None, :3, :3], np.array([0.085]))
-    out = []
-    for config in (TrialConfig.for_predictions(), replace(TrialConfig.for_predictions(), hold_duration=HOLD)):
-        world.load_object(model)
-        world.set_object_pose(T_wm)
-        out.append(TrialLabel(int(run_trials(world, stable, poses, config).labels[0])).name)
-    return out[0], out[1]
 
 
 def main(args: list[str]) -> None:
@@ -60,23 +44,15 @@ def main(args: list[str]) -> None:
 def run(cell: RobotCell, world: TrialWorld, cache: Path, paths: list[str],
         table: dict[str, dict[tuple[bool, str], int]]) -> None:
     """Every executed trial of ``paths`` in both label trials; counts into ``table``."""
-    for path in paths:
-        for planner, trials in json.loads(Path(path).read_text())["trials"].items():
-            for t in trials:
-                if not t.get("grasp_camera") or t["reason"].startswith("planner"):
-                    continue
-                name = t["object"]
-                model = load_object_spec(*parse_object_spec(f"pybullet_data/random_urdfs/{name}/{name}.urdf"),
-                                         cache / "objects")
-                T_wm = cell.reset_scene(model, t["seed"])
-                T_wg = cell.config.camera.matrix() @ np.asarray(t["grasp_camera"])
-                short, long = verdicts(world, model, T_wm, T_wg)
-                counts = table.setdefault(planner, {})
-                for key in ((t["success"], f"default {short}"), (t["success"], f"hold {long}")):
-                    counts[key] = counts.get(key, 0) + 1
-                cell_says = "held" if t["success"] else t["reason"]
-                print(f"{planner} {name} trial {t['trial']}: cell {cell_says}; label trial {short}, "
-                      f"held {HOLD:.0f} s {long}", flush=True)
+    configs = (TrialConfig.for_predictions(), replace(TrialConfig.for_predictions(), hold_duration=HOLD))
+    for planner, t, model, T_wm, T_wg in executed_trials(cell, cache, paths):
+        short, long = (label_trial(world, model, T_wm, T_wg, 0.085, config) for config in configs)
+        counts = table.setdefault(planner, {})
+        for key in ((t["success"], f"default {short}"), (t["success"], f"hold {long}")):
+            counts[key] = counts.get(key, 0) + 1
+        cell_says = "held" if t["success"] else t["reason"]
+        print(f"{planner} {t['object']} trial {t['trial']}: cell {cell_says}; label trial {short}, "
+              f"held {HOLD:.0f} s {long}", flush=True)
 
 
 def report(table: dict[str, dict[tuple[bool, str], int]]) -> None:
@@ -86,8 +62,8 @@ def report(table: dict[str, dict[tuple[bool, str], int]]) -> None:
             print(f"  {what}: {counts.get((True, what), 0)} / {counts.get((False, what), 0)}")
         for hold in ("default", "hold"):
             n = sum(v for (_, k), v in counts.items() if k.startswith(hold + " "))
-            agree = counts.get((True, f"{hold} SUCCESS"), 0) + sum(
-                v for (ok, k), v in counts.items() if not ok and k.startswith(hold + " ") and k != f"{hold} SUCCESS")
+            agree = sum(v for (held, k), v in counts.items()
+                        if k.startswith(hold + " ") and held == (k == f"{hold} SUCCESS"))
             print(f"  agreement, {hold}: {agree}/{n}")
 
 
