@@ -131,8 +131,21 @@ class SamplePrefetcher:
         self._fill()
         return out
 
-    def close(self) -> None:
-        self._pool.terminate()
+    def close(self, timeout: float = 10.0) -> None:
+        """Let the samples still being rendered (at most ``ahead`` steps) finish, then close the
+        pool; terminate it only if they take longer than ``timeout`` s. Terminating at once
+        could kill a worker while it held the result queue's lock (writing a sample), and the
+        pool's own shutdown then waited on that lock for ever (a make test run hung there)."""
+        deadline = time.perf_counter() + timeout
+        for _, jobs in self._pending:
+            for job in jobs:
+                job.wait(max(0.0, deadline - time.perf_counter()))
+        done = all(job.ready() for _, jobs in self._pending for job in jobs)
+        self._pending.clear()
+        if done:
+            self._pool.close()
+        else:
+            self._pool.terminate()
         self._pool.join()
 
     def __enter__(self) -> "SamplePrefetcher":
