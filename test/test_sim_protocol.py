@@ -124,6 +124,8 @@ def test_pad_torsion_is_a_switch_of_the_protocol_and_clutter_commands(tmp_path):
         assert cell_config(build_parser().parse_args([command])).pad_spinning_friction == 0.0
         assert cell_config(build_parser().parse_args([command, "--coupled-fingers"])).coupled_fingers
         assert not cell_config(build_parser().parse_args([command])).coupled_fingers
+        assert cell_config(build_parser().parse_args([command])).torque_squeeze
+        assert not cell_config(build_parser().parse_args([command, "--position-squeeze"])).torque_squeeze
 
 
 @pytest.mark.parametrize("move, words", [(3, "slipped out of the gripper during the lift"),
@@ -359,3 +361,57 @@ def test_coupled_fingers_move_together_as_the_linkage_makes_them(cell, tmp_path)
     with RobotCell(dataclasses.replace(cell.config, coupled_fingers=True), cache_dir=tmp_path) as coupled:
         q = close_left_only(coupled)
         assert q == pytest.approx([0.01, 0.01], abs=1e-3)
+
+
+def test_a_stalled_close_squeezes_with_the_grip_force_whatever_the_solver(cell, tmp_path):
+    """A close that stalls on an object presses each pad with the grip force, exactly, at the
+    label trial's 20 solver iterations as at the cell's 50 (the torque squeeze). The capped
+    position motor (``torque_squeeze=False``) reaches it only as far as the solver converges.
+    An opening command ends the squeeze; a close on nothing holds the fingers shut."""
+    import dataclasses
+
+    import pybullet as p
+
+    from gpnet_ros.sim.robot_world import RobotCell
+
+    def pad_forces(c: RobotCell, box: int) -> list[float]:
+        return [sum(pt[9] for pt in p.getContactPoints(c.robot, box, link, -1, physicsClientId=c.client))
+                for link in c.finger_links]
+
+    def squeeze(c: RobotCell, iterations: int) -> list[float]:
+        c.reset_robot(c.q_home)
+        T = c.tcp_pose()
+        quat = _quat(T[:3, :3])
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.03, 0.01, 0.01], physicsClientId=c.client)
+        box = p.createMultiBody(0.0, shape, basePosition=T[:3, 3].tolist(), baseOrientation=quat,
+                                physicsClientId=c.client)
+        try:
+            c.world.set_physics(c.config.timestep, iterations)
+            width = c.set_gripper(0.0, 40.0)
+            c.step(60)
+            assert width == pytest.approx(0.06, abs=2e-3)
+            return pad_forces(c, box)
+        finally:
+            p.removeBody(box, physicsClientId=c.client)
+            c.world.set_physics(c.config.timestep, c.config.solver_iterations)
+
+    assert cell.config.torque_squeeze
+    for iterations in (20, 50):
+        assert squeeze(cell, iterations) == pytest.approx([40.0, 40.0], abs=1.0), iterations
+    assert cell._squeeze == 40.0
+    width, t0 = cell.gripper_width(), cell.sim_time
+    assert cell.set_gripper(0.0, 30.0) == width and cell.sim_time == t0     # asked again: presses on at once
+    assert cell._squeeze == 30.0
+    assert cell.set_gripper(cell.config.gripper.max_width) == pytest.approx(cell.config.gripper.max_width, abs=1e-3)
+    assert cell.set_gripper(0.0) == pytest.approx(0.0, abs=1e-3)        # nothing between the fingers
+    assert cell._squeeze == 0.0
+    cell.reset_robot(cell.q_home)
+    position = dataclasses.replace(cell.config, torque_squeeze=False)
+    with RobotCell(position, cache_dir=tmp_path) as old:
+        assert min(squeeze(old, 20)) < 35.0      # what the torque squeeze is for
+
+
+def _quat(R: np.ndarray) -> list:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(R).as_quat().tolist()

@@ -68,6 +68,7 @@ def _run(args: argparse.Namespace) -> int:
         bar.close()
         rounds_by[name] = rounds
         write_results(rounds_by, out, args.scene, args.objects, complete=name == names[-1], full_size=args.full_size,
-                      pad_spinning_friction=config.pad_spinning_friction, coupled_fingers=config.coupled_fingers)
+                      pad_spinning_friction=config.pad_spinning_friction, coupled_fingers=config.coupled_fingers,
+                      torque_squeeze=config.torque_squeeze)
     print("\n" + (out / "results.md").read_text())
     return 0

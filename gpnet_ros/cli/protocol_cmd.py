@@ -33,18 +33,22 @@ def add_protocol_arguments(p, out_default: Path) -> None:
 
 
 def add_cell_arguments(p) -> None:
-    """``--pad-torsion`` and ``--coupled-fingers``: the cell's gripper as configured (gpnet protocol,
-    gpnet clutter)."""
+    """``--pad-torsion``, ``--coupled-fingers`` and ``--position-squeeze``: the cell's gripper as
+    configured (gpnet protocol, gpnet clutter)."""
     p.add_argument("--pad-torsion", action="store_true",
                    help="give the cell's finger pads the torsional friction of a soft pad's contact patch "
                         "(sim.robot_world.pad_spinning_friction(), 3.86 mm; default 0, as the label trial's pads)")
     p.add_argument("--coupled-fingers", action="store_true",
                    help="couple the cell's fingers as the 2F-85's linkage does (both always equally far from the "
                         "centre; default: independent fingers, as the label trial's)")
+    p.add_argument("--position-squeeze", action="store_true",
+                   help="keep squeezing with the capped position motor after the fingers stall (the cell before "
+                        "2026-12-22; default: the exact grip force by torque, as the label trial squeezes)")
 
 
 def cell_config(args: argparse.Namespace):
-    """The RobotCell configuration ``args`` ask for (``--pad-torsion``, ``--coupled-fingers``)."""
+    """The RobotCell configuration ``args`` ask for (``--pad-torsion``, ``--coupled-fingers``,
+    ``--position-squeeze``)."""
     from dataclasses import replace
 
     from gpnet_ros.sim.robot_world import CellConfig, pad_spinning_friction
@@ -54,6 +58,8 @@ def cell_config(args: argparse.Namespace):
         config = replace(config, pad_spinning_friction=pad_spinning_friction())
     if getattr(args, "coupled_fingers", False):
         config = replace(config, coupled_fingers=True)
+    if getattr(args, "position_squeeze", False):
+        config = replace(config, torque_squeeze=False)
     return config
 
 
@@ -140,7 +146,8 @@ def _run(args: argparse.Namespace) -> int:
             bar.close()
     spin = config.pad_spinning_friction
     torsion = (f", pads' torsional friction {spin * 1e3:.2f} mm" if spin else "") \
-        + (", coupled fingers" if config.coupled_fingers else "")
+        + (", coupled fingers" if config.coupled_fingers else "") \
+        + ("" if config.torque_squeeze else ", position-motor squeeze")
     write_report(results, args.out, f"Lift protocol in simulation, in one process (gpnet protocol{torsion})")
     print(markdown_table(results))
     print(f"results: {args.out / 'results.md'}, {args.out / 'results.json'}")

@@ -51,6 +51,9 @@ def pad_spinning_friction(force: float = 40.0, radius: float = 0.025, modulus: f
     return 3.0 * np.pi / 16.0 * a
 
 
+#: How far short of its target a stalled close must stop to count as blocked by an object, m.
+STALL_MARGIN = 1e-3
+
 #: Force limit of the finger coupling (``CellConfig.coupled_fingers``), N: far above the grip force, so
 #: the linkage does not give.
 COUPLING_FORCE = 1000.0
@@ -64,7 +67,15 @@ class CellConfig:
     trial. :func:`pad_spinning_friction`'s 3.86 mm held 5 of 7 protocol grasps that pivoted out
     of the pads, but in clutter (v2, piles of 5 x 20 rounds) it cost 5-7 points of grasp success
     on one seed, in two repeats, and nothing on another (docs/CELL_PARAMETERS.md). Not explained
-    yet, so the default stays where the labels were made (``gpnet protocol --pad-torsion``)."""
+    yet, so the default stays where the labels were made (``gpnet protocol --pad-torsion``).
+
+    ``torque_squeeze``: once a close has stalled on an object (the fingers stopped short of their
+    target), each finger presses with exactly the grip force (TORQUE_CONTROL, re-applied every
+    physics step) until the next gripper command, as the label trial squeezes (sim/trial.py)
+    and as a current-limited motor stalls at its force limit. The capped position motor
+    (``torque_squeeze=False``, ``--position-squeeze``) delivers that force only as far as the
+    solver converges (22 N of 40 at 20 iterations), and 21 of 31 grasps the protocol lost with
+    it held with the torque squeeze (docs/CELL_PARAMETERS.md)."""
 
     T_world_base: np.ndarray = field(default_factory=base_pose)
     camera: CameraPose = CameraPose(distance=0.6, elevation_deg=55.0, azimuth_deg=-90.0)
@@ -78,6 +89,8 @@ class CellConfig:
     pad_friction: float = 1.0
     pad_spinning_friction: float = 0.0   # pad_spinning_friction() for a Hertz patch (not the default: docstring)
     coupled_fingers: bool = False        # the 2F-85's linkage: both fingers always equally far from the centre
+    torque_squeeze: bool = True          # stalled on an object, the fingers press with the exact grip force
+                                         # (False: the capped position motor keeps pressing; docstring)
 
     @property
     def control_period(self) -> float:
@@ -113,6 +126,7 @@ class RobotCell:
         self.reset_robot(self.q_home)
         self._target = self.q_home.copy()
         self.sim_time = 0.0
+        self._squeeze = 0.0   # N per finger pressed by torque (torque_squeeze), 0 while the position motor drives
         self.on_step: Optional[Callable[[], None]] = None   # called after every control period
         self.rest_z: Optional[float] = None                  # object origin height at rest
         self.rise_max = 0.0                                  # highest rise since the reset, m
@@ -240,6 +254,7 @@ class RobotCell:
                                     positionGains=[0.3] * 6, velocityGains=[1.0] * 6, physicsClientId=self.client)
 
     def _command_fingers(self, half_width: float, force: float) -> None:
+        self._squeeze = 0.0
         for link in self.finger_links:
             p.setJointMotorControl2(self.robot, link, p.POSITION_CONTROL, targetPosition=float(half_width),
                                     force=float(force), maxVelocity=self.config.gripper.close_speed,
@@ -250,6 +265,9 @@ class RobotCell:
         after every period."""
         for _ in range(n):
             for _ in range(self.config.substeps):
+                if self._squeeze:   # PyBullet clears joint torques after every step
+                    p.setJointMotorControlArray(self.robot, list(self.finger_links), p.TORQUE_CONTROL,
+                                                forces=[-self._squeeze] * 2, physicsClientId=self.client)
                 p.stepSimulation(physicsClientId=self.client)
             self.sim_time += self.config.control_period
             if self.rest_z is not None:
@@ -291,9 +309,15 @@ class RobotCell:
 
     def set_gripper(self, width: float, force: float | None = None, max_time: float = 1.5) -> float:
         """Move the fingers towards opening ``width`` (m) with ``force`` (N per finger) until they
-        stop (blocked by an object or at the target) or ``max_time`` passes. Returns the width."""
+        stop (blocked by an object or at the target) or ``max_time`` passes. Returns the width.
+        With ``torque_squeeze``, fingers that stopped short of the target press on by torque; a
+        further close while they press (the executor's "still holding?" over ROS) keeps pressing,
+        with the new force, and returns at once."""
         force = self.config.gripper.finger_force if force is None else force
         half = float(np.clip(width, 0.0, self.config.gripper.max_width)) / 2
+        if self._squeeze and 2 * half < self.gripper_width() - STALL_MARGIN:
+            self._squeeze = float(force)
+            return self.gripper_width()
         self._command_fingers(half, force)
         last, still = self.gripper_width(), 0
         for _ in range(int(max_time / self.config.control_period)):
@@ -304,7 +328,16 @@ class RobotCell:
             last = w
             if still >= 10:
                 break
+        if self.config.torque_squeeze and self.gripper_width() > 2 * half + STALL_MARGIN:
+            self._press(force)
         return self.gripper_width()
+
+    def _press(self, force: float) -> None:
+        """The fingers stalled on something: from now on each presses with ``force`` N by torque
+        (the motors let go; ``step`` applies the torque)."""
+        p.setJointMotorControlArray(self.robot, list(self.finger_links), p.VELOCITY_CONTROL,
+                                    targetVelocities=[0.0, 0.0], forces=[0.0, 0.0], physicsClientId=self.client)
+        self._squeeze = float(force)
 
     def holding(self) -> bool:
         """Both fingers touch the object."""
