@@ -104,3 +104,37 @@ def test_a_worker_publishes_before_the_context_shuts_down(tmp_path, ros_domain):
     code, out, err = _interrupt(PUBLISHING_NODE, "planning", 0.0, tmp_path, ros_domain)
     assert code == 0, err
     assert "published" in out and "Traceback" not in err and "invalid" not in err, (out, err)
+
+
+HANGING_NODE = textwrap.dedent('''
+    import sys, threading
+    from rclpy.node import Node
+    from gpnet_ros.nodes.node_runner import run_node
+
+    class Hanging(Node):
+        """A node whose teardown never ends (a worker that ignores its stop)."""
+        def __init__(self):
+            super().__init__("hanging_node")
+            self.timer = self.create_timer(0.05, self._ready)
+
+        def _ready(self):
+            self.timer.cancel()
+            print("ready", flush=True)
+
+        def destroy_node(self):
+            threading.Event().wait()
+
+    sys.exit(run_node(Hanging))
+''')
+
+
+def test_a_node_whose_teardown_hangs_still_exits_in_time(tmp_path, ros_domain):
+    """Told to stop, a node exits within the teardown limit with its code, however its
+    destroy_node hangs."""
+    from gpnet_ros.nodes.node_runner import TEARDOWN_LIMIT_S
+
+    t0 = time.monotonic()
+    code, _, err = _interrupt(HANGING_NODE, "ready", 0.2, tmp_path, ros_domain)
+    assert code == 0, err
+    assert "teardown took more than" in err
+    assert time.monotonic() - t0 < TEARDOWN_LIMIT_S + 10.0

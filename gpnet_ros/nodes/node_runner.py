@@ -37,6 +37,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threa
         signal.signal(sig, lambda *_: stop.set())
     node = None
     code = 0
+    exit_code = [0]   # what the teardown watchdog exits with, once started
     try:
         node = make_node()
         executor = MultiThreadedExecutor(num_threads=threads)
@@ -46,6 +47,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threa
         spinner.start()
         while spinner.is_alive() and not stop.wait(0.1):
             pass
+        exit_code[0] = 1 if failure else 0
+        _exit_within(TEARDOWN_LIMIT_S, exit_code)   # from here on, nothing may hang the stop
         executor.shutdown(timeout_sec=0.0)
         spinner.join(2.0)
         if failure:
@@ -63,7 +66,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threa
         rclpy.logging.get_logger("gpnet_ros").fatal(f"bad parameter: {exc}")
         code = 1
     finally:
-        _exit_within(TEARDOWN_LIMIT_S, code)
+        exit_code[0] = code if code else exit_code[0]
+        _exit_within(TEARDOWN_LIMIT_S, exit_code)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
@@ -91,13 +95,17 @@ TEARDOWN_LIMIT_S = 6.0
 _WATCHDOG_THREAD = "teardown-watchdog"
 
 
-def _exit_within(seconds: float, code: int) -> None:
-    """Exit with ``code`` after ``seconds`` unless the process has ended by then: a node told to
-    stop must stop, even when its teardown hangs (docs/DESIGN_NOTES.md)."""
+def _exit_within(seconds: float, code: list[int]) -> None:
+    """Exit with ``code[0]`` (read when it fires) after ``seconds`` unless the process has ended by
+    then: a node told to stop must stop, even when its teardown hangs (docs/DESIGN_NOTES.md).
+    Started once: a second call leaves the running watchdog (and its deadline) alone."""
+    if any(t.name == _WATCHDOG_THREAD for t in threading.enumerate()):
+        return
+
     def watchdog() -> None:
         time.sleep(seconds)
         print(f"[gpnet_ros] teardown took more than {seconds:g} s; exiting", file=sys.stderr, flush=True)
-        os._exit(code)
+        os._exit(code[0])
 
     threading.Thread(target=watchdog, name=_WATCHDOG_THREAD, daemon=True).start()
 
