@@ -11,15 +11,19 @@ from conftest import call_service as _call
 from conftest import run_goal as _run_goal
 from conftest import spin_until
 from rclpy.callback_groups import ReentrantCallbackGroup
-from sensor_msgs.msg import JointState
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Header
 
 from gpnet_msgs.action import ExecuteGrasp
 from gpnet_msgs.msg import Grasp, GraspArray
 from gpnet_msgs.srv import GetObjectState, ResetScene
 from gpnet_ros.launch.processes import NodeProcess, ros_environment, wait_for
+from gpnet_ros.objects.loaders import load_object_spec
 from gpnet_ros.ros.action_client import ThreadSafeActionClient
+from gpnet_ros.ros.pointcloud2 import cloud_to_xyz
 from gpnet_ros.ros.robot_messages import matrix_to_pose, pose_to_matrix
+from gpnet_ros.sim.robot_world import RobotCell
 
 pytestmark = pytest.mark.ros
 
@@ -56,8 +60,30 @@ def test_reset_unreachable_cancel_and_restart(ros_node, arm, tmp_path):
     joints: list[JointState] = []
     ros_node.create_subscription(JointState, "joint_states", joints.append, 10)
 
+    clouds: list[PointCloud2] = []
+    ros_node.create_subscription(PointCloud2, "camera/points", clouds.append, qos_profile_sensor_data)
+
+    def reset_and_cloud(pose_seed: int):
+        """The reset's answer and the cloud it published (the one stamped with its stamp)."""
+        res = _call(ros_node, reset, ResetScene.Request(category="soda_can", seed=1001, pose_seed=pose_seed))
+        assert res.success, res.message
+
+        def mine():
+            return next((c for c in clouds if c.header.stamp == res.stamp), None)
+        assert spin_until(ros_node, lambda: mine() is not None, 30), "no cloud with the reset's stamp"
+        return res, cloud_to_xyz(mine())
+
+    # the cloud right after a reset repeats with the pose seed, whatever ran before, and is the
+    # one `gpnet protocol` plans on in process for that seed (the same noise draws)
+    a, cloud_a = reset_and_cloud(1)
+    _, cloud_a2 = reset_and_cloud(1)
+    assert cloud_a.shape == cloud_a2.shape and np.array_equal(cloud_a, cloud_a2)
+    with RobotCell(cache_dir=tmp_path / "cell") as cell:
+        cell.reset_scene(load_object_spec("soda_can", 1001, "", tmp_path / "cell" / "objects"), 1)
+        here = cell.render_cloud(0.001, np.random.default_rng(1))
+    assert here.shape == cloud_a.shape and np.allclose(here, cloud_a, atol=1e-6)
+
     # reset twice in a row: both at rest on the table, different seeded poses
-    a = _call(ros_node, reset, ResetScene.Request(category="soda_can", seed=1001, pose_seed=1))
     b = _call(ros_node, reset, ResetScene.Request(category="soda_can", seed=1001, pose_seed=2))
     assert a.success and b.success, (a.message, b.message)
     Ta, Tb = pose_to_matrix(a.pose), pose_to_matrix(b.pose)
@@ -129,7 +155,8 @@ def test_one_full_trial_end_to_end_recorded_and_replayed(ros_domain, tmp_path):
         assert wait_for(lambda: "recording /camera/points" in nodes[-1].log_text(), 60), nodes[-1].log_text()
         time.sleep(1.0)
         trial = _start("grasp_trial", ["-p", "use_sim_time:=true", "-p", "objects:=['soda_can:1001']",
-                                       "-p", "trials:=1", "-p", f"out_dir:={tmp_path / 'out'}"], env, tmp_path)
+                                       "-p", "trials:=1", "-p", "seed:=1", "-p", f"out_dir:={tmp_path / 'out'}"],
+                       env, tmp_path)
         trial.process.wait(300)
         assert trial.process.returncode == 0, trial.log_text()
         data = json.loads((tmp_path / "out" / "results.json").read_text())
@@ -141,6 +168,16 @@ def test_one_full_trial_end_to_end_recorded_and_replayed(ros_domain, tmp_path):
         assert (tmp_path / "out" / "results_antipodal.png").stat().st_size > 10000
     finally:
         codes = [n.stop() for n in reversed(nodes)][::-1]
+    # the graph planned what `gpnet protocol` plans in process for this trial: the same cloud
+    # (sim_robot's noise seeded with the pose seed) and the same sampling seed
+    from gpnet_ros.eval.grasp_protocol import run_trial
+    from gpnet_ros.planning.antipodal_planner import AntipodalPlanner
+
+    assert rec["seed"] == 1000
+    with RobotCell(cache_dir=tmp_path / "cell") as cell:
+        model = load_object_spec("soda_can", 1001, "", tmp_path / "cell" / "objects")
+        here, _ = run_trial(cell, model, AntipodalPlanner(), 0, rec["seed"])
+    assert np.allclose(here.grasp_camera, rec["grasp_camera"], atol=1e-4), (here.grasp_camera, rec["grasp_camera"])
     assert codes == [0, 0, 0, 0, 0], nodes[-1].log_text()[-2000:]
     topics = bag_contents(bag).topics
     for name in ("/camera/points", "/object_points", "/table_plane", "/grasps", "/grasps/scored",

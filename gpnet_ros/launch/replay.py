@@ -4,9 +4,10 @@ Starts segmentation_node and grasp_server as processes, then, for every cloud of
 /camera/points that has a recorded answer on /grasps/scored (matched by header stamp, which
 grasp_server copies from the cloud), publishes /clock at the cloud's stamp (the bag's sim time)
 and the recorded cloud bytes, waits for the new /grasps/scored of that stamp and compares it
-with the recorded one. grasp_server's planner is switched (as grasp_trial does) to the planner
-named in each recorded answer. The planners are seeded per request, so the same cloud gives the
-same grasps: a difference means the code, the model or the parameters changed.
+with the recorded one. grasp_server's planner and sampling seed are switched (as grasp_trial
+does) to those named in each recorded answer (GraspArray.planner, .seed). The planners are
+seeded per request, so the same cloud gives the same grasps: a difference means the code, the
+model or the parameters changed.
 
 Writes ``replay.json`` (one record per cloud) to ``out_dir`` and prints one line per cloud.
 """
@@ -126,16 +127,21 @@ class _Replayer:
     def spin_until(self, predicate, timeout: float) -> bool:
         return wait_for(lambda: (self.executor.spin_once(timeout_sec=0.05), predicate())[1], timeout, period=0.0)
 
-    def set_planner(self, planner: str, timeout: float) -> str:
-        """'' when grasp_server now runs ``planner``, else why not."""
+    def set_planner(self, planner: str | None, seed: int, timeout: float) -> str:
+        """'' when grasp_server now runs ``planner`` (None: the one it runs; a planner set again
+        reloads) with sampling seed ``seed``, else why not."""
         if not self.params.wait_for_service(timeout_sec=timeout):
             return "grasp_server/set_parameters not available"
-        future = self.params.call_async(SetParameters.Request(parameters=[Parameter(
-            name="planner", value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=planner))]))
+        params = [Parameter(name="seed", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER,
+                                                              integer_value=seed))]
+        if planner is not None:
+            params.append(Parameter(name="planner", value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                                         string_value=planner)))
+        future = self.params.call_async(SetParameters.Request(parameters=params))
         if not self.spin_until(future.done, timeout):
             return "no answer to the planner change"
-        result = future.result().results[0]
-        return "" if result.successful else result.reason
+        refused = [r.reason for r in future.result().results if not r.successful]
+        return "; ".join(refused)
 
     def plan(self, cloud_bytes: bytes, key: tuple[int, int], timeout: float, tries: int = 3) -> GraspArray | None:
         """Publish the cloud (again after timeout/tries s without an answer); the answer or None."""
@@ -190,17 +196,18 @@ def replay_bag(bag: Path, out_dir: Path | None = None, domain_id: int | None = N
             print("[replay] segmentation_node / grasp_server did not come up; logs:\n"
                   + "\n".join(n.log_text()[-2000:] for n in nodes))
             return 1
-        planner = first
+        planner, seed = first, 0
         for i, (cloud, recorded) in enumerate(pairs):
             key = _stamp_key(recorded.header)
             stamp = f"{key[0]}.{key[1]:09d}"
-            if recorded.planner and recorded.planner != planner:
-                why = replayer.set_planner(recorded.planner, timeout)
+            wanted = recorded.planner or planner
+            if wanted != planner or recorded.seed != seed:
+                why = replayer.set_planner(wanted if wanted != planner else None, int(recorded.seed), timeout)
                 if why:
-                    records.append(CloudComparison(stamp, recorded.planner, len(recorded.grasps), 0,
+                    records.append(CloudComparison(stamp, wanted, len(recorded.grasps), 0,
                                                    float("inf"), float("inf"), False, f"planner refused: {why}"))
                     continue
-                planner = recorded.planner
+                planner, seed = wanted, int(recorded.seed)
             t0 = time.monotonic()
             replayed = replayer.plan(cloud, key, timeout)
             if replayed is None:

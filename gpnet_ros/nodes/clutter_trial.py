@@ -22,7 +22,6 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-from rcl_interfaces.msg import ParameterType, ParameterValue
 from std_srvs.srv import Trigger
 
 from gpnet_msgs.msg import GraspArray, SegmentedObjectArray
@@ -108,13 +107,6 @@ class ClutterTrial(TrialNode):
                 rec.end = f"{v['max_failures']} failures in a row"
                 break
         return rec
-
-    def _set_server_seed(self, seed: int) -> None:
-        """grasp_server's sampling seed for the next cloud: as in the in-process protocol, each
-        attempt samples anew (with one seed a grasp that missed would come back on the same
-        scene, attempt after attempt)."""
-        self._set_server_parameter("seed", ParameterValue(type=ParameterType.PARAMETER_INTEGER,
-                                                          integer_value=int(seed)))
 
     def _attempt(self, index: int, ready: float, seed: int) -> tuple[Attempt | None, dict, float]:
         """One attempt on the scene as it is since sim time ``ready``: (the attempt, its picture

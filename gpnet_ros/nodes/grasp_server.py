@@ -115,7 +115,8 @@ PLAN_FOR = ("target", "any")
 @dataclass
 class _Planned:
     """One planning answer: grasps in the output frame with their object ids, status, message,
-    seconds, planner name, stage timings (ms), where the table and the obstacles came from."""
+    seconds, planner name, stage timings (ms), where the table and the obstacles came from, and
+    the seed the planner sampled with."""
 
     grasps: GraspSet
     status: PlanStatus
@@ -125,6 +126,7 @@ class _Planned:
     timings: dict = field(default_factory=dict)
     sources: dict = field(default_factory=dict)
     object_ids: np.ndarray | int = -1
+    seed: int = 0
 
 
 def parameters() -> list[Param]:
@@ -359,7 +361,7 @@ class GraspServer(Node):
     def _messages(self, planned: _Planned, header: Header) -> GraspArray:
         return to_grasp_array(planned.grasps, header, planned.name, planned.elapsed,
                               float(self._p["tcp_offset"]),
-                              float(self._p["approach_distance"]), planned.object_ids)
+                              float(self._p["approach_distance"]), planned.object_ids, planned.seed)
 
     def _plan(self, cloud: PointCloud2, max_grasps: int, table: TablePlane | None = None,
               wait: bool = False) -> _Planned:
@@ -388,7 +390,7 @@ class GraspServer(Node):
         scene = self._scenes.get(stamp_key(cloud.header)) if wait else None
         planned = _Planned(result.grasps, result.status, result.message, name=name,
                            object_ids=scene.target_id if scene is not None else -1,
-                           sources={"table": table_source, "obstacles": obstacle_source})
+                           sources={"table": table_source, "obstacles": obstacle_source}, seed=request.seed)
         return self._finish(planned, cloud.header.frame_id, t0,
                             {"decode_ms": (t1 - t0) * 1e3, "table_wait_ms": (t2 - t1) * 1e3,
                              **{f"{k}_ms": v * 1e3 for k, v in result.timings_s.items()},
@@ -420,11 +422,12 @@ class GraspServer(Node):
         with self._plan_lock:
             name = self._planner_name
             # no viewpoint: in the clutter protocol the occlusion check did not help (docs/DESIGN_NOTES.md)
-            plan = plan_scene(self._planner, objects, plane, frame, k, int(self._p["seed"]),
+            seed = int(self._p["seed"])
+            plan = plan_scene(self._planner, objects, plane, frame, k, seed,
                               float(self._p["table_height"]), ids, *self._nms())
         planned = _Planned(plan.grasps.top(k), plan.status, plan.message, name=name, object_ids=plan.object_ids[:k],
                            sources={"table": table_source, "obstacles": f"{len(objects) - 1} other objects",
-                                    "objects": len(objects)})
+                                    "objects": len(objects)}, seed=seed)
         return self._finish(planned, frame, t0, {"decode_ms": (t1 - t0) * 1e3})
 
     def _finish(self, planned: _Planned, frame: str, t0: float, timings: dict) -> _Planned:

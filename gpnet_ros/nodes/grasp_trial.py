@@ -123,6 +123,14 @@ class TrialNode(Node):
         if not res.results[0].successful:
             raise RuntimeError(f"grasp_server refused {name}: {res.results[0].reason}")
 
+    def _set_server_seed(self, seed: int) -> None:
+        """grasp_server's sampling seed for the next cloud, as the in-process protocols seed
+        their planners: each trial (each clutter attempt) samples anew with its own seed, and a
+        trial over ROS plans as `gpnet protocol` does for that seed (with one seed a grasp that
+        missed would come back on the same scene, attempt after attempt)."""
+        self._set_server_parameter("seed", ParameterValue(type=ParameterType.PARAMETER_INTEGER,
+                                                          integer_value=int(seed)))
+
     def _wait_grasps(self, ready: float, rec: dict) -> GraspArray | None:
         """The first /grasps/scored computed from a cloud stamped at or after sim time ``ready``
         (a new camera cloud is asked for every 5 s: one may be lost on best-effort QoS), and
@@ -306,6 +314,7 @@ class GraspTrial(TrialNode):
         category, seed, path = parse_object_spec(spec)
         with self._lock:  # grasps of earlier scenes (a respawned sim_robot's clock starts again at 0)
             self._grasps.clear()
+        self._set_server_seed(pose_seed)         # the first cloud goes out with the reset
         res = self._call(self._reset, ResetScene.Request(category=category, seed=seed, path=path, pose_seed=pose_seed))
         if res.success and res.object_name:
             self._names[spec] = res.object_name

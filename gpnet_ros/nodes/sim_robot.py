@@ -116,7 +116,9 @@ class SimRobot(Node):
              "the world only holds still then, and a slower pace leaves the CPU to the planner (at most "
              "real_time_factor; 0 = real_time_factor)", (0.0, 1000.0)),
             ("camera_period", 2.0, "sim seconds between camera clouds (0 = only right after a reset)", (0.0, 600.0)),
-            ("depth_noise", 0.001, "std of the depth noise, m", (0.0, 0.05)),
+            ("depth_noise", 0.001, "std of the depth noise, m. Its generator is seeded at every reset with the "
+             "reset's pose_seed (reset_clutter: its seed), so a scene's clouds repeat, and are those `gpnet "
+             "protocol` / `gpnet clutter` plan on in process", (0.0, 0.05)),
             ("joint_state_rate", 50.0, "joint state rate (sim Hz)", (1.0, 500.0)),
             ("clock_rate", 50.0, "/clock rate (sim Hz; at most the 120 Hz control rate). Every message wakes "
              "every use_sim_time node: at real_time_factor 10 this is 500 messages a wall second", (1.0, 1000.0)),
@@ -255,6 +257,7 @@ class SimRobot(Node):
         self._image_due = True   # a new scene: its first grasp gets an image
         self._scene.clear()
         T = self.cell.place_object(model, pose) if pose is not None else self.cell.reset_scene(model, pose_seed)
+        self._rng = np.random.default_rng(pose_seed)   # the scene's clouds repeat (depth_noise)
         self._publish_joints(seconds_to_time(self.cell.sim_time))
         self._publish_cloud()
         return model.name, T, self.cell.sim_time
@@ -306,6 +309,7 @@ class SimRobot(Node):
         def build():
             self._image_due = True
             placed = self._scene.build(req.layout, models, int(req.seed))
+            self._rng = np.random.default_rng(int(req.seed))   # the scene's clouds repeat (depth_noise)
             self._publish_joints(seconds_to_time(self.cell.sim_time))
             self._publish_cloud()
             return [(o.name, self._scene.pose(o)) for o in placed], self.cell.sim_time

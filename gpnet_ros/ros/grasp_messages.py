@@ -61,11 +61,11 @@ def to_tool0_pose_array(grasps: GraspSet, header: Header, tcp_offset: float = TC
 
 def to_grasp_array(grasps: GraspSet, header: Header, planner: str = "", planning_time: float = 0.0,
                    tcp_offset: float = TCP_OFFSET, approach_distance: float = APPROACH_DISTANCE,
-                   object_ids=None) -> GraspArray:
+                   object_ids=None, seed: int = 0) -> GraspArray:
     """gpnet_msgs/GraspArray with scores, widths, contacts, pitch, the tool0 / pre-grasp poses
     and each grasp's object id (``object_ids`` (N,) or one int for all; -1 = not known), in
-    ``header.frame_id``."""
-    msg = GraspArray(header=header, planner=planner, planning_time=float(planning_time))
+    ``header.frame_id``; ``seed``: the one the planner sampled with."""
+    msg = GraspArray(header=header, planner=planner, planning_time=float(planning_time), seed=int(seed))
     if len(grasps) == 0:
         return msg
     q = grasps.poses.quats_xyzw()

@@ -11,3 +11,7 @@ string planner
 
 # Wall-clock planning time for this cloud, seconds (segmentation excluded).
 float64 planning_time
+
+# Seed the planner sampled with (grasp_server's `seed` parameter when it planned): the same
+# cloud, planner and seed give the same grasps (gpnet replay sets it again).
+int64 seed
