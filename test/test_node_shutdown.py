@@ -128,13 +128,9 @@ HANGING_NODE = textwrap.dedent('''
 ''')
 
 
-def test_a_node_whose_teardown_hangs_still_exits_in_time(tmp_path, ros_domain):
-    """Told to stop, a node exits within the teardown limit with its code, however its
-    destroy_node hangs."""
-    from gpnet_ros.nodes.node_runner import TEARDOWN_LIMIT_S
-
-    t0 = time.monotonic()
+def test_a_node_whose_teardown_hangs_still_exits(tmp_path, ros_domain):
+    """Told to stop, a node whose destroy_node hangs is ended by the teardown watchdog, with its
+    code (without it, _interrupt's wait would time out)."""
     code, _, err = _interrupt(HANGING_NODE, "ready", 0.2, tmp_path, ros_domain)
     assert code == 0, err
     assert "teardown took more than" in err
-    assert time.monotonic() - t0 < TEARDOWN_LIMIT_S + 10.0

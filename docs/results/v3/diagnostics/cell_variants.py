@@ -7,15 +7,16 @@ that differ from the default in one respect each, and says which of them hold th
   should repeat the recorded outcome);
 - ``torque``: once the fingers have stalled, they squeeze by TORQUE_CONTROL at the grip force,
   re-applied every physics step, as the label trial squeezes (sim/trial.py), instead of the
-  capped position motor;
+  capped position motor (``CellConfig.torque_squeeze``, the default since);
 - ``iters20``: 20 solver iterations (the label trial's) instead of 50;
 - ``dt960``: physics at 960 Hz (8 substeps per 120 Hz control period) instead of 240 Hz;
 - ``position``: the capped position motor (the cell before the torque squeeze became its
   default, ``CellConfig(torque_squeeze=False)``);
 - ``torque_coupled``: the torque squeeze with the fingers coupled (``coupled_fingers``).
 
-The ``base`` and ``torque`` variants above were measured on the position-motor cell, when
-``base`` was that cell; with the torque squeeze as the default they are the same cell.
+``base`` and ``position`` are the same cell. The torque squeeze was first measured here with a
+subclass of the cell, before it became ``CellConfig.torque_squeeze``; the built-in one gives
+the same 21 of 31 (cell_variants_torque_builtin.txt).
 
 For the ``base`` reruns it also says how the object left the grip: its displacement in the TCP
 frame (+x closing axis, +z approach) and its rotation there, at the first sample where it had
@@ -30,7 +31,6 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 from drops import follow_recording
 from replay import random_urdf
 from scipy.spatial.transform import Rotation
@@ -42,44 +42,9 @@ from gpnet_ros.sim.robot_world import CellConfig, RobotCell
 MOVED = 0.010   # m: the object has left its grip
 
 
-class TorqueSqueezeCell(RobotCell):
-    """The fingers squeeze by TORQUE_CONTROL after a close to 0 has stalled (the label trial's
-    squeeze); every other motion of the fingers is the default position motor."""
-
-    def __init__(self, *args, **kwargs) -> None:
-        self._squeeze = 0.0
-        super().__init__(*args, **kwargs)
-
-    def reset_robot(self, q, width=None) -> None:
-        self._squeeze = 0.0
-        super().reset_robot(q, width)
-
-    def set_gripper(self, width: float, force: float | None = None, max_time: float = 1.5) -> float:
-        self._squeeze = 0.0
-        w = super().set_gripper(width, force, max_time)
-        if width <= 0.0:
-            p.setJointMotorControlArray(self.robot, list(self.finger_links), p.VELOCITY_CONTROL,
-                                        targetVelocities=[0.0, 0.0], forces=[0.0, 0.0], physicsClientId=self.client)
-            self._squeeze = self.config.gripper.finger_force if force is None else force
-        return w
-
-    def step(self, n: int = 1) -> None:
-        for _ in range(n):
-            for _ in range(self.config.substeps):
-                if self._squeeze:
-                    p.setJointMotorControlArray(self.robot, list(self.finger_links), p.TORQUE_CONTROL,
-                                                forces=[-self._squeeze] * 2, physicsClientId=self.client)
-                p.stepSimulation(physicsClientId=self.client)
-            self.sim_time += self.config.control_period
-            if self.rest_z is not None:
-                self.rise_max = max(self.rise_max, float(self.object_pose()[2, 3]) - self.rest_z)
-            if self.on_step is not None:
-                self.on_step()
-
-
 VARIANTS = {
     "base": (RobotCell, CellConfig(torque_squeeze=False)),
-    "torque": (TorqueSqueezeCell, CellConfig(torque_squeeze=False)),
+    "torque": (RobotCell, CellConfig()),
     "iters20": (RobotCell, CellConfig(solver_iterations=20, torque_squeeze=False)),
     "dt960": (RobotCell, CellConfig(timestep=1.0 / 960.0, substeps=8, torque_squeeze=False)),
     "position": (RobotCell, CellConfig(torque_squeeze=False)),
