@@ -373,6 +373,7 @@ def test_a_stalled_close_squeezes_with_the_grip_force_whatever_the_solver(cell, 
     import pybullet as p
 
     from gpnet_ros.sim.robot_world import RobotCell
+    from gpnet_ros.sim.world import pos_quat
 
     def pad_forces(c: RobotCell, box: int) -> list[float]:
         return [sum(pt[9] for pt in p.getContactPoints(c.robot, box, link, -1, physicsClientId=c.client))
@@ -380,11 +381,9 @@ def test_a_stalled_close_squeezes_with_the_grip_force_whatever_the_solver(cell, 
 
     def squeeze(c: RobotCell, iterations: int) -> list[float]:
         c.reset_robot(c.q_home)
-        T = c.tcp_pose()
-        quat = _quat(T[:3, :3])
+        pos, quat = pos_quat(c.tcp_pose())
         shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.03, 0.01, 0.01], physicsClientId=c.client)
-        box = p.createMultiBody(0.0, shape, basePosition=T[:3, 3].tolist(), baseOrientation=quat,
-                                physicsClientId=c.client)
+        box = p.createMultiBody(0.0, shape, basePosition=pos, baseOrientation=quat, physicsClientId=c.client)
         try:
             c.world.set_physics(c.config.timestep, iterations)
             width = c.set_gripper(0.0, 40.0)
@@ -409,9 +408,3 @@ def test_a_stalled_close_squeezes_with_the_grip_force_whatever_the_solver(cell, 
     position = dataclasses.replace(cell.config, torque_squeeze=False)
     with RobotCell(position, cache_dir=tmp_path) as old:
         assert min(squeeze(old, 20)) < 35.0      # what the torque squeeze is for
-
-
-def _quat(R: np.ndarray) -> list:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R).as_quat().tolist()

@@ -47,7 +47,6 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threa
         spinner.start()
         while spinner.is_alive() and not stop.wait(0.1):
             pass
-        exit_code[0] = 1 if failure else 0
         _exit_within(TEARDOWN_LIMIT_S, exit_code)   # from here on, nothing may hang the stop
         executor.shutdown(timeout_sec=0.0)
         spinner.join(2.0)
@@ -66,7 +65,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threa
         rclpy.logging.get_logger("gpnet_ros").fatal(f"bad parameter: {exc}")
         code = 1
     finally:
-        exit_code[0] = code if code else exit_code[0]
+        exit_code[0] = code
         _exit_within(TEARDOWN_LIMIT_S, exit_code)
         if node is not None:
             node.destroy_node()

@@ -74,7 +74,7 @@ class CellConfig:
     physics step) until the next gripper command, as the label trial squeezes (sim/trial.py)
     and as a current-limited motor stalls at its force limit. The capped position motor
     (``torque_squeeze=False``, ``--position-squeeze``) delivers that force only as far as the
-    solver converges (22 N of 40 at 20 iterations), and 21 of 31 grasps the protocol lost with
+    solver converges (about 23 N of 40 at 20 iterations), and 21 of 31 grasps the protocol lost with
     it held with the torque squeeze (docs/CELL_PARAMETERS.md)."""
 
     T_world_base: np.ndarray = field(default_factory=base_pose)
