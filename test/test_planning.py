@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from conftest import box_surface
 
 from gpnet_ros.core.grasp_frame import GraspPoses
@@ -183,10 +184,41 @@ def test_plan_grasps_passes_the_viewpoint_in_the_object_frame_and_refuses_a_bad_
     assert bad.status is PlanStatus.BAD_FORMAT and "viewpoint" in bad.message
 
 
-def test_cloud_counts_equal_a_point_by_point_box_test():
+def test_a_gripper_whose_way_in_is_blocked_fails_the_checks():
+    """A side grasp (approach +y, closing along x) on a 4 cm cube with a wall of points 20 cm
+    behind it: at the grasp pose the gripper is clear of the wall, on its way in from the
+    pre-grasp 10 cm back the palm passes through it. The sweep refuses the grasp (the wall as
+    part of the cloud, and as the rest of the scene), the pose-only checks keep it, and a wall
+    beyond the pre-grasp is not in the way."""
+    from gpnet_ros.gripper.checks import GripperChecks
+
+    rng = np.random.default_rng(8)
+    cube = _box_surface((0.0, 0.0, 0.0), (0.04, 0.04, 0.04), 2000, 6)
+
+    def wall(y: float) -> np.ndarray:
+        return np.column_stack([rng.uniform(-0.04, 0.04, 600), np.full(600, y), rng.uniform(0.005, 0.07, 600)])
+
+    side = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    grasp = GraspSet(GraspPoses(np.array([[0.0, 0.0, 0.035]]), side[None], np.array([0.04])), np.array([1.0]))
+    checks, pose_only = GripperChecks(), GripperChecks(approach_sweep=0.0)
+    assert checks.approach_sweep == 0.1
+    palm_back = -checks.gripper.tcp_depth
+    assert len(checks.collision_free(cube, grasp)) == 1
+    near = wall(palm_back - 0.06)                          # behind the palm, before the pre-grasp's
+    assert len(pose_only.collision_free(np.concatenate([cube, near]), grasp)) == 1
+    assert len(checks.collision_free(np.concatenate([cube, near]), grasp)) == 0
+    assert pose_only.clear_of_points(near, grasp)[0] and not checks.clear_of_points(near, grasp)[0]
+    far = wall(palm_back - 0.1 - 0.02)                    # behind the pre-grasp's palm
+    assert len(checks.collision_free(np.concatenate([cube, far]), grasp)) == 1
+    assert checks.clear_of_points(far, grasp)[0]
+
+
+@pytest.mark.parametrize("sweep", [0.0, 0.1])
+def test_cloud_counts_equal_a_point_by_point_box_test(sweep):
     """The vectorised in-gripper and between-pad counts equal a plain per-grasp test of the boxes
-    the docstring names; without ``support`` only the hits are counted. The box samples are built
-    once per checks object and cannot be changed by a caller."""
+    the docstring names (swept back along -approach by ``sweep``); without ``support`` only the
+    hits are counted. The box samples are built once per checks object and cannot be changed by
+    a caller."""
     from scipy.spatial.transform import Rotation
 
     from gpnet_ros.gripper.checks import GripperChecks
@@ -201,15 +233,15 @@ def test_cloud_counts_equal_a_point_by_point_box_test():
     R = Rotation.random(n, random_state=3).as_matrix()
     width = rng.uniform(0.01, 0.08, n)
     opening = checks.opening(width)
-    hits, support = checks.cloud_counts(P, centres, R, width, opening)
+    hits, support = checks.cloud_counts(P, centres, R, width, opening, sweep=sweep)
     depth = max(g.pad_thickness, g.finger_setback + g.finger_thickness)
     want_hits, want_support = np.zeros(n, int), np.zeros(n, int)
     for i in range(n):
         x, y, z = ((P - centres[i]) @ R[i]).T
         ax, ay, half = np.abs(x), np.abs(y), opening[i] / 2
         finger = ((ay <= g.pad_width / 2 + m) & (ax >= half - m) & (ax <= half + depth + m)
-                  & (z >= -g.palm_offset - m) & (z <= g.pad_length / 2 + m))
-        palm = ((z <= -g.palm_offset + m) & (z >= -g.tcp_depth - m)
+                  & (z >= -g.palm_offset - sweep - m) & (z <= g.pad_length / 2 + m))
+        palm = ((z <= -g.palm_offset + m) & (z >= -g.tcp_depth - sweep - m)
                 & (ax <= g.palm_size[0] / 2 + m) & (ay <= g.palm_size[1] / 2 + m))
         want_hits[i] = np.sum(finger | palm)
         want_support[i] = np.sum((ax <= width[i] / 2 + 0.003) & (ay <= g.pad_width / 2)
@@ -217,10 +249,10 @@ def test_cloud_counts_equal_a_point_by_point_box_test():
     # float64 on both sides: the same counts
     assert np.array_equal(hits, want_hits) and np.array_equal(support, want_support)
     assert want_hits.max() > 0 and want_support.max() > 0 and (want_hits == 0).any()
-    only_hits, none = checks.cloud_counts(P, centres, R, width, opening, support=False)
+    only_hits, none = checks.cloud_counts(P, centres, R, width, opening, support=False, sweep=sweep)
     assert np.array_equal(only_hits, hits) and not none.any()
     # with a limit each grasp stops at limit + 1 hits: the same verdict against the limit
-    capped, _ = checks.cloud_counts(P, centres, R, width, opening, limit=2)
+    capped, _ = checks.cloud_counts(P, centres, R, width, opening, limit=2, sweep=sweep)
     assert np.array_equal(capped, np.minimum(want_hits, 3)) and (want_hits > 3).any()
     local, side = checks.box_samples("volume")
     assert checks.box_samples("volume")[0] is local and not local.flags.writeable

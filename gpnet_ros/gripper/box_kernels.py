@@ -18,7 +18,7 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def box_hits(P, centres, R, half_open, reach, finger, palm, margin, limit, support):  # pragma: no cover (compiled)
+def box_hits(P, centres, R, half_open, reach, finger, palm, margin, limit, support, sweep):  # pragma: no cover
     """Per grasp g: (hits, count), int64 (G,) each.
 
     P (M, 3) points; centres (G, 3); R (G, 3, 3) grasp rotations (columns: grasp axes in the
@@ -26,7 +26,9 @@ def box_hits(P, centres, R, half_open, reach, finger, palm, margin, limit, suppo
     region along x. finger = (pad half-width, pad half-length, finger depth along x, palm
     offset); palm = (half x, half y, tcp depth). A point is a hit inside either finger box
     (|y| <= pw + m, half_open - m <= |x| <= half_open + depth + m, -palm_offset - m <= z <= pl + m)
-    or the palm box (-tcp_depth - m <= z <= -palm_offset + m, |x| <= px + m, |y| <= py + m);
+    or the palm box (-tcp_depth - m <= z <= -palm_offset + m, |x| <= px + m, |y| <= py + m),
+    both reaching ``sweep`` further back along -z (the gripper's path from a pre-grasp ``sweep``
+    back along its approach: a finger from -palm_offset - sweep, the palm from -tcp_depth - sweep);
     it counts for support when |x| <= reach, |y| <= pw, |z| <= pl. ``limit``: a grasp stops at
     ``limit + 1`` hits (its hits then read ``limit + 1``, its count what was seen so far);
     a negative limit never stops. ``support`` False: counts stay 0."""
@@ -45,11 +47,11 @@ def box_hits(P, centres, R, half_open, reach, finger, palm, margin, limit, suppo
             if ay > py + margin and ay > pw + margin:
                 continue
             z = dx * R[g, 0, 2] + dy * R[g, 1, 2] + dz * R[g, 2, 2]
-            if z > pl + margin or z < -tcp - margin:
+            if z > pl + margin or z < -tcp - sweep - margin:
                 continue
             ax = abs(dx * R[g, 0, 0] + dy * R[g, 1, 0] + dz * R[g, 2, 0])
             in_finger = (ay <= pw + margin and ax >= h - margin and ax <= h + depth + margin
-                         and z >= -po - margin)
+                         and z >= -po - sweep - margin)
             in_palm = z <= -po + margin and ax <= px + margin and ay <= py + margin
             if in_finger or in_palm:
                 n_hit += 1

@@ -4,7 +4,8 @@ A grasp (grasp frame: origin between the pads, ``+x`` closing axis, ``+z`` appro
 frame: table at ``z = 0``; metres) passes when, with the fingers opened to :meth:`GripperChecks.opening`,
 no corner of a pad, finger bar or the palm box is below ``table_clearance``, no sample point of
 those boxes is inside the height-map solid (the observed object completed down to the table), at
-most ``collision_tolerance`` cloud points lie inside a finger or the palm, and at least
+most ``collision_tolerance`` cloud points lie inside a finger or the palm or on their way in (the
+boxes swept back along the approach over ``approach_sweep``, from the pre-grasp), and at least
 ``min_support`` points lie between the pads. A grasp that fails is tried again backed away
 along its approach (:meth:`GripperChecks.depths`); the first depth that passes is kept.
 The box model is :class:`~gpnet_ros.gripper.spec.GripperSpec`'s. Details: docs/PLANNERS.md.
@@ -19,6 +20,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from gpnet_ros.core.cell_defaults import PRE_GRASP_DISTANCE
 from gpnet_ros.core.grasp_frame import GraspPoses, backed_off, depth_steps
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.gripper.box_kernels import any_in_solid, box_hits
@@ -126,6 +128,11 @@ class GripperChecks:
             ``1 - depth_penalty * d / max_depth`` (contacts near the pads' tips hold less).
         collision_margin: growth of the gripper boxes for the cloud-point test.
         collision_tolerance: cloud points allowed inside the gripper (noise).
+        approach_sweep: the cloud-point test (the object's cloud and :meth:`clear_of_points`' other
+            objects) covers the gripper's path in from a pre-grasp this far back along the
+            approach: each finger and the palm swept back by it (the executor's
+            ``pre_grasp_distance``; 0: the grasp pose only). The height map and the shadow are
+            tested at the grasp pose only.
         use_heightmap: test the gripper against the height-map solid.
         heightmap_cell, heightmap_tolerance: grid cell and depth tolerance of that test.
         min_support: fewest cloud points between the pads.
@@ -145,6 +152,7 @@ class GripperChecks:
     depth_penalty: float = 0.3
     collision_margin: float = 0.001
     collision_tolerance: int = 2
+    approach_sweep: float = PRE_GRASP_DISTANCE
     use_heightmap: bool = True
     heightmap_cell: float = 0.004
     heightmap_tolerance: float = 0.003
@@ -216,7 +224,7 @@ class GripperChecks:
             return np.ones(len(grasps), dtype=bool)
         P = voxel_downsample(pts, self.voxel_size)
         hits, _ = self.cloud_counts(P, grasps.centres, grasps.rotations, grasps.widths, self.opening(grasps.widths),
-                                    support=False, limit=self.collision_tolerance)
+                                    support=False, limit=self.collision_tolerance, sweep=self.approach_sweep)
         return hits <= self.collision_tolerance
 
     # -- building blocks (the antipodal planner runs them on its own candidates) ----------------
@@ -286,7 +294,7 @@ class GripperChecks:
             support = np.zeros(len(idx), dtype=int)
             if good.any():
                 hits, support[good] = self.cloud_counts(P, c[good], Rt[good], wt[good], ot[good],
-                                                        limit=self.collision_tolerance)
+                                                        limit=self.collision_tolerance, sweep=self.approach_sweep)
                 good[good] = (hits <= self.collision_tolerance) & (support[good] >= self.min_support)
             return good, support
 
@@ -409,15 +417,16 @@ class GripperChecks:
         return ~any_in_solid(_f64(centres), _f64(R), 0.5 * _f64(opening), _f64(local), _f64(side),
                              _f64(hmap.origin), float(hmap.cell), _f64(hmap.heights), float(self.heightmap_tolerance))
 
-    def cloud_counts(self, P, centres, R, width, opening, support: bool = True, limit: int = -1
-                     ) -> tuple[np.ndarray, np.ndarray]:
+    def cloud_counts(self, P, centres, R, width, opening, support: bool = True, limit: int = -1,
+                     sweep: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Per grasp: cloud points inside the gripper, and points in the closing region (both
         (G,) int; the second all zero when ``support`` is False). For this count each finger is
         one box from its pad's inner face to the back of its bar (``pad_length/2`` down to the
         palm face), a little larger than the pad + bar pair; all boxes are grown by
         ``collision_margin``. ``limit`` >= 0: a grasp's count stops at ``limit + 1`` points
         inside (its closing-region count is then partial): enough to compare with a tolerance.
-        Compiled loops (gpnet_ros.gripper.box_kernels)."""
+        ``sweep`` >= 0: the finger and palm boxes reach that much further back along -approach
+        (the path in from a pre-grasp). Compiled loops (gpnet_ros.gripper.box_kernels)."""
         g = self.gripper
         if len(centres) == 0:
             return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
@@ -426,7 +435,7 @@ class GripperChecks:
         palm = np.array([g.palm_size[0] / 2, g.palm_size[1] / 2, g.tcp_depth])
         reach = 0.5 * _f64(width) + 0.003
         return box_hits(_f64(P).reshape(-1, 3), _f64(centres), _f64(R), 0.5 * _f64(opening), reach, finger, palm,
-                        float(self.collision_margin), int(limit), bool(support))
+                        float(self.collision_margin), int(limit), bool(support), float(sweep))
 
 
 def _f64(a) -> np.ndarray:

@@ -49,6 +49,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
 from gpnet_msgs.action import ExecuteGrasp
+from gpnet_ros.core.cell_defaults import PRE_GRASP_DISTANCE
 from gpnet_ros.core.request_checks import execute_goal_problem, grasp_candidate_problem
 from gpnet_ros.gripper.spec import STROKE
 from gpnet_ros.kinematics.ur5 import JOINT_NAMES, JointLimits
@@ -184,7 +185,7 @@ class UR5Executor(Node):
             ("velocity_scale", 1.0, "fraction of the UR5 joint velocity limit (180 deg/s)", (0.01, 1.0)),
             ("max_acceleration", 3.0, "joint acceleration limit, rad/s^2", (0.1, 40.0)),
             ("max_jerk", 15.0, "joint jerk limit, rad/s^3", (0.5, 1000.0)),
-            ("pre_grasp_distance", 0.10, "default back-off along -approach, m", (0.0, 0.5)),
+            ("pre_grasp_distance", PRE_GRASP_DISTANCE, "default back-off along -approach, m", (0.0, 0.5)),
             ("approach_speed", 0.25, "speed fraction for the final approach", (0.01, 1.0)),
             ("lift_speed", 0.5, "speed fraction for the lift", (0.01, 1.0)),
             ("table_z", 0.0, "table height in base_link, m", (-2.0, 2.0)),

@@ -47,7 +47,7 @@ class AntipodalPlanner:
         single_contact_width_bias: fraction ``beta`` of the room left in the stroke added to
             the width a single-contact march saw (docs/PLANNERS.md, step 4).
         open_width, pad_clearance, table_clearance, max_depth, depth_step, depth_penalty,
-        collision_margin, collision_tolerance, use_heightmap (also needed for single-contact
+        collision_margin, collision_tolerance, approach_sweep, use_heightmap (also needed for single-contact
         grasps), heightmap_cell, heightmap_tolerance, min_support: the gripper checks'
             parameters (:class:`~gpnet_ros.gripper.checks.GripperChecks`, :attr:`checks`).
         support_ref: points between the pads that give ``q_support = 1``.
@@ -82,6 +82,7 @@ class AntipodalPlanner:
     depth_penalty: float = _C.depth_penalty
     collision_margin: float = _C.collision_margin
     collision_tolerance: int = _C.collision_tolerance
+    approach_sweep: float = _C.approach_sweep
     use_heightmap: bool = _C.use_heightmap
     heightmap_cell: float = _C.heightmap_cell
     heightmap_tolerance: float = _C.heightmap_tolerance

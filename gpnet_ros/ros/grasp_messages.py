@@ -10,6 +10,7 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from gpnet_msgs.msg import Grasp, GraspArray
+from gpnet_ros.core.cell_defaults import PRE_GRASP_DISTANCE
 from gpnet_ros.core.grasp_frame import GraspPoses
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.core.gripper_outline import gripper_segments
@@ -39,7 +40,7 @@ def to_pose_array(grasps: GraspSet, header: Header) -> PoseArray:
 
 #: The 2F-85 on a UR flange: tool0 is this far behind the grasp frame along -approach, metres.
 TCP_OFFSET = GripperSpec().tcp_depth
-APPROACH_DISTANCE = 0.10
+APPROACH_DISTANCE = PRE_GRASP_DISTANCE
 
 
 def tool0_centres(grasps: GraspSet, tcp_offset: float = TCP_OFFSET, back_off: float = 0.0) -> np.ndarray:

@@ -18,7 +18,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from gpnet_ros.core.cell_defaults import LIFT_HEIGHT
+from gpnet_ros.core.cell_defaults import LIFT_HEIGHT, PRE_GRASP_DISTANCE
 from gpnet_ros.core.request_checks import width_problem
 from gpnet_ros.gripper.checks import open_gripper_bounds
 from gpnet_ros.gripper.spec import GripperSpec
@@ -66,7 +66,7 @@ class ExecutionConfig:
     ``line_step`` m); False, or where a line has no IK all along, they are joint-space moves.
     Speeds are fractions of the joint limits (velocity, acceleration and jerk alike)."""
 
-    pre_grasp_distance: float = 0.10
+    pre_grasp_distance: float = PRE_GRASP_DISTANCE
     lift_height: float = LIFT_HEIGHT   # the protocol's TCP lift (gpnet_ros.core.cell_defaults)
     approach_speed: float = 0.25
     lift_speed: float = 0.5
