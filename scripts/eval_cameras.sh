@@ -4,14 +4,19 @@
 # hand-eye error, with the pipeline's corrections (the level-table correction, and the hand-eye
 # calibration once at the start where there is a hand-eye error: the defaults), then without.
 # Resumable: a condition whose results.json exists is skipped. Usage: bash scripts/eval_cameras.sh [OUT]
+# ONLY="ideal dex ..." runs only the conditions named (two shells with halves use both cores).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 source scripts/eval_common.sh
 OUT=${1:-runs/cameras}
 mkdir -p "$OUT"
+wanted() {   # NAME: not done yet, and named by ONLY (when set)
+  if [ -n "${ONLY:-}" ] && [[ " $ONLY " != *" $1 "* ]]; then return 1; fi
+  if [ -f "$OUT/$1/results.json" ]; then echo "[cameras] $1: done already"; return 1; fi
+}
 run() {   # NAME ARGS...
   local name=$1; shift
-  if [ -f "$OUT/$name/results.json" ]; then echo "[cameras] $name: done already"; return; fi
+  wanted "$name" || return 0
   echo "[cameras] $name: gpnet protocol $* ($(date -u +%H:%M))"
   .venv/bin/gpnet protocol "${PROTOCOL[@]}" --trials 3 --planner gpnet --planner antipodal "$@" \
     --out "$OUT/$name" > "$OUT/$name.log" 2>&1 || echo "[cameras] $name: failed (see $OUT/$name.log)"
@@ -30,14 +35,14 @@ run d435_10mm_1deg_uncorrected --camera d435 --extrinsic-error 0.01,1 --no-calib
 run dex_uncorrected --camera dex --no-level-table
 run d435_uncorrected --camera d435 --no-level-table
 # clutter: a pile of 5, 20 rounds, under d435 + 10 mm / 1 deg (calibrated, level table)
-if [ ! -f "$OUT/clutter_d435_10mm_1deg/results.json" ]; then
+if wanted clutter_d435_10mm_1deg; then
   echo "[cameras] clutter_d435_10mm_1deg ($(date -u +%H:%M))"
   .venv/bin/gpnet clutter --scene pile --objects 5 --rounds 20 --camera d435 --extrinsic-error 0.01,1 \
     --out "$OUT/clutter_d435_10mm_1deg" > "$OUT/clutter_d435_10mm_1deg.log" 2>&1 || echo "[cameras] clutter failed"
   tail -n 8 "$OUT/clutter_d435_10mm_1deg.log"
 fi
 # over ROS: 10 of the validation objects x 3 (the ROS demo calibrates through ur5_executor)
-if [ ! -f "$OUT/demo_d435_10mm_1deg/results.json" ]; then
+if wanted demo_d435_10mm_1deg; then
   echo "[cameras] demo_d435_10mm_1deg ($(date -u +%H:%M))"
   .venv/bin/gpnet demo "${PROTOCOL[@]:0:20}" --trials 3 --camera d435 --extrinsic-error 0.01,1 \
     --out "$OUT/demo_d435_10mm_1deg" > "$OUT/demo_d435_10mm_1deg.log" 2>&1 || echo "[cameras] demo failed"

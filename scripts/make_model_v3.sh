@@ -6,8 +6,8 @@
 # (about 3 minutes). Log: runs/gpnet_v3.log.
 # Usage: bash scripts/make_model_v3.sh          (train; STEPS=N to stop earlier)
 #        bash scripts/make_model_v3.sh save     (the run, pruned, into checkpoints/v3/ for a commit)
-# DATA, RUN, KEPT and CONFIG override the label sets, the run folder, its committed copy and the
-# training config (default config/gpnet_v3.yaml), e.g. the
+# DATA, RUN, KEPT, CONFIG and INIT override the label sets, the run folder, its committed copy, the
+# training config (default config/gpnet_v3.yaml) and the weights it starts from, e.g. the
 # shape-version-3 cylinders (docs/DATASETS.md):
 #   DATA="labels/gpnet_v2:random_urdfs,families labels/gpnet_v3_categories" RUN=runs/gpnet_v3s \
 #   KEPT=checkpoints/v3/gpnet_v3s bash scripts/make_model_v3.sh
@@ -17,6 +17,7 @@ GPNET=.venv/bin/gpnet
 RUN="${RUN:-runs/gpnet_v3}"
 KEPT="${KEPT:-checkpoints/v3/gpnet_v3}"
 CONFIG="${CONFIG:-config/gpnet_v3.yaml}"
+INIT="${INIT:-models/gpnet.pt}"
 read -r -a DATA_SETS <<< "${DATA:-labels/gpnet_v2}"
 if [ "${1:-}" = save ]; then  # last.pt without the optimiser state, best.pt, history.jsonl
   .venv/bin/python -m gpnet_ros.training.prune "$RUN" "$KEPT"
@@ -28,5 +29,5 @@ fi
 extra=(); [ -n "${STEPS:-}" ] && extra=(--steps "$STEPS")
 mkdir -p runs
 "$GPNET" train --data "${DATA_SETS[@]}" --objects data/objects --config "$CONFIG" \
-  --init models/gpnet.pt --out "$RUN" --resume "${extra[@]}" >> "$RUN.log" 2>&1
+  --init "$INIT" --out "$RUN" --resume "${extra[@]}" >> "$RUN.log" 2>&1
 echo "done: $RUN/best.pt"

@@ -249,6 +249,15 @@ def test_eval_cli_takes_several_shards_and_a_val_split(shards, tmp_path):
     planners = json.loads((tmp_path / "two" / "results.json").read_text())["planners"]
     assert set(planners) == {"gpnet", "gpnet_v2", "v2_c64"}
     assert planners["v2_c64"]["config"]["num_contacts"] == 64 and planners["gpnet_v2"]["config"]["num_contacts"] is None
+    # gpnet compare pairs planners of the same views, in one run or across runs of the same objects
+    two = tmp_path / "two" / "results.json"
+    same = run(gpnet("compare", f"{two}:gpnet", f"{two}:gpnet_v2", "--metric", "rule_success"))
+    assert same.returncode == 0, same.stderr
+    assert "resolution" in same.stdout and "| +0.000 | [+0.000, +0.000] | 0.000 | 1 | 1 |" in same.stdout
+    other = run(gpnet("compare", f"{out / 'results.json'}:antipodal", f"{two}:gpnet", "--metric", "rule_success"))
+    assert other.returncode == 2 and "other objects" in other.stderr
+    missing = run(gpnet("compare", f"{out / 'results.json'}:gpnet", f"{out / 'results.json'}:antipodal"))
+    assert missing.returncode == 2 and "no planner 'gpnet'" in missing.stderr
     wrong = run(gpnet("eval", "--checkpoint", f"gpnet_v2={v2}", "--contacts", "other=64", "--data", shards[0],
                       "--out", out))
     assert wrong.returncode == 2 and "--contacts wants NAME=N" in wrong.stderr

@@ -181,3 +181,52 @@ def test_online_views_draw_camera_presets(small, objects_dir, tmp_path):
     cfg = tmp_path / "cfg.yaml"
     cfg.write_text("train:\n  view_cameras: [ideal, dex]\n")
     assert load_config(cfg)[1].view_cameras == ("ideal", "dex")
+
+
+def test_online_views_carry_a_drawn_hand_eye_error(small, objects_dir, tmp_path):
+    """``view_extrinsic_error``: each cloud is moved rigidly (distances between its points kept)
+    by a hand-eye error of at most the sizes given, repeatably; its centroid moves by more than
+    nothing and by no more than the error's translation plus its rotation's lever arm (the
+    camera is at most 0.6 m away)."""
+    from gpnet_ros.training.online_views import believed_cloud, render_cloud
+    from gpnet_ros.training.train_config import load_config
+
+    objects, _ = load_label_split(FIXTURE, objects_dir / FIXTURE.name, "train")
+    plain = render_cloud(objects[0], np.random.default_rng(5), OnlineViewConfig(), _Renderers(1))
+    moved = render_cloud(objects[0], np.random.default_rng(5), OnlineViewConfig(extrinsic_error=(0.01, 1.0)),
+                         _Renderers(1))
+    again = render_cloud(objects[0], np.random.default_rng(5), OnlineViewConfig(extrinsic_error=(0.01, 1.0)),
+                         _Renderers(1))
+    assert np.array_equal(moved, again) and moved.shape == plain.shape
+    assert np.allclose(np.linalg.norm(moved - moved[0], axis=1), np.linalg.norm(plain - plain[0], axis=1), atol=1e-9)
+    shift = np.linalg.norm(moved.mean(axis=0) - plain.mean(axis=0))
+    assert 0 < shift <= 0.01 + np.deg2rad(1.0) * 0.6
+    # the formula: the real camera's points placed by the believed pose
+    T_oc = np.eye(4)
+    T_oc[:3, 3] = [0.0, 0.0, 0.5]
+    assert np.allclose(believed_cloud(T_oc[None, :3, 3], T_oc, (0.0, 0.0), np.random.default_rng(0)), T_oc[:3, 3])
+    with pytest.raises(ValueError, match="view_extrinsic_error"):
+        TrainConfig(view_extrinsic_error=(0.01,))
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text("train:\n  view_extrinsic_error: [0.003, 0.5]\n  train_fraction: 0.25\n")
+    assert load_config(cfg)[1].view_extrinsic_error == (0.003, 0.5)
+
+
+def test_a_training_share_is_nested_and_fixed_by_the_names(small, objects_dir):
+    """``train_fraction``: a quarter is inside a half is inside the whole, whatever order the
+    objects come in; out-of-range shares are refused."""
+    from gpnet_ros.training.train_data import training_share
+
+    class Named:
+        def __init__(self, name):
+            self.name = name
+
+    objs = [Named(f"obj_{i:03d}") for i in range(40)]
+    quarter, half = training_share(objs, 0.25), training_share(objs, 0.5)
+    assert len(quarter) == 10 and len(half) == 20 and len(training_share(objs, 1.0)) == 40
+    assert {o.name for o in quarter} < {o.name for o in half}
+    assert [o.name for o in training_share(objs[::-1], 0.25)] == [o.name for o in quarter][::-1]
+    assert len(training_share(objs, 0.01)) == 1
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError, match="train_fraction"):
+            TrainConfig(train_fraction=bad)

@@ -48,6 +48,27 @@ def add_parser(sub) -> None:
                    help="contact points the --checkpoint planner NAME samples per cloud (default: its model's "
                         "`contacts`); fewer proposals, less time")
     p.set_defaults(func=_run)
+    p = sub.add_parser("compare", help="paired differences of planners evaluated on the same views (gpnet eval "
+                                       "runs), with 95%% intervals and the set's resolution")
+    p.add_argument("reference", metavar="RESULTS:PLANNER", help="e.g. runs/val8/results.json:gpnet")
+    p.add_argument("others", metavar="RESULTS:PLANNER", nargs="+", help="each minus the reference")
+    p.add_argument("--metric", default="sim_success", choices=("sim_success", "rule_success", "rule_coverage"))
+    p.add_argument("--k", type=int, default=10, help="the rate@k%% compared (default 10)")
+    p.set_defaults(func=_compare)
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from gpnet_ros.eval.compare import CompareError, compare, comparison_table, load_rates
+
+    try:
+        ref = load_rates(args.reference, args.metric, args.k)
+        rows = [compare(load_rates(o, args.metric, args.k), ref, args.metric, args.k) for o in args.others]
+    except CompareError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{args.metric}@{args.k}%, mean over objects; 95% bootstrap interval over objects (2000 resamples)")
+    print(comparison_table(rows))
+    return 0
 
 
 def _checkpoint_planner(name: str, path: Path, contacts: int | None = None):
@@ -138,7 +159,8 @@ def _run_in(args: argparse.Namespace, cache: Path) -> int:
         out = args.out / key if len(sections) > 1 else args.out
         title = (args.title + " — " if args.title else "") + desc
         paths = write_report(results, out, title,
-                             data={"description": desc, "split": args.split if key == "dataset" else None})
+                             data={"description": desc, "split": args.split if key == "dataset" else None,
+                                   "camera": args.camera.name if args.camera is not None else None})
         print(markdown_table(results, title))
         print(f"wrote {paths['json']}, {paths['table']}, {paths['plot']}")
     return 0

@@ -33,10 +33,13 @@ class OnlineViewConfig:
     (gpnet_ros.sim.views defaults), depth noise, at least ``min_points`` points a view.
     ``cameras``: camera-model presets (gpnet_ros.sim.depth_camera, e.g. ``("ideal", "d435@424x240",
     "dex")``), one drawn per view from its generator, rendered with its intrinsics and noise;
-    empty: the cell camera's intrinsics with ``depth_noise_std`` (the views before the presets)."""
+    empty: the cell camera's intrinsics with ``depth_noise_std`` (the views before the presets).
+    ``extrinsic_error``: (metres, degrees): every cloud is carried through a hand-eye error drawn
+    per view, uniform up to those sizes, random axes (:func:`believed_cloud`); empty: none."""
 
     depth_noise_std: float = DEPTH_NOISE
     cameras: tuple[str, ...] = ()
+    extrinsic_error: tuple[float, ...] = ()
     min_points: int = 50
     cache_objects: int = 16          # renderers a worker keeps (one PyBullet client each)
 
@@ -67,9 +70,32 @@ def render_cloud(obj: ObjectData, rng: np.random.Generator, views: OnlineViewCon
                  renderers: _Renderers) -> np.ndarray:
     """One online view (N, 3) of ``obj`` in its object frame, camera (and preset) and noise drawn
     from ``rng``."""
+    renderer, target = renderers.get(obj)
+    view = _render(obj, rng, views, renderer, target)
+    if views.extrinsic_error and len(view.points):
+        return believed_cloud(view.points.astype(float), view.T_object_camera, views.extrinsic_error, rng)
+    return view.points.astype(float)
+
+
+def believed_cloud(points: np.ndarray, T_object_camera: np.ndarray, sizes: tuple[float, ...],
+                   rng: np.random.Generator) -> np.ndarray:
+    """``points`` (N, 3, object frame, seen by the camera at ``T_object_camera``) where a robot
+    whose camera pose is off by a hand-eye error (gpnet_ros.sim.depth_camera.HandEyeError, sizes
+    drawn uniformly up to ``sizes`` = (metres, degrees), axes from ``rng``) places them:
+    ``T_oc E^-1 T_oc^-1 p`` with ``E = T_believed_real``."""
+    from gpnet_ros.sim.depth_camera import HandEyeError
+
+    error = HandEyeError(float(rng.uniform(0.0, sizes[0])), float(rng.uniform(0.0, sizes[1])),
+                         int(rng.integers(2 ** 31)))
+    T = T_object_camera @ np.linalg.inv(error.matrix()) @ np.linalg.inv(T_object_camera)
+    return points @ T[:3, :3].T + T[:3, 3]
+
+
+def _render(obj: ObjectData, rng: np.random.Generator, views: OnlineViewConfig, renderer, target):
+    """One random view of ``obj`` through a preset drawn from ``views.cameras`` (or the cell
+    camera with ``views.depth_noise_std``)."""
     from gpnet_ros.sim.views import CameraIntrinsics, render_random_view
 
-    renderer, target = renderers.get(obj)
     if views.cameras:
         from gpnet_ros.sim.depth_camera import camera_model
 
@@ -79,7 +105,7 @@ def render_cloud(obj: ObjectData, rng: np.random.Generator, views: OnlineViewCon
     else:
         view = render_random_view(renderer, target, obj.render.T_world_object, rng, CameraIntrinsics(),
                                   views.depth_noise_std, views.min_points)
-    return view.points.astype(float)
+    return view
 
 
 def online_sample(objects: list[ObjectData], seed: int, step: int, index: int, config, model_config: GPNetConfig,

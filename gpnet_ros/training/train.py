@@ -265,7 +265,8 @@ def _train(data: Path | Sequence[Path], out: Path, model_config: GPNetConfig, co
                time.time() - state.elapsed)
     history = HistoryLog(out / "history.jsonl", state.history) if rank == 0 else None
     prefetch = SamplePrefetcher(sets.objects, config.seed, config, model_config, mine, state.start, config.steps,
-                                views=OnlineViewConfig(cameras=tuple(config.view_cameras)),
+                                views=OnlineViewConfig(cameras=tuple(config.view_cameras),
+                                                      extrinsic_error=tuple(config.view_extrinsic_error)),
                                 workers=config.render_workers) if sets.online and not config.stored_views else None
     try:
         _steps(run, bar, history, prefetch)

@@ -44,12 +44,21 @@ class TrainConfig:
     render_workers: int = 1        # processes rendering online views beside the step (label sets)
     view_cameras: tuple = ()       # camera presets the online views draw from, one per view (docs/CAMERAS.md;
                                    # e.g. [ideal, d435@424x240, dex]); () = the cell camera with 1 mm noise
+    view_extrinsic_error: tuple = ()  # (M, DEG): each online view's cloud carried through a hand-eye error
+                                   # drawn uniformly up to M metres and DEG degrees, random axes (labels kept)
+    train_fraction: float = 1.0    # train on this share of each set's training objects (a learning curve):
+                                   # the first by a hash of their names, so a smaller share is inside a larger
 
     def __post_init__(self) -> None:
         from gpnet_ros.sim.depth_camera import camera_model
 
         for name in self.view_cameras:
             camera_model(str(name))    # ValueError naming the presets for an unknown one
+        if not 0.0 < self.train_fraction <= 1.0:
+            raise ValueError(f"train_fraction must be in (0, 1], got {self.train_fraction}")
+        if self.view_extrinsic_error and (len(self.view_extrinsic_error) != 2
+                                          or min(self.view_extrinsic_error) < 0):
+            raise ValueError(f"view_extrinsic_error must be (metres, degrees) >= 0, got {self.view_extrinsic_error}")
     stored_views: int = 0          # label sets: 0 renders every cloud online; N > 0 renders N fixed views per
                                    # object once (no noise, cached) and trains on those: the stored-views baseline
 
@@ -79,6 +88,8 @@ def load_config(path: Path | None) -> tuple[GPNetConfig, TrainConfig]:
     train = dict(raw.get("train") or {})
     if "view_cameras" in train:
         train["view_cameras"] = tuple(str(c) for c in train["view_cameras"] or ())
+    if "view_extrinsic_error" in train:
+        train["view_extrinsic_error"] = tuple(float(v) for v in train["view_extrinsic_error"] or ())
     return model, TrainConfig(**train)
 
 

@@ -10,7 +10,9 @@ of DDP processes see the same clouds.
 """
 from __future__ import annotations
 
+import hashlib
 import logging
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -61,6 +63,7 @@ def load_training_data(data: Path | Sequence[Path], objects_dir: Path | None, co
     objects, manifests = [], []
     for root in roots:
         objs, manifest = load_split(root, "train")
+        objs = training_share(objs, config.train_fraction)
         objects += objs
         manifests.append(manifest)
     val_objects = validation_objects(roots, config.val_objects, config.val_views) if rank == 0 else []
@@ -73,6 +76,7 @@ def _label_sets(roots: list[Path], base: Path, config: TrainConfig, rank: int) -
     for i, root in enumerate(roots):
         objects_dir = base / label_set_folder(root).name   # one folder per set, whichever shards are used
         objs, manifest = load_label_split(root, objects_dir, "train")
+        objs = training_share(objs, config.train_fraction)
         if config.stored_views:
             for obj in objs:
                 obj.views = fixed_views(obj, objects_dir, config.stored_views)
@@ -82,6 +86,18 @@ def _label_sets(roots: list[Path], base: Path, config: TrainConfig, rank: int) -
         if rank == 0 and share:
             val_objects += label_validation_objects(root, objects_dir, share, config.val_views)
     return TrainingData(roots, True, objects, manifests, val_objects)
+
+
+def training_share(objects: list[ObjectData], fraction: float) -> list[ObjectData]:
+    """The first ``ceil(fraction * len(objects))`` of ``objects`` ordered by the SHA-256 of their
+    names, in their own order: a share of a set that depends on the names only, nested (a
+    smaller share is inside a larger one) and spread over the set's shards and categories."""
+    if fraction >= 1.0:
+        return list(objects)
+    keep = math.ceil(fraction * len(objects))
+    ranked = sorted(range(len(objects)), key=lambda i: hashlib.sha256(objects[i].name.encode()).hexdigest())
+    chosen = set(ranked[:keep])
+    return [o for i, o in enumerate(objects) if i in chosen]
 
 
 def draw_batch(objects: list[ObjectData], step: int, indices: range, config: TrainConfig,
