@@ -6,6 +6,7 @@
 # (about 3 minutes). Log: runs/gpnet_v3.log.
 # Usage: bash scripts/make_model_v3.sh          (train; STEPS=N to stop earlier)
 #        bash scripts/make_model_v3.sh save     (the run, pruned, into checkpoints/v3/ for a commit)
+# FRACTION=F trains on that share of the training objects (a learning curve).
 # DATA, RUN, KEPT, CONFIG and INIT override the label sets, the run folder, its committed copy, the
 # training config (default config/gpnet_v3.yaml) and the weights it starts from, e.g. the
 # shape-version-3 cylinders (docs/DATASETS.md):
@@ -26,7 +27,8 @@ fi
 if [ ! -f "$RUN/last.pt" ] && [ -f "$KEPT/last.pt" ]; then  # a committed run resumes here
   mkdir -p "$RUN" && cp "$KEPT/"* "$RUN/"
 fi
-extra=(); [ -n "${STEPS:-}" ] && extra=(--steps "$STEPS")
+extra=(); [ -n "${STEPS:-}" ] && extra+=(--steps "$STEPS")
+[ -n "${FRACTION:-}" ] && extra+=(--train-fraction "$FRACTION")
 mkdir -p runs
 "$GPNET" train --data "${DATA_SETS[@]}" --objects data/objects --config "$CONFIG" \
   --init "$INIT" --out "$RUN" --resume "${extra[@]}" >> "$RUN.log" 2>&1

@@ -104,6 +104,25 @@ def test_protocol_command_writes_the_table(tmp_path, capsys):
     assert "unknown planner" in capsys.readouterr().out
 
 
+@pytest.mark.slow
+def test_the_protocol_keeps_the_calibration_it_ran_at_the_start(tmp_path):
+    """With a hand-eye error the protocol calibrates once (the default) and writes the
+    calibration's answer into results.json and results.md; without one, none is written."""
+    import json
+
+    from gpnet_ros.cli.main import main
+
+    out = tmp_path / "proto"
+    assert main(["protocol", "--object", "soda_can:1001", "--trials", "1", "--planner", "antipodal",
+                 "--camera", "d435", "--extrinsic-error", "0.01,1", "--out", str(out)]) == 0
+    answer = json.loads((out / "results.json").read_text())["calibration"]
+    assert answer.startswith("calibrated from 6 poses") and "depth scale" in answer
+    assert f"Hand-eye calibration at the start: {answer}" in (out / "results.md").read_text()
+    assert main(["protocol", "--object", "soda_can:1001", "--trials", "1", "--planner", "antipodal",
+                 "--out", str(tmp_path / "plain")]) == 0
+    assert "calibration" not in json.loads((tmp_path / "plain" / "results.json").read_text())
+
+
 def test_pad_torsion_is_a_switch_of_the_protocol_and_clutter_commands(tmp_path):
     """--pad-torsion gives the cell's pads pad_spinning_friction() (default 0), says so in the
     protocol's results.md, and the clutter command takes it too."""

@@ -200,7 +200,7 @@ def _run_in(args: argparse.Namespace, cache: Path) -> int:
     results: dict[str, list[dict]] = {}
     config = cell_config(args)
     with RobotCell(config, cache_dir=cache) as cell, ExitStack() as stack:
-        calibrate_if_asked(args, cell, "protocol")
+        calibration = calibrate_if_asked(args, cell, "protocol")
         label_world = None
         if args.label_replay:   # the label trial's world, beside the cell's
             label_world = stack.enter_context(TrialWorld(cell.config.gripper, cache_dir=cache,
@@ -233,7 +233,8 @@ def _run_in(args: argparse.Namespace, cache: Path) -> int:
         + (", coupled fingers" if config.coupled_fingers else "") \
         + ("" if config.torque_squeeze else ", position-motor squeeze")
     write_report(results, args.out, f"Lift protocol in simulation, in one process (gpnet protocol, "
-                                    f"{camera_description(args)}{torsion})")
+                                    f"{camera_description(args)}{torsion})",
+                 calibration=calibration.result.describe() if calibration is not None else "")
     print(markdown_table(results))
     print(f"results: {args.out / 'results.md'}, {args.out / 'results.json'}")
     return 0

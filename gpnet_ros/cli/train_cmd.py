@@ -25,6 +25,8 @@ def add_parser(sub) -> None:
     p.add_argument("--naive", action="store_true", help="train GPNet-Naive")
     p.add_argument("--steps", type=int, default=None, help="override train.steps")
     p.add_argument("--threads", type=int, default=None, help="override train.threads (torch CPU threads)")
+    p.add_argument("--train-fraction", type=float, default=None,
+                   help="override train.train_fraction: train on this share of the training objects (0-1]")
     p.set_defaults(func=_run)
 
 
@@ -45,6 +47,12 @@ def _run(args: argparse.Namespace) -> int:
         train_config = replace(train_config, steps=args.steps)
     if args.threads is not None:
         train_config = replace(train_config, threads=args.threads)
+    if args.train_fraction is not None:
+        try:
+            train_config = replace(train_config, train_fraction=args.train_fraction)
+        except ValueError as exc:
+            print(f"gpnet train: error: {exc}", file=sys.stderr)
+            return 2
     if args.init is not None and not args.init.is_file():
         print(f"gpnet train: --init {args.init}: no such checkpoint")
         return 2

@@ -75,25 +75,33 @@ def trial_outcome(rec: dict) -> str:
     return text
 
 
-def write_results_json(results: dict[str, list[dict]], out_dir: Path, complete: bool = True) -> dict:
+def write_results_json(results: dict[str, list[dict]], out_dir: Path, complete: bool = True,
+                       calibration: str = "") -> dict:
     """``out_dir/results.json`` (summaries and records without clouds), written atomically, so a
-    run that is killed keeps every trial written before; ``complete`` False marks a partial run.
+    run that is killed keeps every trial written before; ``complete`` False marks a partial run;
+    ``calibration``: the hand-eye calibration's answer at the start ("" when none ran).
     Returns the summaries."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     sums = {p: summarize(r) for p, r in results.items()}
     plain = {p: [{k: v for k, v in rec.items() if k not in _PICTURE_KEYS} for rec in recs]
              for p, recs in results.items()}
-    atomic_write_text(out_dir / "results.json", json.dumps({"summary": sums, "trials": plain, "complete": complete},
-                                                           indent=1, default=_jsonable))
+    doc = {"summary": sums, "trials": plain, "complete": complete}
+    if calibration:
+        doc["calibration"] = calibration
+    atomic_write_text(out_dir / "results.json", json.dumps(doc, indent=1, default=_jsonable))
     return sums
 
 
-def write_report(results: dict[str, list[dict]], out_dir: Path, title: str = "Lift protocol in simulation") -> dict:
-    """results.json, results.md, and results_<planner>.png in ``out_dir``; returns the summaries."""
+def write_report(results: dict[str, list[dict]], out_dir: Path, title: str = "Lift protocol in simulation",
+                 calibration: str = "") -> dict:
+    """results.json, results.md, and results_<planner>.png in ``out_dir``; returns the summaries.
+    ``calibration``: the hand-eye calibration's answer at the start, kept in both files."""
     out_dir = Path(out_dir)
-    sums = write_results_json(results, out_dir)
+    sums = write_results_json(results, out_dir, calibration=calibration)
     md = [f"# {title}\n", markdown_table(results)]
+    if calibration:
+        md.append(f"\nHand-eye calibration at the start: {calibration}\n")
     for p, s in sums.items():
         md.append(f"\n{p}: median planning {s['median_planning_s']:.2f} s, "
                   f"median execution {s['median_execution_s']:.2f} s "

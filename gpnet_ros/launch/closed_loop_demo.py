@@ -75,6 +75,14 @@ class _Progress:
         return False
 
 
+def _read_calibration(run_out: Path) -> str:
+    """The hand-eye calibration's answer that the protocol node wrote into its results ("" if none)."""
+    try:
+        return str(json.loads((run_out / "results.json").read_text()).get("calibration", ""))
+    except (OSError, ValueError):
+        return ""
+
+
 def _read_trials(run_out: Path, planner: str, clutter: bool = False) -> list[dict] | dict | None:
     """What the protocol node wrote for ``planner`` (all of it, or that of a run cut short):
     grasp_trial's trial records, or clutter_trial's {summary, rounds}."""
@@ -259,7 +267,9 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
         src = out_dir / planner / f"results_{planner}.png"
         if src.is_file():
             (out_dir / src.name).write_bytes(src.read_bytes())
-    sums = write_report(results, out_dir, "Lift protocol in simulation (UR5 + 2F-85, PyBullet)")
+    calibration = next((c for c in (_read_calibration(out_dir / p) for p in planners) if c), "")
+    sums = write_report(results, out_dir, "Lift protocol in simulation (UR5 + 2F-85, PyBullet)",
+                        calibration=calibration)
     table = markdown_table(results)
     print("\n" + table)
     for p, s in sums.items():

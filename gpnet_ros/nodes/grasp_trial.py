@@ -56,7 +56,8 @@ class GraspTrial(TrialNode):
         out = Path(str(self._p["out_dir"]))
 
         def done(rec: TrialRecord, records: list[TrialRecord]) -> None:
-            write_results_json({self.planner_name: [r.report_row() for r in records]}, out, complete=False)
+            write_results_json({self.planner_name: [r.report_row() for r in records]}, out, complete=False,
+                               calibration=self.calibration)
             self.get_logger().info(f"{rec.object} trial {rec.trial + 1}/{trials}: " + trial_outcome(rec.to_dict()))
 
         # a node gone for good (respawned ones are retried) raises RuntimeError: that trial fails
@@ -64,7 +65,7 @@ class GraspTrial(TrialNode):
                                success_height=float(self._p["success_height"]), errors=(RuntimeError,),
                                on_record=done)
         rows = {self.planner_name: [r.report_row() for r in records]}
-        write_report(rows, out)
+        write_report(rows, out, calibration=self.calibration)
         print(markdown_table(rows), flush=True)
         self.get_logger().info(f"results in {out}/results.md")
         return 0
