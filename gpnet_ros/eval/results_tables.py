@@ -50,20 +50,20 @@ ROS30 = ("v4/seeded/demo_ros30_even", "v4/seeded/demo_ros30_odd")
 MAKE_DEMO = "v5/make_demo"
 #: the camera runs (scripts/eval_cameras.sh): (the camera and what the pipeline does, folder)
 CAMERAS = (
-    ("`ideal` (the cell's camera before the presets)", "v5/cameras/ideal"),
-    ("`d435`", "v5/cameras/d435"),
-    ("`d435` + 3 mm / 0.5 deg, calibrated", "v5/cameras/d435_3mm_05deg"),
-    ("`d435` + 10 mm / 1 deg, calibrated", "v5/cameras/d435_10mm_1deg"),
-    ("`dex`", "v5/cameras/dex"),
-    ("`d435`, no level-table correction", "v5/cameras/d435_uncorrected"),
-    ("`d435` + 3 mm / 0.5 deg, level table only", "v5/cameras/d435_3mm_05deg_level_only"),
-    ("`d435` + 10 mm / 1 deg, level table only", "v5/cameras/d435_10mm_1deg_level_only"),
-    ("`d435` + 10 mm / 1 deg, no correction", "v5/cameras/d435_10mm_1deg_uncorrected"),
-    ("`dex`, no level-table correction", "v5/cameras/dex_uncorrected"),
+    ("`ideal` (the cell's camera before the presets)", "v6/cameras/ideal"),
+    ("`d435`", "v6/cameras/d435"),
+    ("`d435` + 3 mm / 0.5 deg, calibrated", "v6/cameras/d435_3mm_05deg"),
+    ("`d435` + 10 mm / 1 deg, calibrated", "v6/cameras/d435_10mm_1deg"),
+    ("`dex`", "v6/cameras/dex"),
+    ("`d435`, no level-table correction", "v6/cameras/d435_uncorrected"),
+    ("`d435` + 3 mm / 0.5 deg, level table only", "v6/cameras/d435_3mm_05deg_level_only"),
+    ("`d435` + 10 mm / 1 deg, level table only", "v6/cameras/d435_10mm_1deg_level_only"),
+    ("`d435` + 10 mm / 1 deg, no correction", "v6/cameras/d435_10mm_1deg_uncorrected"),
+    ("`dex`, no level-table correction", "v6/cameras/dex_uncorrected"),
 )
-CAMERA_CLUTTER = "v5/cameras/clutter_d435_10mm_1deg"
-CAMERA_HEADLINE = "v5/cameras/d435_10mm_1deg"
-CAMERA_DEMO = "v5/cameras/demo_d435_10mm_1deg"
+CAMERA_CLUTTER = "v6/cameras/clutter_d435_10mm_1deg"
+CAMERA_HEADLINE = "v6/cameras/d435_10mm_1deg"
+CAMERA_DEMO = "v6/cameras/demo_d435_10mm_1deg"
 #: evaluation sets: (label, folder, name of the shipped model in that run)
 EVAL_SETS = (("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v3/val_real_contacts", "v2"),
              ("pybullet_data's 8 named objects x 4 views", "v3/named_v3_64", "gpnet_v2"))
