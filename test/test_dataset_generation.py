@@ -296,3 +296,26 @@ def test_harness_reports_graspable_objects_apart(full_run, tmp_path):
     assert r["overall_graspable"]["rule_success"][10] == pytest.approx(np.mean(rows[1:]))
     table = markdown_table(res)
     assert f"without the 1 whose ground truth has no positive ({objects[0].name};" in table
+
+
+@pytest.mark.slow
+def test_a_category_opening_labels_bowl_rim_pinches_as_the_executor_opens(tmp_path):
+    """``open_width_by_category``: a bowl's grasps trialled with the jaws opened to the full
+    stroke (as the executor and the evaluation open them) instead of width + margin: the depth
+    search and the trials see the wide-open inner finger, so the bowl's labels change; another
+    category's do not. A config without the map stores no key (the manifests of older sets read
+    back unchanged)."""
+    from gpnet_ros.data.generate import generate_object_arrays
+    from gpnet_ros.gripper.spec import STROKE
+
+    objects = tmp_path / "objects"
+    generate_objects(objects, 1, seed=0, categories=("bowl", "soda_can"))
+    base = GenerateConfig(grasps_per_object=40, views=0, seed=3)
+    stroke = dataclasses.replace(base, open_width_by_category={"bowl": STROKE})
+    assert "open_width_by_category" not in base.to_dict() and stroke.to_dict()["open_width_by_category"]
+    assert stroke.trial_for("bowl").open_width == STROKE and stroke.trial_for("mug") == base.trial
+    for path in sorted(objects.glob("*.json")):
+        plain, _ = generate_object_arrays(path, base)
+        opened, _ = generate_object_arrays(path, stroke)
+        same = all(np.array_equal(plain[k], opened[k]) for k in ("grasp_centres", "grasp_depths", "grasp_labels"))
+        assert same == ("bowl" not in path.name), path.name

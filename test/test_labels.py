@@ -140,6 +140,15 @@ def test_the_v3_categories_recipe_is_v2s_categories_shard_with_shape_version_3()
     assert ShardRecipe(**v3.shards[0].to_dict()) == v3.shards[0]
 
 
+def test_the_v4_categories_recipe_is_v3s_with_the_bowls_opened_to_the_stroke():
+    from gpnet_ros.gripper.spec import STROKE
+
+    config = Path(__file__).resolve().parents[1] / "config"
+    v3, v4 = read_recipe(config / "labels_v3_categories.yaml"), read_recipe(config / "labels_v4_categories.yaml")
+    assert v4.shards == v3.shards
+    assert v4.generator == replace(v3.generator, open_width_by_category={"bowl": STROKE})
+
+
 def test_a_label_set_can_lend_some_of_its_shards():
     """``labels/<set>:<shard>,...`` reads as the set with those shards only (in the set's order),
     under an id that names them, with their counts; files resolve in the set's folder; an

@@ -37,7 +37,7 @@ import os
 import socket
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -90,9 +90,23 @@ class GenerateConfig:
     val_fraction: float = 0.1
     seed: int = 0
     trial: TrialConfig = field(default_factory=TrialConfig)
+    # category -> the opening (m) the label trial opens the jaws to before closing, in place of
+    # the trial's own (width + open_margin): e.g. {bowl: 0.085}, the full stroke the executor and
+    # the evaluation open to, so a rim pinch whose inner finger lands in the bowl is a COLLISION
+    open_width_by_category: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The config as a manifest stores it; ``open_width_by_category`` only when set, so that
+        the manifests of the sets made before it existed read back unchanged."""
+        d = asdict(self)
+        if not d["open_width_by_category"]:
+            del d["open_width_by_category"]
+        return d
+
+    def trial_for(self, category: str) -> TrialConfig:
+        """The label trial's settings for an object of ``category``."""
+        width = self.open_width_by_category.get(category)
+        return self.trial if width is None else replace(self.trial, open_width=float(width))
 
 
 def object_seed(seed: int, name: str) -> int:
@@ -127,7 +141,8 @@ def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[d
 
         t = time.perf_counter()
         shifts = depth_steps(config.max_depth, config.depth_step)
-        depths = choose_depths(world, stable, cands.poses.subset(keep), shifts, config.trial,
+        trial = config.trial_for(model.category)
+        depths = choose_depths(world, stable, cands.poses.subset(keep), shifts, trial,
                                limit=config.grasps_per_object)
         feasible = np.isfinite(depths)
         keep, depths = keep[feasible][: config.grasps_per_object], depths[feasible][: config.grasps_per_object]
@@ -143,7 +158,7 @@ def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[d
         t = time.perf_counter()
         c1, c2 = pairs.c1[pair_idx], pairs.c2[pair_idx]
         at_depth = GraspPoses(backed_off(poses.centres, poses.rotations, depths), poses.rotations, poses.widths)
-        trials = run_trials(world, stable, at_depth, config.trial, contacts=(c1, c2))
+        trials = run_trials(world, stable, at_depth, trial, contacts=(c1, c2))
         timing["trials"] = time.perf_counter() - t
 
     t = time.perf_counter()
