@@ -3,6 +3,7 @@ did not see the same objects and views."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -45,6 +46,10 @@ def test_runs_of_other_views_are_refused(tmp_path):
     fewer = load_rates(_results(tmp_path / "f.json", "v4", {"o1": 0.5}))
     with pytest.raises(CompareError, match="other objects"):
         compare(fewer, ref)
+    with pytest.raises(CompareError, match="sim_success@10%"):   # two rates that are not the same metric
+        compare(replace(ref, k=30), ref)
+    with pytest.raises(CompareError, match="sim_success@30%"):
+        load_rates(f"{tmp_path / 'ref.json'}:v2", k=30)
     with pytest.raises(CompareError, match="RESULTS:PLANNER"):
         load_rates("no_planner_named")
     with pytest.raises(CompareError, match="no planner 'v9'"):

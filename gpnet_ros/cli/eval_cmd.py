@@ -62,7 +62,7 @@ def _compare(args: argparse.Namespace) -> int:
 
     try:
         ref = load_rates(args.reference, args.metric, args.k)
-        rows = [compare(load_rates(o, args.metric, args.k), ref, args.metric, args.k) for o in args.others]
+        rows = [compare(load_rates(o, args.metric, args.k), ref) for o in args.others]
     except CompareError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

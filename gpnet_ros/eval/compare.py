@@ -26,6 +26,8 @@ class PlannerRates:
     """One planner's per-object rates (object name -> rate) in one run, and what the run was."""
 
     label: str             # RESULTS:PLANNER as given
+    metric: str            # the rate read: sim_success, rule_success or rule_coverage ...
+    k: int                 # ... at k %
     rates: dict[str, float]
     views: dict[str, int]  # views per object
     setup: dict            # seed, views per object, camera, data description
@@ -68,16 +70,22 @@ def load_rates(spec: str, metric: str = "sim_success", k: int = 10) -> PlannerRa
         by_k = row.get(metric)
         if by_k is None:
             raise CompareError(f"{spec}: object {name} has no {metric} (evaluated with --no-sim?)")
-        rates[name] = float(by_k.get(str(k), by_k.get(k)))
+        rate = by_k.get(str(k), by_k.get(k))
+        if rate is None:
+            raise CompareError(f"{spec}: object {name} has no {metric}@{k}% (it has k = {sorted(by_k)})")
+        rates[name] = float(rate)
     config, data = results.get("config", {}), results.get("data", {})
     setup = {"seed": config.get("seed"), "views_per_object": config.get("views_per_object"),
              "camera": data.get("camera"), "description": data.get("description")}
     views = {o["name"]: o["views"] for o in results.get("objects", [])}
-    return PlannerRates(spec, rates, views, setup)
+    return PlannerRates(spec, metric, k, rates, views, setup)
 
 
-def compare(a: PlannerRates, b: PlannerRates, metric: str = "sim_success", k: int = 10) -> Comparison:
-    """``a - b`` (CompareError when the two were not evaluated on the same objects and views)."""
+def compare(a: PlannerRates, b: PlannerRates) -> Comparison:
+    """``a - b`` (CompareError when the two are other rates or were not evaluated on the same
+    objects and views)."""
+    if (a.metric, a.k) != (b.metric, b.k):
+        raise CompareError(f"{a.label} is {a.metric}@{a.k}%, {b.label} {b.metric}@{b.k}%")
     for key in ("seed", "views_per_object", "camera"):
         if a.setup[key] != b.setup[key]:
             raise CompareError(f"{a.label} and {b.label} differ in {key}: {a.setup[key]!r} against {b.setup[key]!r}")
@@ -89,7 +97,7 @@ def compare(a: PlannerRates, b: PlannerRates, metric: str = "sim_success", k: in
     if any(a.views.get(n) != b.views.get(n) for n in names):
         raise CompareError(f"{a.label} and {b.label} have other numbers of views of some object")
     ra, rb = [a.rates[n] for n in names], [b.rates[n] for n in names]
-    return Comparison(a.label, b.label, metric, k, len(names), int(sum(a.views.get(n, 0) for n in names)),
+    return Comparison(a.label, b.label, a.metric, a.k, len(names), int(sum(a.views.get(n, 0) for n in names)),
                       sum(ra) / len(ra), sum(rb) / len(rb), paired_difference(ra, rb))
 
 

@@ -75,25 +75,27 @@ class _Progress:
         return False
 
 
-def _read_calibration(run_out: Path) -> str:
-    """The hand-eye calibration's answer that the protocol node wrote into its results ("" if none)."""
+def _read_results(run_out: Path) -> dict | None:
+    """The results.json the protocol node wrote in ``run_out`` (all of it, or that of a run cut
+    short); None when there is none yet or it cannot be read."""
     try:
-        return str(json.loads((run_out / "results.json").read_text()).get("calibration", ""))
+        return json.loads((run_out / "results.json").read_text())
     except (OSError, ValueError):
-        return ""
+        return None
+
+
+def _planner_part(doc: dict | None, planner: str, clutter: bool = False) -> list[dict] | dict | None:
+    """``planner``'s part of a protocol node's results: grasp_trial's trial records, or
+    clutter_trial's {summary, rounds}; None when ``doc`` has none."""
+    try:
+        return doc["planners"][planner] if clutter else doc["trials"][planner]
+    except (TypeError, KeyError):
+        return None
 
 
 def _read_trials(run_out: Path, planner: str, clutter: bool = False) -> list[dict] | dict | None:
-    """What the protocol node wrote for ``planner`` (all of it, or that of a run cut short):
-    grasp_trial's trial records, or clutter_trial's {summary, rounds}."""
-    path = run_out / "results.json"
-    if not path.is_file():
-        return None
-    try:
-        doc = json.loads(path.read_text())
-        return doc["planners"][planner] if clutter else doc["trials"][planner]
-    except (ValueError, KeyError):
-        return None
+    """What the protocol node wrote for ``planner`` (:func:`_planner_part` of :func:`_read_results`)."""
+    return _planner_part(_read_results(run_out), planner, clutter)
 
 
 def _protocol_node(clutter: ClutterRun | None, objects: list[str], trials: int, seed: int, planner: str,
@@ -212,6 +214,7 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
               "Foxglove WebSocket), then add a 3D panel", flush=True)
     t_start = time.monotonic()
     results: dict[str, list[dict]] = {}
+    calibration = ""   # the hand-eye calibration's answer, from the first run's results
     codes: list[int] = []
     supervisor = Supervisor(nodes, max_restarts=max_restarts, prefix="[demo]")
     complete = False
@@ -237,7 +240,9 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
             if not finished:
                 trial.stop()
             follower.print_new()
-            partial = _read_trials(run_out, planner, clutter is not None)
+            doc = _read_results(run_out)
+            partial = _planner_part(doc, planner, clutter is not None)
+            calibration = calibration or str((doc or {}).get("calibration", ""))
             if partial is not None:
                 results[planner] = partial
             if not finished:
@@ -267,7 +272,6 @@ def run_closed_loop_demo(objects: list[str] | None = None, trials: int = 3, plan
         src = out_dir / planner / f"results_{planner}.png"
         if src.is_file():
             (out_dir / src.name).write_bytes(src.read_bytes())
-    calibration = next((c for c in (_read_calibration(out_dir / p) for p in planners) if c), "")
     sums = write_report(results, out_dir, "Lift protocol in simulation (UR5 + 2F-85, PyBullet)",
                         calibration=calibration)
     table = markdown_table(results)

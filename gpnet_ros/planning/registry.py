@@ -214,9 +214,9 @@ def _takes(planner: Planner, keyword: str) -> bool:
 
 
 #: Obstacle points farther than this from the object frame's origin cannot touch a gripper at
-#: one of its grasps or on its way in (the anchor cube's half-extent plus the gripper's reach
-#: plus its approach sweep, GripperChecks.approach_sweep), metres.
-OBSTACLE_RADIUS = 0.45
+#: one of its grasps or on its way in (the anchor cube's half-extent plus the gripper's reach,
+#: 0.35 m, plus the approach sweep of the checks :func:`_obstacle_mask` runs), metres.
+OBSTACLE_RADIUS = 0.35 + GripperChecks().approach_sweep
 
 
 def _local_obstacles(obstacles: np.ndarray | None, T: np.ndarray) -> np.ndarray | None:
