@@ -3,6 +3,7 @@ the formula it claims (within 20%), on synthetic depth images whose truth is kno
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -103,9 +104,18 @@ def test_presets_resolutions_and_errors():
     assert d435.min_range == pytest.approx(0.177, abs=1e-3)
     low = camera_model("d435@424x240")
     assert low.focal == pytest.approx(d435.focal / 2) and low.depth_rms(0.6) == pytest.approx(2 * d435.depth_rms(0.6))
-    for bad in ("kinect", "d435@100x100", "d435@big"):
+    for bad in ("kinect", "d435@100x100", "d435@big", "kinect+calibrated", "d435+calibrated@424x240"):
         with pytest.raises(ValueError, match="camera model"):
             camera_model(bad)
+
+
+def test_calibrated_camera_keeps_everything_but_the_depth_scale_bias():
+    m = camera_model("d435@424x240+calibrated")
+    low = camera_model("d435@424x240")
+    assert m.name == "d435@424x240+calibrated" and m.scale_error == 0.0 and low.scale_error < 0
+    assert replace(m, name=low.name, scale_error=low.scale_error) == low
+    out = m.apply(_plane(m, 0.8), np.random.default_rng(1))
+    assert np.nanmedian(out[:, int(m.focal * m.baseline / 0.8) + 2:]) == pytest.approx(0.8, abs=2e-4)
 
 
 def test_hand_eye_error_is_the_size_asked_and_seeded():

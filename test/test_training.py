@@ -7,6 +7,7 @@ import fcntl
 import json
 import sys
 from dataclasses import asdict, replace
+from pathlib import Path
 
 import pytest
 import torch
@@ -20,7 +21,7 @@ from gpnet_ros.model.pointnet2 import PointNet2Config
 from gpnet_ros.model.tiny_weights import TINY
 from gpnet_ros.objects.procedural import generate_objects
 from gpnet_ros.training.train import train
-from gpnet_ros.training.train_config import TrainConfig, TrainingError
+from gpnet_ros.training.train_config import TrainConfig, TrainingError, load_config
 
 SMALL = GPNetConfig(num_points=256, neighbours=16, neighbour_stride=1, direction_bins=0, local_dim=32, head_hidden=32,
                     backbone=PointNet2Config(npoints=(64, 16), radii=((0.1, 0.2), (0.3, 0.6)),
@@ -336,3 +337,19 @@ def test_derive_model_changes_only_the_contacts(tmp_path):
     assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True))
     assert payload["derived_from"]["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
     assert payload["derived_from"]["changed"]["contacts"] == [a.config.contacts, 32]
+
+
+TRAINING_FILES = sorted(p for p in (Path(__file__).resolve().parents[1] / "config").glob("*.yaml")
+                        if set(yaml.safe_load(p.read_text()) or {}) <= {"model", "train"})
+
+
+def test_there_are_training_configs():
+    assert {p.stem for p in TRAINING_FILES} >= {"gpnet", "gpnet_v2", "gpnet_v4", "gpnet_v4_calibrated"}
+
+
+@pytest.mark.parametrize("path", TRAINING_FILES, ids=lambda p: p.name)
+def test_every_training_config_loads(path):
+    """Each training file names only keys the code knows, and its cameras exist (load_config
+    raises otherwise): a config beside a script is a command a newcomer will run."""
+    model, config = load_config(path)
+    assert model.num_points > 0 and config.steps > 0

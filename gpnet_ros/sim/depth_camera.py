@@ -227,11 +227,22 @@ PRESETS: dict[str, CameraModel] = {
 }
 
 
+#: Suffix of a camera whose fixed depth-scale bias is calibrated out (``d435+calibrated``)
+CALIBRATED = "+calibrated"
+
+
 def camera_model(name: str) -> CameraModel:
-    """The preset ``name``; ``NAME@WxH`` picks another resolution of it (e.g. ``d435@424x240``)."""
+    """The preset ``name``; ``NAME@WxH`` picks another resolution of it (e.g. ``d435@424x240``);
+    a trailing ``+calibrated`` removes its fixed depth-scale bias (``scale_error``), as the
+    hand-eye calibration's depth scale does in the cell (``d435+calibrated``: the clouds a
+    calibrated D435 gives; random per-image scales, ``dex``'s, stay)."""
+    if name.endswith(CALIBRATED):
+        model = camera_model(name[: -len(CALIBRATED)])
+        return replace(model, name=model.name + CALIBRATED, scale_error=0.0)
     base, _, mode = name.partition("@")
     if base not in PRESETS:
-        raise ValueError(f"unknown camera model {name!r}; choose one of {', '.join(PRESETS)} (optionally @WxH)")
+        raise ValueError(f"unknown camera model {name!r}; choose one of {', '.join(PRESETS)} "
+                         f"(optionally @WxH, then {CALIBRATED})")
     model = PRESETS[base]
     if not mode:
         return model
