@@ -8,6 +8,8 @@
 # Usage: bash scripts/eval_val8.sh OUT NAME [CAMERA]
 #   NAME: a planner (antipodal, gpnet = the shipped model) or NAME=CHECKPOINT;
 #   CAMERA: a camera preset for the views (docs/CAMERAS.md; default the noise-free cell camera).
+#   CONTACTS=N (environment): the contact points a NAME=CHECKPOINT model samples per cloud (its
+#   own config's otherwise), e.g. CONTACTS=64 bash scripts/eval_val8.sh runs/val8 gpnet_c64=models/gpnet.pt
 # Resumable: a finished run (OUT/<camera>/<name>/results.json) is not run again.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -16,6 +18,7 @@ name=${NAME%%=*}
 dir="$OUT/${CAMERA:-ideal}/$name"
 if [ -f "$dir/results.json" ]; then echo "[val8] $dir: done already"; exit 0; fi
 args=(--planner "$name"); [[ $NAME == *=* ]] && args=(--checkpoint "$NAME")
+[ -n "${CONTACTS:-}" ] && args+=(--contacts "$name=$CONTACTS")
 cam=(); [ -n "$CAMERA" ] && cam=(--camera "$CAMERA")
 mkdir -p "$dir"
 echo "[val8] $name on ${CAMERA:-ideal} views ($(date -u +%H:%M))"
