@@ -28,6 +28,9 @@ run d435 --camera d435
 run d435_3mm_05deg --camera d435 --extrinsic-error 0.003,0.5
 run d435_10mm_1deg --camera d435 --extrinsic-error 0.01,1
 run dex --camera dex
+# d435 without a hand-eye error, calibrated all the same: the calibration's depth scale removes the
+# preset's -1.9 % bias, as a cell calibrated once its camera is mounted would
+run d435_calibrated --camera d435 --calibrate
 # without: the level table only, then nothing
 run d435_3mm_05deg_level_only --camera d435 --extrinsic-error 0.003,0.5 --no-calibrate
 run d435_10mm_1deg_level_only --camera d435 --extrinsic-error 0.01,1 --no-calibrate

@@ -54,6 +54,7 @@ CAMERAS = (
     ("`d435`", "v6/cameras/d435"),
     ("`d435` + 3 mm / 0.5 deg, calibrated", "v6/cameras/d435_3mm_05deg"),
     ("`d435` + 10 mm / 1 deg, calibrated", "v6/cameras/d435_10mm_1deg"),
+    ("`d435`, calibrated (no hand-eye error; the calibration's depth scale)", "v6/cameras/d435_calibrated"),
     ("`dex`", "v6/cameras/dex"),
     ("`d435`, no level-table correction", "v6/cameras/d435_uncorrected"),
     ("`d435` + 3 mm / 0.5 deg, level table only", "v6/cameras/d435_3mm_05deg_level_only"),
