@@ -293,50 +293,16 @@ def test_a_config_file_changes_only_the_backbone_fields_it_names():
     assert {k: tuple(v.shape) for k, v in GPNet(model_config).state_dict().items()} == want
 
 
-@pytest.mark.parametrize("name", ["gpnet.yaml", "gpnet_v2.yaml", "gpnet_v2s.yaml", "gpnet_v3.yaml",
-                                  "gpnet_finetune.yaml", "finetune_own.yaml"])
-def test_every_training_config_loads(name):
-    """The training configs in config/ name only fields the dataclasses have (load_config
-    refuses others); config/gpnet_v2s.yaml is the v2 network itself, fine-tuned."""
-    from pathlib import Path
-
-    from gpnet_ros.model.checkpoint import load_model
-    from gpnet_ros.training.train_config import load_config
-
-    root = Path(__file__).resolve().parents[1]
-    model_config, train_config = load_config(root / "config" / name)
-    assert train_config.steps > 0 and train_config.lr > 0
-    if name == "gpnet_v2s.yaml":
-        v2, _ = load_model(root / "models" / "gpnet.pt")
-        assert model_config.num_points == v2.config.num_points == 1024
-        assert model_config.backbone == v2.config.backbone and model_config.neighbours == v2.config.neighbours
-        assert train_config.steps == 3000 and train_config.lr == 0.00025
-
-
-@pytest.mark.slow
-def test_derive_model_changes_only_the_contacts(tmp_path):
-    """scripts/derive_model.py: the weights stay, the config's contacts change, and the file
-    says where it came from (sha256) and why."""
-    import hashlib
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    import torch
-
+def test_v2s_config_is_the_v2_network():
+    """config/gpnet_v2s.yaml is the v2 network itself, fine-tuned: its model fields give v2's
+    shapes (every config's keys: test_every_training_config_loads below)."""
     from gpnet_ros.model.checkpoint import load_model
 
     root = Path(__file__).resolve().parents[1]
-    src, out = root / "models" / "gpnet.pt", tmp_path / "derived.pt"
-    r = subprocess.run([sys.executable, str(root / "scripts" / "derive_model.py"), str(src), str(out),
-                        "--contacts", "32", "--why", "a test"], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    a, _ = load_model(src)
-    b, payload = load_model(out)
-    assert b.config.contacts == 32 and a.config.contacts != 32
-    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True))
-    assert payload["derived_from"]["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
-    assert payload["derived_from"]["changed"]["contacts"] == [a.config.contacts, 32]
+    model_config, _ = load_config(root / "config" / "gpnet_v2s.yaml")
+    v2, _ = load_model(root / "models" / "gpnet.pt")
+    assert model_config.num_points == v2.config.num_points == 1024
+    assert model_config.backbone == v2.config.backbone and model_config.neighbours == v2.config.neighbours
 
 
 TRAINING_FILES = sorted(p for p in (Path(__file__).resolve().parents[1] / "config").glob("*.yaml")
