@@ -299,10 +299,33 @@ def test_v2s_config_is_the_v2_network():
     from gpnet_ros.model.checkpoint import load_model
 
     root = Path(__file__).resolve().parents[1]
-    model_config, _ = load_config(root / "config" / "gpnet_v2s.yaml")
+    model_config, train_config = load_config(root / "config" / "gpnet_v2s.yaml")
     v2, _ = load_model(root / "models" / "gpnet.pt")
     assert model_config.num_points == v2.config.num_points == 1024
     assert model_config.backbone == v2.config.backbone and model_config.neighbours == v2.config.neighbours
+    assert train_config.steps == 3000 and train_config.lr == 0.00025
+
+
+@pytest.mark.slow
+def test_derive_model_changes_only_the_contacts(tmp_path):
+    """scripts/derive_model.py: the weights stay, the config's contacts change, and the file
+    says where it came from (sha256) and why."""
+    import hashlib
+    import subprocess
+
+    from gpnet_ros.model.checkpoint import load_model
+
+    root = Path(__file__).resolve().parents[1]
+    src, out = root / "models" / "gpnet.pt", tmp_path / "derived.pt"
+    r = subprocess.run([sys.executable, str(root / "scripts" / "derive_model.py"), str(src), str(out),
+                        "--contacts", "32", "--why", "a test"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    a, _ = load_model(src)
+    b, payload = load_model(out)
+    assert b.config.contacts == 32 and a.config.contacts != 32
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True))
+    assert payload["derived_from"]["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
+    assert payload["derived_from"]["changed"]["contacts"] == [a.config.contacts, 32]
 
 
 TRAINING_FILES = sorted(p for p in (Path(__file__).resolve().parents[1] / "config").glob("*.yaml")
@@ -318,4 +341,4 @@ def test_every_training_config_loads(path):
     """Each training file names only keys the code knows, and its cameras exist (load_config
     raises otherwise): a config beside a script is a command a newcomer will run."""
     model, config = load_config(path)
-    assert model.num_points > 0 and config.steps > 0
+    assert model.num_points > 0 and config.steps > 0 and config.lr > 0
