@@ -49,6 +49,8 @@ def test_calibration_from_10mm_1deg_under_d435_is_within_1mm_and_a_tenth_of_a_de
     assert t <= 0.001 and r <= 0.1, (t, r)
     truth = 1.0 / (1.0 + d435_cell.config.camera_model.scale_error)     # the D435's -1.9 % depth scale
     assert abs(run.result.depth_scale - truth) < 0.002
+    # simulated seconds of the tour (the issue's "under 60 s simulated"): fixed by the planned
+    # trajectories and the seed, not by this machine's speed; wall time is gpnet bench's business
     assert run.sim_time_s < 60.0 and not run.unreachable
     # written and read back as it was solved
     path = write_calibration(tmp_path / "hand_eye.yaml", run.result, "world", "camera_depth_optical_frame")

@@ -59,6 +59,7 @@ def test_bag_round_trip_without_ros(tmp_path):
             w.write("/tf", 0, b"")
     meta = _metadata(bag)
     topic = meta["/camera/points"]
+    # written straight into the file by BagWriter (no DDS, no QoS): all three are there
     assert topic["message_count"] == 3 and topic["topic_metadata"]["serialization_format"] == "cdr"
     assert topic["topic_metadata"]["type_description_hash"] == store.hash_rihs01("sensor_msgs/msg/PointCloud2")
     assert topic["topic_metadata"]["offered_qos_profiles"][0]["reliability"] == "best_effort"
