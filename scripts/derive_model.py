@@ -1,8 +1,8 @@
 """A checkpoint that differs from another only in fields without weights (the contact points
-sampled per cloud): the weights, dataset and training record are copied, the config changes,
+sampled per cloud and how they are drawn): the weights, dataset and training record are copied, the config changes,
 and ``derived_from`` records the source file, its sha256, what changed and why.
 
-Usage: .venv/bin/python scripts/derive_model.py SRC OUT --contacts N --why "TEXT"
+Usage: .venv/bin/python scripts/derive_model.py SRC OUT --contacts N [--contact-sampling fps] --why "TEXT"
 (e.g. checkpoints/v3/gpnet_v3/best.pt with 64 contacts, evaluated on 2026-12-22 and not shipped:
 models/README.md).
 """
@@ -13,16 +13,21 @@ import hashlib
 from pathlib import Path
 
 
-def derive(src: Path, out: Path, contacts: int, why: str) -> dict:
-    """Write ``out`` from ``src`` with ``contacts`` in its config; returns the new payload."""
+def derive(src: Path, out: Path, contacts: int, why: str, contact_sampling: str | None = None) -> dict:
+    """Write ``out`` from ``src`` with ``contacts`` (and ``contact_sampling``, unless None) in
+    its config; returns the new payload."""
     from gpnet_ros.model.checkpoint import load_model, read_checkpoint, write_payload
     from gpnet_ros.model.gpnet import GPNetConfig
 
     payload = read_checkpoint(src)
-    old = GPNetConfig.from_dict(payload["config"]).contacts   # older files leave it out (their default)
-    payload["config"] = {**payload["config"], "contacts": int(contacts)}
+    old = GPNetConfig.from_dict(payload["config"])   # older files leave fields out (their default)
+    new = {"contacts": int(contacts)}
+    if contact_sampling is not None:
+        new["contact_sampling"] = contact_sampling
+    GPNetConfig.from_dict({**payload["config"], **new})   # a bad value is refused before writing
+    payload["config"] = {**payload["config"], **new}
     payload["derived_from"] = {"path": str(src), "sha256": hashlib.sha256(Path(src).read_bytes()).hexdigest(),
-                               "changed": {"contacts": [old, int(contacts)]}, "why": why}
+                               "changed": {k: [getattr(old, k), v] for k, v in new.items()}, "why": why}
     write_payload(out, payload)
     load_model(out)   # it loads, weights and config agree
     return payload
@@ -33,9 +38,11 @@ def main() -> int:
     p.add_argument("src", type=Path)
     p.add_argument("out", type=Path)
     p.add_argument("--contacts", type=int, required=True)
+    p.add_argument("--contact-sampling", choices=("random", "fps"), default=None,
+                   help="how the contacts are drawn (default: as in SRC)")
     p.add_argument("--why", required=True)
     args = p.parse_args()
-    payload = derive(args.src, args.out, args.contacts, args.why)
+    payload = derive(args.src, args.out, args.contacts, args.why, args.contact_sampling)
     print(f"wrote {args.out}: {payload['derived_from']}")
     return 0
 

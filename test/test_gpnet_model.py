@@ -240,10 +240,39 @@ def test_a_checkpoint_config_without_the_newer_fields_keeps_its_behaviour():
     """Checkpoints written before neighbour_stride / direction_bins existed were trained with every
     nearest point and exact eq. (7); they must not load with today's defaults (12 bins, stride 5)."""
     old = GPNetConfig().to_dict()
-    del old["neighbour_stride"], old["direction_bins"], old["contacts"]
+    del old["neighbour_stride"], old["direction_bins"], old["contacts"], old["contact_sampling"]
     config = GPNetConfig.from_dict(old)
     assert (config.neighbour_stride, config.direction_bins, config.contacts) == (1, 0, 256)
+    assert config.contact_sampling == "random"
     assert GPNetConfig.from_dict(GPNetConfig().to_dict()) == GPNetConfig()
+    with pytest.raises(ValueError, match="contact_sampling"):
+        GPNetConfig.from_dict({**GPNetConfig().to_dict(), "contact_sampling": "grid"})
+
+
+def test_farthest_point_contacts_spread_over_the_cloud():
+    """contact_sampling "fps": distinct contacts, drawn from the planner's rng (same seed, same
+    contacts), farther apart than uniform draws (the nearest pair), and the model's setting is
+    the planner's default."""
+    from gpnet_ros.planning.gpnet_planner import GPNetPlanner, _contacts
+
+    pts = _box_object().views[0][:512]
+
+    def nearest_pair(idx):
+        d = np.linalg.norm(pts[idx, None] - pts[None, idx], axis=2)
+        return d[~np.eye(len(idx), dtype=bool)].min()
+
+    fps = _contacts(pts, 32, "fps", np.random.default_rng(0))
+    assert len(np.unique(fps)) == 32 and np.array_equal(fps, _contacts(pts, 32, "fps", np.random.default_rng(0)))
+    assert not np.array_equal(fps, _contacts(pts, 32, "fps", np.random.default_rng(1)))
+    uniform = [nearest_pair(_contacts(pts, 32, "random", np.random.default_rng(s))) for s in range(5)]
+    assert nearest_pair(fps) > 2 * max(uniform)
+    model = GPNet(replace(SMALL, contacts=8, contact_sampling="fps")).eval()
+    a = GPNetPlanner(model, min_keep=5, checks="none").plan(pts, np.random.default_rng(3))
+    b = GPNetPlanner(model, min_keep=5, checks="none", contact_sampling="random").plan(pts, np.random.default_rng(3))
+    c = GPNetPlanner(model, min_keep=5, checks="none", contact_sampling="fps").plan(pts, np.random.default_rng(3))
+    assert np.array_equal(a.centres, c.centres) and not np.array_equal(a.centres, b.centres)
+    with pytest.raises(ValueError, match="contact_sampling"):
+        GPNetPlanner(model, contact_sampling="grid")
 
 
 def test_binned_model_trains_and_round_trips(tmp_path):

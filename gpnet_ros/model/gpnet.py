@@ -54,6 +54,7 @@ def cpu_backbone() -> PointNet2Config:
 class GPNetConfig:
     num_points: int = 1024          # cloud size fed to the backbone
     contacts: int = 256             # contact points sampled per cloud at inference (GPNetPlanner, validation)
+    contact_sampling: str = "random"  # how they are drawn: "random" (uniform) or "fps" (farthest point)
     neighbours: int = 48            # k points per contact (candidates of eq. 7) ...
     neighbour_stride: int = 5       # ... every stride-th of the k*stride nearest (reach ~3.5 cm, eps 3.8 cm)
     direction_bins: int = 12        # eq. (7) pooled once per contact for D directions; 0: exact per proposal
@@ -63,6 +64,11 @@ class GPNetConfig:
     naive: bool = False             # GPNet-Naive: no anchor coordinates in proposal features
     proposals: ProposalConfig = field(default_factory=ProposalConfig)
     backbone: PointNet2Config = field(default_factory=cpu_backbone)
+
+    def __post_init__(self) -> None:
+        if self.contact_sampling not in CONTACT_SAMPLING:
+            raise ValueError(f"contact_sampling must be one of {', '.join(CONTACT_SAMPLING)}, "
+                             f"got {self.contact_sampling!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -79,7 +85,10 @@ class GPNetConfig:
 
 #: Fields newer than the first checkpoints, with the behaviour those had (every nearest point,
 #: eq. (7) per proposal, 256 contacts at inference); today's defaults may differ.
-LEGACY = {"neighbour_stride": 1, "direction_bins": 0, "contacts": 256}
+LEGACY = {"neighbour_stride": 1, "direction_bins": 0, "contacts": 256, "contact_sampling": "random"}
+
+#: GPNetConfig.contact_sampling values.
+CONTACT_SAMPLING = ("random", "fps")
 
 
 def _tuplify(v):

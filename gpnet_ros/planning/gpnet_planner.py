@@ -13,7 +13,8 @@ from gpnet_ros.core.grasp_frame import contacts_to_pose
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.gripper.checks import GripperChecks
 from gpnet_ros.gripper.spec import STROKE
-from gpnet_ros.model.gpnet import GPNet
+from gpnet_ros.model.gpnet import CONTACT_SAMPLING, GPNet
+from gpnet_ros.model.pointnet2_ops import farthest_point_sample
 from gpnet_ros.model.preprocess import crop, resample
 from gpnet_ros.model.proposals import anchor_grid, proposal_pairs, prune_anchors
 from gpnet_ros.planning.nms import GraspSelection
@@ -47,7 +48,9 @@ class GPNetPlanner:
     """Inference with a trained GPNet.
 
     num_contacts: contact points sampled from the cloud (None: the model's ``contacts``, the
-    number it was validated with); ap_threshold: keep proposals whose
+    number it was validated with); contact_sampling: how they are drawn (None: the model's;
+    "random": uniformly without replacement; "fps": farthest point sampling from a random
+    first point, which spreads few contacts over the whole visible surface); ap_threshold: keep proposals whose
     antipodal probability exceeds it (paper: 0.5); score_threshold: keep regressed grasps whose
     classification score reaches it (official code: 0.5); min_keep: when fewer pass a
     threshold, the best min_keep by that score are kept instead, so that enough candidates
@@ -77,6 +80,7 @@ class GPNetPlanner:
 
     model: GPNet
     num_contacts: int | None = None
+    contact_sampling: str | None = None
     ap_threshold: float = 0.5
     score_threshold: float = 0.5
     min_keep: int = 150
@@ -93,6 +97,9 @@ class GPNetPlanner:
     def __post_init__(self) -> None:
         if self.rank not in ("product", "score"):
             raise ValueError(f"rank must be 'product' or 'score', got {self.rank!r}")
+        if self.contact_sampling not in (None, *CONTACT_SAMPLING):
+            raise ValueError(f"contact_sampling must be one of {', '.join(CONTACT_SAMPLING)}, "
+                             f"got {self.contact_sampling!r}")
         if self.checks not in CHECKS:
             raise ValueError(f"checks must be one of {', '.join(CHECKS)}, got {self.checks!r}")
 
@@ -150,7 +157,8 @@ class GPNetPlanner:
             return GraspSet.empty().with_stats(stats)
         pts = resample(pts, cfg.num_points, rng)
         contacts = cfg.contacts if self.num_contacts is None else self.num_contacts
-        contact_idx = rng.choice(len(pts), min(contacts, len(pts)), replace=False)
+        sampling = cfg.contact_sampling if self.contact_sampling is None else self.contact_sampling
+        contact_idx = _contacts(pts, min(contacts, len(pts)), sampling, rng)
         anchors = anchor_grid(cfg.proposals)
         anchors = anchors[prune_anchors(anchors, pts, cfg.proposals.bbox_margin)]
         pc, pa = proposal_pairs(pts[contact_idx], anchors, cfg.proposals.pair_max_distance)
@@ -254,6 +262,16 @@ class _Inputs:
 
 #: Proposals per call of the antipodal head at inference (about 25,000 per cloud).
 _HEAD_CHUNK = 8192
+
+
+def _contacts(pts: np.ndarray, n: int, sampling: str, rng: np.random.Generator) -> np.ndarray:
+    """(n,) distinct indices into ``pts`` (N,3): uniform draws, or farthest point sampling from
+    a point the rng draws (one draw either way)."""
+    if sampling == "random":
+        return rng.choice(len(pts), n, replace=False)
+    start = int(rng.integers(len(pts)))
+    xyz = torch.as_tensor(pts, dtype=torch.float32)[None]
+    return farthest_point_sample(xyz, n, start)[0].numpy()
 
 
 def _widened(c1: np.ndarray, c2: np.ndarray, bias: float) -> tuple[np.ndarray, np.ndarray]:
