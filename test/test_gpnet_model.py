@@ -266,11 +266,16 @@ def test_farthest_point_contacts_spread_over_the_cloud():
     assert not np.array_equal(fps, _contacts(pts, 32, "fps", np.random.default_rng(1)))
     uniform = [nearest_pair(_contacts(pts, 32, "random", np.random.default_rng(s))) for s in range(5)]
     assert nearest_pair(fps) > 2 * max(uniform)
+    torch.manual_seed(0)
     model = GPNet(replace(SMALL, contacts=8, contact_sampling="fps")).eval()
-    a = GPNetPlanner(model, min_keep=5, checks="none").plan(pts, np.random.default_rng(3))
-    b = GPNetPlanner(model, min_keep=5, checks="none", contact_sampling="random").plan(pts, np.random.default_rng(3))
-    c = GPNetPlanner(model, min_keep=5, checks="none", contact_sampling="fps").plan(pts, np.random.default_rng(3))
-    assert np.array_equal(a.centres, c.centres) and not np.array_equal(a.centres, b.centres)
+
+    def contacts_of(planner):   # the contacts a plan of this cloud would use
+        return planner._inputs(pts, np.random.default_rng(3)).contact_idx
+
+    a = contacts_of(GPNetPlanner(model))
+    b = contacts_of(GPNetPlanner(model, contact_sampling="random"))
+    c = contacts_of(GPNetPlanner(model, contact_sampling="fps"))
+    assert len(a) == 8 and np.array_equal(a, c) and not np.array_equal(np.sort(a), np.sort(b))
     with pytest.raises(ValueError, match="contact_sampling"):
         GPNetPlanner(model, contact_sampling="grid")
 

@@ -317,18 +317,19 @@ def test_derive_model_changes_only_the_contacts(tmp_path):
 
     root = Path(__file__).resolve().parents[1]
     src, out = root / "models" / "gpnet.pt", tmp_path / "derived.pt"
+    a, _ = load_model(src)
+    other = "fps" if a.config.contact_sampling == "random" else "random"
     r = subprocess.run([sys.executable, str(root / "scripts" / "derive_model.py"), str(src), str(out),
-                        "--contacts", "32", "--contact-sampling", "fps", "--why", "a test"],
+                        "--contacts", "32", "--contact-sampling", other, "--why", "a test"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    a, _ = load_model(src)
     b, payload = load_model(out)
     assert b.config.contacts == 32 and a.config.contacts != 32
-    assert b.config.contact_sampling == "fps" and a.config.contact_sampling == "random"
+    assert b.config.contact_sampling == other
     assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True))
     assert payload["derived_from"]["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
     assert payload["derived_from"]["changed"] == {"contacts": [a.config.contacts, 32],
-                                                  "contact_sampling": ["random", "fps"]}
+                                                  "contact_sampling": [a.config.contact_sampling, other]}
 
 
 TRAINING_FILES = sorted(p for p in (Path(__file__).resolve().parents[1] / "config").glob("*.yaml")

@@ -47,27 +47,40 @@ PROTOCOL6 = ("v4/protocol6_even", "v4/protocol6_odd")
 CLUTTER = {0: "v4/clutter_s0", 7: "v4/clutter_s7", 3: "v4/clutter_s3"}
 ROS10_EVEN, ROS10_ODD = "v4/seeded/demo_ros10_even", "v4/seeded/demo_ros10_odd"
 ROS30 = ("v4/seeded/demo_ros30_even", "v4/seeded/demo_ros30_odd")
-MAKE_DEMO = "v5/make_demo"
-#: the camera runs (scripts/eval_cameras.sh): (the camera and what the pipeline does, folder)
+MAKE_DEMO = "v7/make_demo"
+#: the shipped model, and the model the older runs measured (the same weights at 256 random
+#: contacts; models/README.md): tables name the model of each GPNet figure
+SHIPPED, V2 = "v2.1", "v2"
+#: the camera runs (scripts/eval_cameras.sh): (the camera and what the pipeline does, folder, model)
 CAMERAS = (
-    ("`ideal` (the cell's camera before the presets)", "v6/cameras/ideal"),
-    ("`d435`", "v6/cameras/d435"),
-    ("`d435` + 3 mm / 0.5 deg, calibrated", "v6/cameras/d435_3mm_05deg"),
-    ("`d435` + 10 mm / 1 deg, calibrated", "v6/cameras/d435_10mm_1deg"),
-    ("`d435`, calibrated (no hand-eye error; the calibration's depth scale)", "v6/cameras/d435_calibrated"),
-    ("`dex`", "v6/cameras/dex"),
-    ("`d435`, no level-table correction", "v6/cameras/d435_uncorrected"),
-    ("`d435` + 3 mm / 0.5 deg, level table only", "v6/cameras/d435_3mm_05deg_level_only"),
-    ("`d435` + 10 mm / 1 deg, level table only", "v6/cameras/d435_10mm_1deg_level_only"),
-    ("`d435` + 10 mm / 1 deg, no correction", "v6/cameras/d435_10mm_1deg_uncorrected"),
-    ("`dex`, no level-table correction", "v6/cameras/dex_uncorrected"),
+    ("`ideal` (the cell's camera before the presets)", "v7/cameras/ideal", SHIPPED),
+    ("`ideal` (the cell's camera before the presets)", "v6/cameras/ideal", V2),
+    ("`d435`", "v6/cameras/d435", V2),
+    ("`d435` + 3 mm / 0.5 deg, calibrated", "v6/cameras/d435_3mm_05deg", V2),
+    ("`d435` + 10 mm / 1 deg, calibrated", "v7/cameras/d435_10mm_1deg", SHIPPED),
+    ("`d435` + 10 mm / 1 deg, calibrated", "v6/cameras/d435_10mm_1deg", V2),
+    ("`d435`, calibrated (no hand-eye error; the calibration's depth scale)", "v6/cameras/d435_calibrated", V2),
+    ("`dex`", "v7/cameras/dex", SHIPPED),
+    ("`dex`", "v6/cameras/dex", V2),
+    ("`d435`, no level-table correction", "v6/cameras/d435_uncorrected", V2),
+    ("`d435` + 3 mm / 0.5 deg, level table only", "v6/cameras/d435_3mm_05deg_level_only", V2),
+    ("`d435` + 10 mm / 1 deg, level table only", "v6/cameras/d435_10mm_1deg_level_only", V2),
+    ("`d435` + 10 mm / 1 deg, no correction", "v6/cameras/d435_10mm_1deg_uncorrected", V2),
+    ("`dex`, no level-table correction", "v6/cameras/dex_uncorrected", V2),
 )
-CAMERA_CLUTTER = "v6/cameras/clutter_d435_10mm_1deg"
-CAMERA_HEADLINE = "v6/cameras/d435_10mm_1deg"
-CAMERA_DEMO = "v6/cameras/demo_d435_10mm_1deg"
-#: evaluation sets: (label, folder, name of the shipped model in that run)
-EVAL_SETS = (("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v3/val_real_contacts", "v2"),
-             ("pybullet_data's 8 named objects x 4 views", "v3/named_v3_64", "gpnet_v2"))
+#: clutter and the ROS demo under d435 + 10 mm / 1 deg: (folder, model), newest first
+CAMERA_CLUTTER = (("v7/cameras/clutter_d435_10mm_1deg", SHIPPED), ("v6/cameras/clutter_d435_10mm_1deg", V2))
+CAMERA_DEMO = (("v7/cameras/demo_d435_10mm_1deg", SHIPPED), ("v6/cameras/demo_d435_10mm_1deg", V2))
+CAMERA_HEADLINE = ("v7/cameras/d435_10mm_1deg", SHIPPED)
+#: evaluation sets: (label, folder, name of the model in that run, model)
+EVAL_SETS = (("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v7/val_real", "gpnet", SHIPPED),
+             ("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v7/val_real_v2", "gpnet_v2", V2),
+             ("pybullet_data's 8 named objects x 4 views", "v7/named", "gpnet", SHIPPED),
+             ("pybullet_data's 8 named objects x 4 views", "v7/named", "gpnet_v2", V2),
+             ("the procedural test split: 240 objects of 16 categories x 4 views", "v7/test_proc", "gpnet", SHIPPED),
+             ("the procedural test split: 240 objects of 16 categories x 4 views", "v7/test_proc", "gpnet_v2", V2))
+#: the model of the runs that are not per-model constants above
+MAKE_DEMO_MODEL = SHIPPED
 NO_GRASPS = "the planner returned no grasps"
 
 
@@ -229,54 +242,65 @@ def make_demo_table(runs: Runs) -> list[str]:
 
 def camera_table(runs: Runs) -> list[str]:
     """The lift protocol under each camera model (30 validation objects x 3), then clutter and
-    the ROS demo under d435 + 10 mm / 1 deg."""
+    the ROS demo under d435 + 10 mm / 1 deg; one row per run, with the GPNet model it ran."""
     rows = []
-    for label, folder in CAMERAS:
+    for label, folder, model in CAMERAS:
         if not (runs.root / RUNS / folder / "results.json").exists():
             continue
         cells = _cells(_protocol_rate(runs, (folder,), "gpnet"), _protocol_rate(runs, (folder,), "antipodal"))
-        rows.append([label, *cells, _where(folder)])
-    if (runs.root / RUNS / CAMERA_CLUTTER / "results.json").exists():
-        g, a = runs.clutter((CAMERA_CLUTTER,), "gpnet"), runs.clutter((CAMERA_CLUTTER,), "antipodal")
+        rows.append([label, model, *cells, _where(folder)])
+    for folder, model in CAMERA_CLUTTER:
+        if not (runs.root / RUNS / folder / "results.json").exists():
+            continue
+        g, a = runs.clutter((folder,), "gpnet"), runs.clutter((folder,), "antipodal")
         for what, k, n in (("grasp success", "successes", "attempts"), ("cleared", "removed", "placed")):
-            rows.append([f"clutter, pile of 5 x 20 rounds, `d435` + 10 mm / 1 deg, calibrated: {what}",
-                         *_cells(rate(g[k], g[n]), rate(a[k], a[n])), _where(CAMERA_CLUTTER)])
-    if (runs.root / RUNS / CAMERA_DEMO / "results.json").exists():
-        rows.append(["over ROS (`gpnet demo`), 10 of the objects x 3, `d435` + 10 mm / 1 deg, calibrated",
-                     *_cells(_protocol_rate(runs, (CAMERA_DEMO,), "gpnet"),
-                             _protocol_rate(runs, (CAMERA_DEMO,), "antipodal")), _where(CAMERA_DEMO)])
-    return _table(("camera (30 validation objects x 3 unless said)", "gpnet (v2)", "antipodal", "run folder"), rows)
+            rows.append([f"clutter, pile of 5 x 20 rounds, `d435` + 10 mm / 1 deg, calibrated: {what}", model,
+                         *_cells(rate(g[k], g[n]), rate(a[k], a[n])), _where(folder)])
+    for folder, model in CAMERA_DEMO:
+        if (runs.root / RUNS / folder / "results.json").exists():
+            cells = _cells(_protocol_rate(runs, (folder,), "gpnet"), _protocol_rate(runs, (folder,), "antipodal"))
+            rows.append(["over ROS (`gpnet demo`), 10 of the objects x 3, `d435` + 10 mm / 1 deg, calibrated", model,
+                         *cells, _where(folder)])
+    return _table(("camera (30 validation objects x 3 unless said)", "gpnet model", "gpnet", "antipodal",
+                   "run folder"), rows)
 
 
 def eval_table(runs: Runs) -> list[str]:
     rows = []
-    for label, folder, shipped in EVAL_SETS:
-        cells = _cells(f"{runs.sim_success(folder, shipped):.3f}", f"{runs.sim_success(folder, 'antipodal'):.3f}")
-        rows.append([label, *cells, _where(folder)])
-    return _table(("set (simulated success@10%)", "gpnet (v2)", "antipodal", "run folder"), rows)
+    for label, folder, name, model in EVAL_SETS:
+        if not (runs.root / RUNS / folder / "results.json").exists():
+            continue
+        cells = _cells(f"{runs.sim_success(folder, name):.3f}", f"{runs.sim_success(folder, 'antipodal'):.3f}")
+        rows.append([label, model, *cells, _where(folder)])
+    return _table(("set (simulated success@10%)", "gpnet model", "gpnet", "antipodal", "run folder"), rows)
 
 
 def headline_table(runs: Runs) -> list[str]:
+    """The README's figures, each with the GPNet model that gave it (the rows of older runs
+    were measured with v2: the shipped weights at 256 random contacts)."""
     both = (PROTOCOL_EVEN, PROTOCOL_ODD)
     rows = [["`make demo`: 8 unseen objects x 3 trials, over ROS",
-             *_cells(_protocol_rate(runs, (MAKE_DEMO,), "gpnet"), _protocol_rate(runs, (MAKE_DEMO,), "antipodal"))],
+             *_cells(_protocol_rate(runs, (MAKE_DEMO,), "gpnet"), _protocol_rate(runs, (MAKE_DEMO,), "antipodal")),
+             MAKE_DEMO_MODEL],
             ["lift protocol: 60 validation objects x 3, in process",
-             *_cells(_protocol_rate(runs, both, "gpnet"), _protocol_rate(runs, both, "antipodal"))],
-            ["the same 60 x 3 over ROS", _protocol_rate(runs, ROS30, "gpnet"), "–"],
+             *_cells(_protocol_rate(runs, both, "gpnet"), _protocol_rate(runs, both, "antipodal")), V2],
+            ["the same 60 x 3 over ROS", _protocol_rate(runs, ROS30, "gpnet"), "–", V2],
             ["20 of them x 3 over ROS", *_cells(_protocol_rate(runs, (ROS10_EVEN, ROS10_ODD), "gpnet"),
-                                                _protocol_rate(runs, (ROS10_EVEN, ROS10_ODD), "antipodal"))]]
+                                                _protocol_rate(runs, (ROS10_EVEN, ROS10_ODD), "antipodal")), V2]]
+    folder, model = CAMERA_HEADLINE
     rows.append(["the lift protocol with a D435 model and a 10 mm / 1 deg hand-eye error, calibrated: 30 x 3",
-                 *_cells(_protocol_rate(runs, (CAMERA_HEADLINE,), "gpnet"),
-                         _protocol_rate(runs, (CAMERA_HEADLINE,), "antipodal"))])
+                 *_cells(_protocol_rate(runs, (folder,), "gpnet"), _protocol_rate(runs, (folder,), "antipodal")),
+                 model])
     g, a = runs.clutter(tuple(CLUTTER.values()), "gpnet"), runs.clutter(tuple(CLUTTER.values()), "antipodal")
     rows.append(["clutter, pile of 5 x 20 rounds x 3 seeds: grasp success",
-                 *_cells(rate(g["successes"], g["attempts"]), rate(a["successes"], a["attempts"]))])
+                 *_cells(rate(g["successes"], g["attempts"]), rate(a["successes"], a["attempts"])), V2])
     rows.append(["the same: objects cleared",
-                 *_cells(rate(g["removed"], g["placed"]), rate(a["removed"], a["placed"]))])
-    label, folder, shipped = EVAL_SETS[0]
+                 *_cells(rate(g["removed"], g["placed"]), rate(a["removed"], a["placed"])), V2])
+    label, folder, name, model = EVAL_SETS[0]
     rows.append([f"simulated success@10%, {label.split(':')[0]}",
-                 *_cells(f"{runs.sim_success(folder, shipped):.3f}", f"{runs.sim_success(folder, 'antipodal'):.3f}")])
-    return _table(("what", "gpnet (v2, shipped)", "antipodal baseline"), rows)
+                 *_cells(f"{runs.sim_success(folder, name):.3f}", f"{runs.sim_success(folder, 'antipodal'):.3f}"),
+                 model])
+    return _table(("what", "gpnet", "antipodal baseline", "gpnet model"), rows)
 
 
 #: table name -> the function that writes its lines
