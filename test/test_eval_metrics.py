@@ -129,3 +129,24 @@ def test_report_compares_each_planner_with_the_baseline_object_by_object():
     assert "| gpnet | – | – | +0.375 [" in table                 # (0.5 + 0.5 + 0 + 0.5) / 4
     del results["planners"]["antipodal"]
     assert "Paired" not in markdown_table(results)
+
+
+@pytest.mark.slow
+def test_a_planners_figures_do_not_depend_on_the_planners_beside_it(tmp_path):
+    """gpnet eval with gpnet and antipodal gives antipodal the trials it gets alone. With one
+    trial world per object shared by the planners it did not: on these four validation
+    objects (random_urdfs 300-305, 4 views) a trial of antipodal's on 305 flipped after GPNet's
+    trials had run in the same world."""
+    from gpnet_ros.eval.harness import EvalConfig, evaluate, file_objects
+    from gpnet_ros.planning.registry import available_planners
+
+    specs = [f"pybullet_data/random_urdfs/{i}/{i}.urdf" for i in (300, 302, 303, 305)]
+    objects = file_objects(specs, tmp_path, views=4, seed=0)
+    registry = available_planners()
+    config = EvalConfig(views_per_object=4)
+    both = evaluate({"gpnet": registry["gpnet"](), "antipodal": registry["antipodal"]()}, objects, config,
+                    progress=False)
+    alone = evaluate({"antipodal": registry["antipodal"]()}, objects, config, progress=False)
+    a, b = both["planners"]["antipodal"]["per_object"], alone["planners"]["antipodal"]["per_object"]
+    assert a.keys() == b.keys() == {"300", "302", "303", "305"}
+    assert all(a[k]["sim_success"] == b[k]["sim_success"] for k in a)

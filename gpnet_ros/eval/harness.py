@@ -197,11 +197,14 @@ def evaluate(planners: dict[str, Planner], objects: list[EvalObject], config: Ev
     total = len(objects) * len(planners) * max(1, config.views_per_object)
     bar = Progress(total=total, desc="eval", unit="view", disable=not progress)
     for oi, obj in enumerate(objects):
-        world = TrialWorld() if config.sim else None
-        try:
-            if world is not None:
-                world.load_object(obj.model)
-            for name, planner in planners.items():
+        for name, planner in planners.items():
+            # a world of its own per planner: a trial's outcome depends on the trials run before
+            # it in the same world (PyBullet's restoreState leaves some solver state behind), so a
+            # shared world made one planner's figures depend on which planners ran before it
+            world = TrialWorld() if config.sim else None
+            try:
+                if world is not None:
+                    world.load_object(obj.model)
                 results = []
                 for vi, points in enumerate(obj.views):
                     viewpoint = obj.viewpoints[vi] if config.viewpoint and obj.viewpoints else None
@@ -223,9 +226,9 @@ def evaluate(planners: dict[str, Planner], objects: list[EvalObject], config: Ev
                     results.append(vr)
                     bar.update(1)
                 per_object[name][obj.name] = results
-        finally:
-            if world is not None:
-                world.close()
+            finally:
+                if world is not None:
+                    world.close()
     bar.close()
     return summarise(planners, objects, per_object, config)
 

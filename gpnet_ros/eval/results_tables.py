@@ -74,7 +74,7 @@ CAMERA_DEMO = (("v7/cameras/demo_d435_10mm_1deg", SHIPPED), ("v6/cameras/demo_d4
 CAMERA_HEADLINE = ("v7/cameras/d435_10mm_1deg", SHIPPED)
 #: evaluation sets: (label, folder, name of the model in that run, model)
 EVAL_SETS = (("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v7/val_real", "gpnet", SHIPPED),
-             ("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v7/val_real_v2", "gpnet_v2", V2),
+             ("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v7/val_real", "gpnet_v2", V2),
              ("pybullet_data's 8 named objects x 4 views", "v7/named", "gpnet", SHIPPED),
              ("pybullet_data's 8 named objects x 4 views", "v7/named", "gpnet_v2", V2),
              ("the procedural test split: 240 objects of 16 categories x 4 views", "v7/test_proc", "gpnet", SHIPPED),

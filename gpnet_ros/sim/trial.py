@@ -16,8 +16,9 @@ its z is the same grasp: the pad-to-contact matching takes the better of both as
 Procedure per grasp
 -------------------
 1. Restore the saved world (object resting in its stable pose, ``p.restoreState``): every trial
-   starts from the same state, so a grasp's label does not depend on the other grasps in the
-   batch or their order.
+   starts from the same bodies and joints. Not from the same solver state: a marginal grasp's
+   label can still change with the trials run before it in the world (docs/DESIGN_NOTES.md), so
+   callers that compare planners give each its own world (gpnet_ros.eval.harness.evaluate).
 2. Place the OPEN gripper at the grasp pose, opening ``min(width + open_margin, max_width)`` (or
    ``config.open_width``). Widths above ``GripperSpec.max_width`` open to ``max_width``; with
    the width check on they end UNTOUCHED.
