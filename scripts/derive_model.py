@@ -34,11 +34,13 @@ def derive(src: Path, out: Path, contacts: int, why: str, contact_sampling: str 
 
 
 def main() -> int:
+    from gpnet_ros.model.gpnet import CONTACT_SAMPLING
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("src", type=Path)
     p.add_argument("out", type=Path)
     p.add_argument("--contacts", type=int, required=True)
-    p.add_argument("--contact-sampling", choices=("random", "fps"), default=None,
+    p.add_argument("--contact-sampling", choices=CONTACT_SAMPLING, default=None,
                    help="how the contacts are drawn (default: as in SRC)")
     p.add_argument("--why", required=True)
     args = p.parse_args()

@@ -47,7 +47,6 @@ PROTOCOL6 = ("v4/protocol6_even", "v4/protocol6_odd")
 CLUTTER = {0: "v4/clutter_s0", 7: "v4/clutter_s7", 3: "v4/clutter_s3"}
 ROS10_EVEN, ROS10_ODD = "v4/seeded/demo_ros10_even", "v4/seeded/demo_ros10_odd"
 ROS30 = ("v4/seeded/demo_ros30_even", "v4/seeded/demo_ros30_odd")
-MAKE_DEMO = "v7/make_demo"
 #: the shipped model, and the model the older runs measured (the same weights at 256 random
 #: contacts; models/README.md): tables name the model of each GPNet figure
 SHIPPED, V2 = "v2.1", "v2"
@@ -72,6 +71,8 @@ CAMERAS = (
 CAMERA_CLUTTER = (("v7/cameras/clutter_d435_10mm_1deg", SHIPPED), ("v6/cameras/clutter_d435_10mm_1deg", V2))
 CAMERA_DEMO = (("v7/cameras/demo_d435_10mm_1deg", SHIPPED), ("v6/cameras/demo_d435_10mm_1deg", V2))
 CAMERA_HEADLINE = ("v7/cameras/d435_10mm_1deg", SHIPPED)
+#: `make demo`: (folder, model)
+MAKE_DEMO = ("v7/make_demo", SHIPPED)
 #: evaluation sets: (label, folder, name of the model in that run, model)
 EVAL_SETS = (("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v7/val_real", "gpnet", SHIPPED),
              ("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v7/val_real", "gpnet_v2", V2),
@@ -79,8 +80,6 @@ EVAL_SETS = (("validation real shapes: random_urdfs 300-399, 60 objects x 4 view
              ("pybullet_data's 8 named objects x 4 views", "v7/named", "gpnet_v2", V2),
              ("the procedural test split: 240 objects of 16 categories x 4 views", "v7/test_proc", "gpnet", SHIPPED),
              ("the procedural test split: 240 objects of 16 categories x 4 views", "v7/test_proc", "gpnet_v2", V2))
-#: the model of the runs that are not per-model constants above
-MAKE_DEMO_MODEL = SHIPPED
 NO_GRASPS = "the planner returned no grasps"
 
 
@@ -90,6 +89,10 @@ class Runs:
     def __init__(self, root: Path):
         self.root = Path(root)
         self._docs: dict[str, dict] = {}
+
+    def has(self, folder: str) -> bool:
+        """Whether the run folder ``folder`` has a results.json."""
+        return (self.root / RUNS / folder / "results.json").exists()
 
     def doc(self, folder: str) -> dict:
         if folder not in self._docs:
@@ -228,14 +231,15 @@ def ros_table(runs: Runs) -> list[str]:
 
 
 def make_demo_table(runs: Runs) -> list[str]:
-    summary = runs.doc(MAKE_DEMO)["summary"]
+    folder, _ = MAKE_DEMO
+    summary = runs.doc(folder)["summary"]
     planners = list(summary)
     objects = list(dict.fromkeys(o for p in planners for o in summary[p]["per_object"]))
     rows = []
     for o in objects:
         got = [summary[p]["per_object"].get(o) for p in planners]
         rows.append([o, *(f"{s['success']}/{s['trials']}" if s else "–" for s in got)])
-    rows.append([f"**all** (`{MAKE_DEMO}/`)", *_cells(*(rate(summary[p]["successes"], summary[p]["trials"])
+    rows.append([f"**all** (`{folder}/`)", *_cells(*(rate(summary[p]["successes"], summary[p]["trials"])
                                                         for p in planners))])
     return _table(("object", *planners), rows)
 
@@ -245,19 +249,19 @@ def camera_table(runs: Runs) -> list[str]:
     the ROS demo under d435 + 10 mm / 1 deg; one row per run, with the GPNet model it ran."""
     rows = []
     for label, folder, model in CAMERAS:
-        if not (runs.root / RUNS / folder / "results.json").exists():
+        if not runs.has(folder):
             continue
         cells = _cells(_protocol_rate(runs, (folder,), "gpnet"), _protocol_rate(runs, (folder,), "antipodal"))
         rows.append([label, model, *cells, _where(folder)])
     for folder, model in CAMERA_CLUTTER:
-        if not (runs.root / RUNS / folder / "results.json").exists():
+        if not runs.has(folder):
             continue
         g, a = runs.clutter((folder,), "gpnet"), runs.clutter((folder,), "antipodal")
         for what, k, n in (("grasp success", "successes", "attempts"), ("cleared", "removed", "placed")):
             rows.append([f"clutter, pile of 5 x 20 rounds, `d435` + 10 mm / 1 deg, calibrated: {what}", model,
                          *_cells(rate(g[k], g[n]), rate(a[k], a[n])), _where(folder)])
     for folder, model in CAMERA_DEMO:
-        if (runs.root / RUNS / folder / "results.json").exists():
+        if runs.has(folder):
             cells = _cells(_protocol_rate(runs, (folder,), "gpnet"), _protocol_rate(runs, (folder,), "antipodal"))
             rows.append(["over ROS (`gpnet demo`), 10 of the objects x 3, `d435` + 10 mm / 1 deg, calibrated", model,
                          *cells, _where(folder)])
@@ -268,8 +272,6 @@ def camera_table(runs: Runs) -> list[str]:
 def eval_table(runs: Runs) -> list[str]:
     rows = []
     for label, folder, name, model in EVAL_SETS:
-        if not (runs.root / RUNS / folder / "results.json").exists():
-            continue
         cells = _cells(f"{runs.sim_success(folder, name):.3f}", f"{runs.sim_success(folder, 'antipodal'):.3f}")
         rows.append([label, model, *cells, _where(folder)])
     return _table(("set (simulated success@10%)", "gpnet model", "gpnet", "antipodal", "run folder"), rows)
@@ -279,9 +281,9 @@ def headline_table(runs: Runs) -> list[str]:
     """The README's figures, each with the GPNet model that gave it (the rows of older runs
     were measured with v2: the shipped weights at 256 random contacts)."""
     both = (PROTOCOL_EVEN, PROTOCOL_ODD)
+    demo, demo_model = MAKE_DEMO
     rows = [["`make demo`: 8 unseen objects x 3 trials, over ROS",
-             *_cells(_protocol_rate(runs, (MAKE_DEMO,), "gpnet"), _protocol_rate(runs, (MAKE_DEMO,), "antipodal")),
-             MAKE_DEMO_MODEL],
+             *_cells(_protocol_rate(runs, (demo,), "gpnet"), _protocol_rate(runs, (demo,), "antipodal")), demo_model],
             ["lift protocol: 60 validation objects x 3, in process",
              *_cells(_protocol_rate(runs, both, "gpnet"), _protocol_rate(runs, both, "antipodal")), V2],
             ["the same 60 x 3 over ROS", _protocol_rate(runs, ROS30, "gpnet"), "–", V2],

@@ -66,9 +66,7 @@ class GPNetConfig:
     backbone: PointNet2Config = field(default_factory=cpu_backbone)
 
     def __post_init__(self) -> None:
-        if self.contact_sampling not in CONTACT_SAMPLING:
-            raise ValueError(f"contact_sampling must be one of {', '.join(CONTACT_SAMPLING)}, "
-                             f"got {self.contact_sampling!r}")
+        check_contact_sampling(self.contact_sampling)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -89,6 +87,12 @@ LEGACY = {"neighbour_stride": 1, "direction_bins": 0, "contacts": 256, "contact_
 
 #: GPNetConfig.contact_sampling values.
 CONTACT_SAMPLING = ("random", "fps")
+
+
+def check_contact_sampling(value: str) -> None:
+    """ValueError unless ``value`` is one of CONTACT_SAMPLING."""
+    if value not in CONTACT_SAMPLING:
+        raise ValueError(f"contact_sampling must be one of {', '.join(CONTACT_SAMPLING)}, got {value!r}")
 
 
 def _tuplify(v):

@@ -13,7 +13,7 @@ from gpnet_ros.core.grasp_frame import contacts_to_pose
 from gpnet_ros.core.grasp_set import GraspSet
 from gpnet_ros.gripper.checks import GripperChecks
 from gpnet_ros.gripper.spec import STROKE
-from gpnet_ros.model.gpnet import CONTACT_SAMPLING, GPNet
+from gpnet_ros.model.gpnet import GPNet, check_contact_sampling
 from gpnet_ros.model.pointnet2_ops import farthest_point_sample
 from gpnet_ros.model.preprocess import crop, resample
 from gpnet_ros.model.proposals import anchor_grid, proposal_pairs, prune_anchors
@@ -97,9 +97,8 @@ class GPNetPlanner:
     def __post_init__(self) -> None:
         if self.rank not in ("product", "score"):
             raise ValueError(f"rank must be 'product' or 'score', got {self.rank!r}")
-        if self.contact_sampling not in (None, *CONTACT_SAMPLING):
-            raise ValueError(f"contact_sampling must be one of {', '.join(CONTACT_SAMPLING)}, "
-                             f"got {self.contact_sampling!r}")
+        if self.contact_sampling is not None:
+            check_contact_sampling(self.contact_sampling)
         if self.checks not in CHECKS:
             raise ValueError(f"checks must be one of {', '.join(CHECKS)}, got {self.checks!r}")
 
