@@ -11,9 +11,13 @@ import pytest
 from gpnet_ros.eval.compare import CompareError, compare, comparison_table, load_rates
 
 
-def _results(path, planner, rates, camera=None, views=8, seed=0):
-    """A results.json as gpnet eval writes it, with per-object sim_success@10 ``rates``."""
-    doc = {"config": {"seed": seed, "views_per_object": views},
+def _results(path, planner, rates, camera=None, views=8, seed=0, trial_reset=2):
+    """A results.json as gpnet eval writes it, with per-object sim_success@10 ``rates``
+    (``trial_reset`` None: a run from before it was recorded)."""
+    config = {"seed": seed, "views_per_object": views}
+    if trial_reset is not None:
+        config["trial_reset"] = trial_reset
+    doc = {"config": config,
            "data": {"camera": camera, "description": "labels val"},
            "objects": [{"name": n, "views": views} for n in rates],
            "planners": {planner: {"per_object": {n: {"sim_success": {"10": r}} for n, r in rates.items()}}}}
@@ -39,7 +43,8 @@ def test_the_difference_is_paired_object_by_object(tmp_path):
 def test_runs_of_other_views_are_refused(tmp_path):
     rates = {"o1": 0.5, "o2": 0.7}
     ref = load_rates(_results(tmp_path / "ref.json", "v2", rates))
-    for kwargs, why in (({"camera": "d435"}, "camera"), ({"views": 4}, "views_per_object"), ({"seed": 1}, "seed")):
+    for kwargs, why in (({"camera": "d435"}, "camera"), ({"views": 4}, "views_per_object"), ({"seed": 1}, "seed"),
+                        ({"trial_reset": None}, "trial_reset: 1 against 2")):
         other = load_rates(_results(tmp_path / "o.json", "v4", rates, **kwargs))
         with pytest.raises(CompareError, match=why):
             compare(other, ref)

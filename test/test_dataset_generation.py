@@ -255,6 +255,7 @@ def test_harness_on_the_dataset_is_deterministic_and_writes_its_report(full_run,
     from gpnet_ros.eval.harness import EvalConfig, dataset_objects, evaluate
     from gpnet_ros.eval.report import write_report
     from gpnet_ros.planning.random_planner import RandomPlanner
+    from gpnet_ros.sim.trial import TRIAL_RESET
 
     out, _ = full_run
     objects = dataset_objects(out, "train", views=2)
@@ -264,6 +265,7 @@ def test_harness_on_the_dataset_is_deterministic_and_writes_its_report(full_run,
     b = evaluate({"random": RandomPlanner()}, objects, config, progress=False)
     assert a["planners"]["random"]["overall"] == b["planners"]["random"]["overall"]
     assert a["planners"]["random"]["counts"]["views"] == 6
+    assert a["config"]["trial_reset"] == TRIAL_RESET   # gpnet compare pairs only runs of the same trials
     sim = a["planners"]["random"]["overall"]["sim_success"]
     assert set(sim) == {10, 30, 50, 100} and all(0.0 <= v <= 1.0 for v in sim.values())
     paths = write_report(a, tmp_path, "test")

@@ -67,6 +67,8 @@ def models(tmp_path_factory):
         "box": box_model(d),
         "heavy_slippery_box": box_model(d, "heavy_slippery_box", mass=1.0, friction=0.05),
         "heavy_box": box_model(d, "heavy_box", mass=1.0, friction=0.5),
+        "box_mu0.1": box_model(d, "box_mu0.1", mass=1.0, friction=0.1),
+        "box_mu0.2": box_model(d, "box_mu0.2", mass=1.0, friction=0.2),
         "cylinder": cylinder_model(d),
         "ring": ring_model(d),
     }
@@ -254,20 +256,16 @@ def test_collision_tolerance_is_respected(world, models):
 
 
 def test_slippery_heavy_object_fails(world, models):
-    # 1 kg at friction 0.05: 2 pads x 0.05 x 40 N = 4 N < 9.8 N weight.
-    sp = world.settle(models["heavy_slippery_box"], 0)
-    c, R, w = top_down_box_grasp(sp)
-    res = run_trials(world, sp, _grasps(c, R, w), TrialConfig())
-    assert res.labels[0] == TrialLabel.FAILURE
-    # Control: the same 1 kg box at friction 0.5 (40 N of grip) is held.
-    sp = world.settle(models["heavy_box"], 0)
-    c, R, w = top_down_box_grasp(sp)
-    assert run_trials(world, sp, _grasps(c, R, w)).labels[0] == TrialLabel.SUCCESS
-    # So is the slippery box when the fingers squeeze with 400 N (40 N of grip).
-    with TrialWorld(gripper=GripperSpec(finger_force=400.0)) as strong:
-        sp = strong.settle(models["heavy_slippery_box"], 0)
+    """Coulomb at the cell's 40 N per finger: a 1 kg box (9.8 N) is held from a pad-object
+    friction of 9.8 / (2 x 40) = 0.12 up. Dropped at 0.05 and 0.1 (4 and 8 N of grip), held at
+    0.2 and 0.5 (16 and 40 N). (Squeezing with 400 N is not a usable check: in PyBullet a box
+    that stiffly squeezed between two pads squirts out or not by chance, at any friction.)"""
+    for name, held in (("heavy_slippery_box", False), ("box_mu0.1", False), ("box_mu0.2", True),
+                       ("heavy_box", True)):
+        sp = world.settle(models[name], 0)
         c, R, w = top_down_box_grasp(sp)
-        assert run_trials(strong, sp, _grasps(c, R, w)).labels[0] == TrialLabel.SUCCESS
+        label = run_trials(world, sp, _grasps(c, R, w), TrialConfig()).labels[0]
+        assert label == (TrialLabel.SUCCESS if held else TrialLabel.FAILURE), name
 
 
 def test_contacts_far_from_planned_are_untouched(world, models):
@@ -334,3 +332,29 @@ def test_fast_and_high_fidelity_agree(world, models):
     assert np.mean(slow == TrialLabel.COLLISION) < 0.5
     agreement = np.mean(fast == slow)
     assert agreement >= 0.85, f"fast/slow agreement {agreement:.2f}"
+
+
+@pytest.mark.slow
+def test_a_trials_label_does_not_depend_on_the_trials_before_it(tmp_path):
+    """Each of antipodal's grasps on one validation view gets in a sequence the label it gets
+    alone in a fresh world. With ``p.restoreState`` alone (TRIAL_RESET 1) the last of these
+    seven failed after the six before it and held alone: the contact cache of the trial before
+    warm-started the next one."""
+    from gpnet_ros.eval.harness import file_objects, simulate
+    from gpnet_ros.planning.registry import PlanRequest, available_planners, plan_grasps
+
+    (obj,) = file_objects(["pybullet_data/random_urdfs/305/305.urdf"], tmp_path, views=1, seed=3)
+    grasps = plan_grasps(available_planners()["antipodal"](), PlanRequest(
+        points=obj.views[0], table_height=0.0, max_grasps=50, frame="object", seed=303,
+        viewpoint=obj.viewpoints[0])).grasps
+    assert len(grasps) >= 5
+    with TrialWorld() as w:
+        w.load_object(obj.model)
+        in_sequence = simulate(w, obj.stable, grasps)
+    alone = []
+    for j in range(len(grasps)):
+        with TrialWorld() as w:
+            w.load_object(obj.model)
+            alone.append(simulate(w, obj.stable, grasps.subset(np.array([j])))[0])
+    assert len(set(in_sequence.tolist())) > 1   # both outcomes: a test that can fail
+    assert in_sequence.tolist() == alone

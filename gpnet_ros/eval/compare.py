@@ -2,8 +2,8 @@
 
 Each planner is named ``RESULTS:PLANNER`` (a results.json written by ``gpnet eval`` and a planner
 in it). Two runs pair when they evaluated the same objects with the same views: the same
-object names, views per object, seed and camera (evaluation is a function of those and the
-planner, so a model evaluated today pairs with one evaluated in another session). The
+object names, views per object, seed, camera and trial reset (evaluation is a function of those
+and the planner, so a model evaluated today pairs with one evaluated in another session). The
 difference is the mean over objects of ``a - b`` (each object's rate the mean over its views),
 with a 95 % percentile bootstrap interval over objects; its **resolution** is the interval's
 half-width: differences smaller than that are not resolved by the set.
@@ -76,7 +76,8 @@ def load_rates(spec: str, metric: str = "sim_success", k: int = 10) -> PlannerRa
         rates[name] = float(rate)
     config, data = results.get("config", {}), results.get("data", {})
     setup = {"seed": config.get("seed"), "views_per_object": config.get("views_per_object"),
-             "camera": data.get("camera"), "description": data.get("description")}
+             "camera": data.get("camera"), "description": data.get("description"),
+             "trial_reset": config.get("trial_reset", 1)}   # runs before it was recorded: 1
     views = {o["name"]: o["views"] for o in results.get("objects", [])}
     return PlannerRates(spec, metric, k, rates, views, setup)
 
@@ -86,7 +87,7 @@ def compare(a: PlannerRates, b: PlannerRates) -> Comparison:
     objects and views)."""
     if (a.metric, a.k) != (b.metric, b.k):
         raise CompareError(f"{a.label} is {a.metric}@{a.k}%, {b.label} {b.metric}@{b.k}%")
-    for key in ("seed", "views_per_object", "camera"):
+    for key in ("seed", "views_per_object", "camera", "trial_reset"):
         if a.setup[key] != b.setup[key]:
             raise CompareError(f"{a.label} and {b.label} differ in {key}: {a.setup[key]!r} against {b.setup[key]!r}")
     if set(a.rates) != set(b.rates):

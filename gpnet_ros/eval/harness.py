@@ -33,7 +33,7 @@ from gpnet_ros.eval.metrics import KS, rates_at_k, rule_based
 from gpnet_ros.objects.model import ObjectModel
 from gpnet_ros.planning.nms import NMS_ANGLE_DEG, NMS_DISTANCE
 from gpnet_ros.planning.registry import Planner, PlanRequest, plan_grasps
-from gpnet_ros.sim.trial import TrialConfig
+from gpnet_ros.sim.trial import TRIAL_RESET, TrialConfig
 from gpnet_ros.sim.world import StablePose
 
 log = logging.getLogger(__name__)
@@ -241,7 +241,8 @@ def _mean_dicts(dicts: list[dict[int, float]]) -> dict[int, float] | None:
 
 
 def summarise(planners, objects: list[EvalObject], per_object, config: EvalConfig) -> dict:
-    out = {"config": asdict(config), "planners": {}, "objects": [
+    # trial_reset: how the trials started (gpnet_ros.sim.trial.TRIAL_RESET); runs that differ in it do not pair
+    out = {"config": {**asdict(config), "trial_reset": TRIAL_RESET}, "planners": {}, "objects": [
         {"name": o.name, "category": o.category, "source": o.source, "views": len(o.views),
          "ground_truth_positives": None if o.gt_centres is None else int(len(o.gt_centres))} for o in objects]}
     categories = sorted({o.category for o in objects})

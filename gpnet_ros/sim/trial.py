@@ -15,10 +15,10 @@ its z is the same grasp: the pad-to-contact matching takes the better of both as
 
 Procedure per grasp
 -------------------
-1. Restore the saved world (object resting in its stable pose, ``p.restoreState``): every trial
-   starts from the same bodies and joints. Not from the same solver state: a marginal grasp's
-   label can still change with the trials run before it in the world (docs/DESIGN_NOTES.md), so
-   callers that compare planners give each its own world (gpnet_ros.eval.harness.evaluate).
+1. Restore the saved world (object resting in its stable pose) without the contacts the trial
+   before left (:meth:`TrialWorld.restore_fresh`): every trial starts from the same bodies,
+   joints and an empty contact cache, so its label does not depend on the trials run before it
+   (:data:`TRIAL_RESET`; docs/DESIGN_NOTES.md).
 2. Place the OPEN gripper at the grasp pose, opening ``min(width + open_margin, max_width)`` (or
    ``config.open_width``). Widths above ``GripperSpec.max_width`` open to ``max_width``; with
    the width check on they end UNTOUCHED.
@@ -56,6 +56,11 @@ from gpnet_ros.gripper.spec import STROKE, GripperSpec
 from gpnet_ros.sim.world import StablePose, TrialWorld, pos_quat
 
 log = logging.getLogger(__name__)
+
+#: How a trial starts. 1: ``p.restoreState`` alone (labels and figures before 2026-12-25: the
+#: contact cache of the trial before survived); 2: :meth:`TrialWorld.restore_fresh`.
+#: ``gpnet eval`` records it and ``gpnet compare`` refuses to pair runs that differ in it.
+TRIAL_RESET = 2
 
 
 @dataclass(frozen=True)
@@ -331,7 +336,7 @@ def _setup(world: TrialWorld, stable_pose: StablePose, config: TrialConfig) -> t
     obj = world.require_object(stable_pose.model_name)
     T_wo = np.asarray(stable_pose.T_world_object, dtype=float)
     cid = world.client
-    p.restoreState(obj.clean_state, physicsClientId=cid)
+    world.restore_fresh(obj.clean_state)
     world.set_physics(config.timestep, config.solver_iterations)
     world.set_object_pose(stable_pose.T_world_model)
     state = p.saveState(physicsClientId=cid)
@@ -374,7 +379,7 @@ def choose_depths(world: TrialWorld, stable_pose: StablePose, grasps: GraspPoses
                     found += 1
                     break
     finally:
-        p.restoreState(state, physicsClientId=s.cid)
+        world.restore_fresh(state)
         p.removeState(state, physicsClientId=s.cid)
         world.park_gripper()
     return out
@@ -415,12 +420,12 @@ def run_trials(world: TrialWorld, stable_pose: StablePose, grasps: GraspPoses,
     cid = setup.cid
     try:
         for i in range(n):
-            p.restoreState(state, physicsClientId=cid)
+            world.restore_fresh(state)
             c_i = None if cw is None else (cw[0][i], cw[1][i])
             labels[i], closed[i], found[i], steps[i] = _one_trial(
                 setup, T_wg_all[i], float(grasps.widths[i]), c_i)
     finally:
-        p.restoreState(state, physicsClientId=cid)
+        world.restore_fresh(state)
         p.removeState(state, physicsClientId=cid)
         world.park_gripper()
 

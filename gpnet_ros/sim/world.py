@@ -53,6 +53,8 @@ log = logging.getLogger(__name__)
 
 #: Where the gripper waits (world frame, m) while it is not in use.
 PARKED_POSITION = (0.0, 0.0, 5.0)
+#: Where TrialWorld.restore_fresh moves the object, clear of the table and the parked gripper.
+OBJECT_APART = (3.0, 3.0, 5.0)
 
 
 def _pose_to_matrix(pos, quat_xyzw) -> np.ndarray:
@@ -309,6 +311,27 @@ class TrialWorld:
         for link in self.finger_links:
             p.resetJointState(self.gripper_id, link, self.gripper.half_stroke, 0.0,
                               physicsClientId=cid)
+
+    def restore_fresh(self, state: int) -> None:
+        """``p.restoreState(state)`` with no contact left over from what ran before.
+
+        restoreState puts back the bodies, the joints and the contact manifolds the state was
+        saved with, and leaves every other manifold in place: a trial restored after another
+        started with that trial's last contacts (gripper and object, object and table), whose
+        cached impulses warm-start the solver and whose points keep the friction they were
+        created with (settling's rolling friction, for instance). A marginal grasp's label then
+        depended on the trials before it (docs/DESIGN_NOTES.md, "Trials independent of their
+        order"). Moving the gripper and the object apart and above the table and running
+        collision detection drops every pair and its manifold first; states saved that way hold
+        none, so every trial starts with its contacts still to form. Only the trials use it:
+        settling keeps ``p.restoreState``, so the stable poses of the committed labels stay
+        reproducible."""
+        cid = self.client
+        p.resetBasePositionAndOrientation(self.gripper_id, PARKED_POSITION, (0, 0, 0, 1), physicsClientId=cid)
+        if self._object is not None:
+            p.resetBasePositionAndOrientation(self._object.body, OBJECT_APART, (0, 0, 0, 1), physicsClientId=cid)
+        p.performCollisionDetection(physicsClientId=cid)
+        p.restoreState(state, physicsClientId=cid)
 
     def require_object(self, model_name: str) -> _LoadedObject:
         """The loaded object record for ``model_name`` (RuntimeError if another is loaded)."""
