@@ -22,6 +22,7 @@ from gpnet_ros.data.generate import GenerateConfig, generate_dataset
 from gpnet_ros.data.inspect import describe_record, draw_record
 from gpnet_ros.data.storage import DatasetError, read_manifest, read_record, split_objects, verify_dataset
 from gpnet_ros.objects.procedural import generate_objects
+from gpnet_ros.sim.trial import TRIAL_RESET
 
 CONFIG = GenerateConfig(grasps_per_object=60, views=3, seed=3)
 # the same parameters on the command line (the others are the CLI's defaults = GenerateConfig's)
@@ -157,6 +158,15 @@ def test_generation_refuses_a_folder_of_other_parameters_or_in_use(objects_dir, 
     rc = run(gpnet("data", "generate", "--objects", objects_dir, "--out", copy, "--views", "4", "--seed", "3",
                    "--grasps-per-object", "60"))
     assert rc.returncode == 2 and "other parameters (views differ)" in rc.stderr
+    # a folder begun before the trial reset was recorded (TRIAL_RESET 1) is not resumed either
+    older = tmp_path / "older"
+    shutil.copytree(out, older)
+    record = json.loads((older / "generate_config.json").read_text())
+    assert record["trial_reset"] == TRIAL_RESET
+    assert json.loads((older / "manifest.json").read_text())["generator"]["trial_reset"] == TRIAL_RESET
+    (older / "generate_config.json").write_text(json.dumps({k: v for k, v in record.items() if k != "trial_reset"}))
+    with pytest.raises(DatasetError, match=r"other parameters \(trial_reset differ"):
+        generate_dataset(objects_dir, older, CONFIG, workers=1, progress=False)
     with open(copy / ".generate.lock", "w") as lock:  # as a running generation holds it
         fcntl.flock(lock, fcntl.LOCK_EX)
         with pytest.raises(DatasetError, match="another `gpnet data generate` is writing"):
@@ -255,7 +265,6 @@ def test_harness_on_the_dataset_is_deterministic_and_writes_its_report(full_run,
     from gpnet_ros.eval.harness import EvalConfig, dataset_objects, evaluate
     from gpnet_ros.eval.report import write_report
     from gpnet_ros.planning.random_planner import RandomPlanner
-    from gpnet_ros.sim.trial import TRIAL_RESET
 
     out, _ = full_run
     objects = dataset_objects(out, "train", views=2)

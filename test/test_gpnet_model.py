@@ -449,3 +449,18 @@ def test_planner_bench_runs_named_checkpoints_beside_the_planners(capsys):
     print_planner_bench(r)
     out = capsys.readouterr().out
     assert "gpnet_v2 / antipodal: 1024 pts" in out and "network" in out
+    assert "gpnet_v2 / antipodal, request by request (median [quartiles]): 1024 pts" in out
+
+
+def test_paired_ratios_pair_the_runs_of_one_request():
+    from gpnet_ros.bench.planner_bench import paired_ratios
+
+    # the machine twice as fast for the second half of the run: every request's ratio is still 2
+    base = [1.0, 1.0, 1.0, 0.5, 0.5, 0.5]
+    times = [2 * b for b in base]
+    assert paired_ratios(times, base) == (2.0, 2.0, 2.0)
+    slow = [4.0, 4.0, 4.0, 1.0, 1.0, 1.0]
+    mid, lo, hi = paired_ratios(slow, base)
+    assert lo == pytest.approx(2.0) and hi == pytest.approx(4.0) and mid == pytest.approx(3.0)
+    with pytest.raises(ValueError, match="same requests"):
+        paired_ratios([1.0], base)

@@ -71,9 +71,23 @@ def run_planner_bench(names: list[str] | None = None, sizes=(1024, 4096), repeat
                     result = plan_grasps(planner, request)
                     times[name][n].append(time.perf_counter() - t0)
                     stages[name][n].append(result.planner_stats)
-    return {name: {n: {"median_s": statistics.median(t), "runs": len(t), "stages_s": _stage_medians(stages[name][n])}
+    return {name: {n: {"median_s": statistics.median(t), "runs": len(t), "times_s": t,
+                       "stages_s": _stage_medians(stages[name][n])}
                    for n, t in by_size.items()}
             for name, by_size in times.items()}
+
+
+def paired_ratios(times: list[float], base: list[float]) -> tuple[float, float, float]:
+    """Median and quartiles of ``times[j] / base[j]``: two planners' latencies on the same
+    request j, run one after the other (a speed drift of the machine between requests cancels
+    in each ratio, which the ratio of the two medians does not have)."""
+    if len(times) != len(base) or not times:
+        raise ValueError(f"paired ratios need runs of the same requests ({len(times)} against {len(base)})")
+    ratios = [t / b for t, b in zip(times, base, strict=True)]
+    if len(ratios) == 1:
+        return ratios[0], ratios[0], ratios[0]
+    q = statistics.quantiles(ratios, n=4)
+    return q[1], q[0], q[2]
 
 
 #: The GPNet planner's stages (GraspSet stats, seconds) and what the network is of them.
@@ -106,6 +120,13 @@ def print_planner_bench(result: dict, viewpoint: bool = True, baseline: str = "a
             if name != baseline:
                 print(f"  {name} / {baseline}: " + "  ".join(f"{n} pts {v['median_s'] / base[n]['median_s']:.2f}x"
                                                             for n, v in r.items()))
+                cells = []
+                for n, v in r.items():
+                    if "times_s" in v and "times_s" in base[n]:
+                        mid, lo, hi = paired_ratios(v["times_s"], base[n]["times_s"])
+                        cells.append(f"{n} pts {mid:.2f}x [{lo:.2f}, {hi:.2f}]")
+                if cells:
+                    print(f"  {name} / {baseline}, request by request (median [quartiles]): " + "  ".join(cells))
     for name, r in result.items():
         for n, v in r.items():
             st = v.get("stages_s", {})

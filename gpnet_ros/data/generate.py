@@ -61,7 +61,7 @@ from gpnet_ros.data.storage import (
     write_manifest,
     write_record,
 )
-from gpnet_ros.sim.trial import TrialConfig
+from gpnet_ros.sim.trial import TRIAL_RESET, TrialConfig
 
 if TYPE_CHECKING:
     from gpnet_ros.objects.model import ObjectModel
@@ -182,7 +182,8 @@ def generate_object_arrays(object_json: Path, config: GenerateConfig) -> tuple[d
         **_view_arrays(views),
         "object_json": np.array(json.dumps(model.to_dict(), sort_keys=True)),
         "meta_json": np.array(json.dumps({"seed": seed, "settled": bool(stable.settled),
-                                          "generator_version": GENERATOR_VERSION}, sort_keys=True)),
+                                          "generator_version": GENERATOR_VERSION, "trial_reset": TRIAL_RESET},
+                                         sort_keys=True)),
     }
     stats = {"name": model.name, "category": model.category, "trials": len(poses), "candidates": int(len(feasible)),
              "collision_free": int(feasible.sum()),
@@ -274,7 +275,9 @@ def _claimed_out_dir(out_dir: Path, config: GenerateConfig):
         for stale in [*out_dir.glob(".*.tmp"), *(out_dir / "grasps").glob(".*.tmp")]:
             stale.unlink()
         record = out_dir / "generate_config.json"
-        wanted = json.loads(canonical_json(config.to_dict()))
+        # how the trials start is part of what made the labels: a run begun with another
+        # TRIAL_RESET (older records: none, i.e. 1) is not resumed
+        wanted = json.loads(canonical_json({**config.to_dict(), "trial_reset": TRIAL_RESET}))
         previous = wanted
         try:
             if record.is_file():
@@ -413,7 +416,7 @@ def build_manifest(objects_dir: Path, out_dir: Path, config: GenerateConfig) -> 
     all_labels = np.concatenate([e for v in labels_by_category.values() for e in v]) if entries else np.zeros(0)
     manifest = {
         "format_version": FORMAT_VERSION,
-        "generator": {"name": "gpnet_ros.data.generate", "version": GENERATOR_VERSION,
+        "generator": {"name": "gpnet_ros.data.generate", "version": GENERATOR_VERSION, "trial_reset": TRIAL_RESET,
                       "gpnet_ros": __version__, "config": config.to_dict()},
         "objects": entries,
         "counts": {"objects": len(entries), "train": sum(e["split"] == "train" for e in entries),

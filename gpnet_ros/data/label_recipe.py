@@ -10,6 +10,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 from gpnet_ros.data.generate import GenerateConfig, generate_dataset
+from gpnet_ros.sim.trial import TRIAL_RESET
 from gpnet_ros.data.labels import ShardRecipe, build_recipe_objects, write_label_set
 
 log = logging.getLogger(__name__)
@@ -80,4 +81,5 @@ def make_label_set(recipe: LabelRecipe, work: Path, out: Path, workers: int = 2)
         generate_dataset(objects, work / shard.name, recipe.generator, workers=workers)
         log.info("shard %s: objects %.0f s, labels %.0f s", shard.name, t1 - t0, time.perf_counter() - t1)
         done.append((shard, work / shard.name))
-    return write_label_set(out, done, recipe.generator.to_dict())
+    # the manifest records how the trials started (gpnet_ros.sim.trial.TRIAL_RESET; older sets: 1)
+    return write_label_set(out, done, {**recipe.generator.to_dict(), "trial_reset": TRIAL_RESET})
