@@ -10,8 +10,8 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 from gpnet_ros.data.generate import GenerateConfig, generate_dataset
-from gpnet_ros.sim.trial import TRIAL_RESET
 from gpnet_ros.data.labels import ShardRecipe, build_recipe_objects, write_label_set
+from gpnet_ros.sim.trial import TRIAL_RESET
 
 log = logging.getLogger(__name__)
 

@@ -198,9 +198,11 @@ def evaluate(planners: dict[str, Planner], objects: list[EvalObject], config: Ev
     bar = Progress(total=total, desc="eval", unit="view", disable=not progress)
     for oi, obj in enumerate(objects):
         for name, planner in planners.items():
-            # a world of its own per planner: a trial's outcome depends on the trials run before
-            # it in the same world (PyBullet's restoreState leaves some solver state behind), so a
-            # shared world made one planner's figures depend on which planners ran before it
+            # a world of its own per planner: with TRIAL_RESET 1 a trial's outcome depended on the
+            # trials run before it in the same world (the contacts restoreState left behind), and a
+            # shared world made one planner's figures depend on the planners before it; trials no
+            # longer do (TrialWorld.restore_fresh), and a world per planner keeps it so whatever
+            # a future trial leaves behind
             world = TrialWorld() if config.sim else None
             try:
                 if world is not None:
