@@ -74,12 +74,16 @@ CAMERA_HEADLINE = ("v7/cameras/d435_10mm_1deg", SHIPPED)
 #: `make demo`: (folder, model)
 MAKE_DEMO = ("v7/make_demo", SHIPPED)
 #: evaluation sets: (label, folder, name of the model in that run, model)
-EVAL_SETS = (("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v7/val_real", "gpnet", SHIPPED),
-             ("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v7/val_real", "gpnet_v2", V2),
-             ("pybullet_data's 8 named objects x 4 views", "v7/named", "gpnet", SHIPPED),
-             ("pybullet_data's 8 named objects x 4 views", "v7/named", "gpnet_v2", V2),
-             ("the procedural test split: 240 objects of 16 categories x 4 views", "v7/test_proc", "gpnet", SHIPPED),
-             ("the procedural test split: 240 objects of 16 categories x 4 views", "v7/test_proc", "gpnet_v2", V2))
+EVAL_SETS = (("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v8/val_real", "gpnet", SHIPPED),
+             ("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v8/val_real", "gpnet_v2", V2),
+             ("pybullet_data's 8 named objects x 4 views", "v8/named", "gpnet", SHIPPED),
+             ("pybullet_data's 8 named objects x 4 views", "v8/named", "gpnet_v2", V2),
+             ("the procedural test split: 240 objects of 16 categories x 4 views", "v8/test_proc", "gpnet", SHIPPED),
+             ("the procedural test split: 240 objects of 16 categories x 4 views", "v8/test_proc", "gpnet_v2", V2),
+             ("the test split of shape version 3 (labels/gpnet_v4_categories): 64 objects of 8 categories x 4 views",
+              "v8/test_v4cat", "gpnet", SHIPPED),
+             ("the test split of shape version 3 (labels/gpnet_v4_categories): 64 objects of 8 categories x 4 views",
+              "v8/test_v4cat", "gpnet_v2", V2))
 NO_GRASPS = "the planner returned no grasps"
 
 
