@@ -10,10 +10,12 @@
 #   CAMERA: a camera preset for the views (docs/CAMERAS.md; default the noise-free cell camera).
 #   CONTACTS=N (environment): the contact points a NAME=CHECKPOINT model samples per cloud (its
 #   own config's otherwise), e.g. CONTACTS=64 bash scripts/eval_val8.sh runs/val8 gpnet_c64=models/gpnet.pt
+#   VIEWS=N (environment, default 8): views per object, e.g. VIEWS=16 bash scripts/eval_val8.sh
+#   runs/val16 gpnet (each count of views is its own fixed, cached set)
 # Resumable: a finished run (OUT/<camera>/<name>/results.json) is not run again.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
-OUT=$1 NAME=$2 CAMERA=${3:-}
+OUT=$1 NAME=$2 CAMERA=${3:-} VIEWS=${VIEWS:-8}
 name=${NAME%%=*}
 dir="$OUT/${CAMERA:-ideal}/$name"
 if [ -f "$dir/results.json" ]; then echo "[val8] $dir: done already"; exit 0; fi
@@ -22,6 +24,6 @@ args=(--planner "$name"); [[ $NAME == *=* ]] && args=(--checkpoint "$NAME")
 cam=(); [ -n "$CAMERA" ] && cam=(--camera "$CAMERA")
 mkdir -p "$dir"
 echo "[val8] $name on ${CAMERA:-ideal} views ($(date -u +%H:%M))"
-.venv/bin/gpnet eval "${args[@]}" "${cam[@]}" --data labels/gpnet_v2 --split val --views 8 \
-  --out "$dir" --title "validation set, 180 objects x 8 views, ${CAMERA:-ideal}" > "$dir.log" 2>&1
+.venv/bin/gpnet eval "${args[@]}" "${cam[@]}" --data labels/gpnet_v2 --split val --views "$VIEWS" \
+  --out "$dir" --title "validation set, 180 objects x $VIEWS views, ${CAMERA:-ideal}" > "$dir.log" 2>&1
 tail -n 12 "$dir/table.md"
