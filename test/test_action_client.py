@@ -71,14 +71,24 @@ def gripper_action(ros_node):
         goal_handle.succeed()
         return GripperCommand.Result(reached_goal=True)
 
-    nodes, executors = [], []
+    nodes, executors, threads = [], [], []
+    stop = threading.Event()
 
     def spin(node):
+        # spun in steps until told to stop, then shut down: shutting an executor down while its
+        # thread is inside spin() raced rclpy's own guard condition (an InvalidHandle warning)
         executor = MultiThreadedExecutor(num_threads=2, context=ros_node.context)
         executor.add_node(node)
-        threading.Thread(target=executor.spin, daemon=True).start()
+
+        def run():
+            while not stop.is_set():
+                executor.spin_once(timeout_sec=0.05)
+
+        thread = threading.Thread(target=run, daemon=True)
+        thread.start()
         nodes.append(node)
         executors.append(executor)
+        threads.append(thread)
 
     server_node = rclpy.create_node("gripper_server", context=ros_node.context)
     server = ActionServer(server_node, GripperCommand, "gripper_cmd", execute_callback=execute,
@@ -96,6 +106,9 @@ def gripper_action(ros_node):
 
     yield make_client, release
     release.set()
+    stop.set()
+    for thread in threads:
+        thread.join(timeout=5.0)
     for executor in executors:
         executor.shutdown(timeout_sec=2.0)
     server.destroy()
