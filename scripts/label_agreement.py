@@ -13,7 +13,6 @@ trials (TRIAL_RESET 1) kept settling's table contacts, so only then do they repl
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -22,14 +21,19 @@ import numpy as np
 
 def agreement(labels: Path, shard: str, every: int = 10, settle: bool = False) -> dict:
     """Counts over the re-trialled grasps: trials, agree, to_success, from_success."""
-    from gpnet_ros.core.grasp_frame import GraspPoses, backed_off
-    from gpnet_ros.core.rotations import quat_xyzw_to_rotation_batch
     from gpnet_ros.core.trial_label import TrialLabel
     from gpnet_ros.data.generate import GenerateConfig
-    from gpnet_ros.data.labels import load_shard, read_label_manifest, rebuild_objects
+    from gpnet_ros.data.labels import (
+        load_shard,
+        object_rows,
+        read_label_manifest,
+        rebuild_objects,
+        stable_pose,
+        trialled_grasps,
+    )
     from gpnet_ros.objects.model import read_object
     from gpnet_ros.sim.trial import TrialConfig, run_trials
-    from gpnet_ros.sim.world import StablePose, TrialWorld
+    from gpnet_ros.sim.world import TrialWorld
 
     manifest = read_label_manifest(labels)
     folder = rebuild_objects(labels, shard, Path("data/objects") / labels.name / shard, manifest)
@@ -43,13 +47,10 @@ def agreement(labels: Path, shard: str, every: int = 10, settle: bool = False) -
         if a["splits"][k] != "train":
             continue
         name = str(a["names"][k])
-        rows = slice(int(a["offsets"][k]), int(a["offsets"][k + 1]))
+        rows = object_rows(a, k)
         model = read_object(folder / f"{name}.json")
-        stable = StablePose(name, int(json.loads(str(a["meta"][k]))["seed"]), a["T_world_model"][k],
-                            a["T_world_object"][k])
-        R = quat_xyzw_to_rotation_batch(a["grasp_quats_xyzw"][rows].astype(float)).reshape(-1, 3, 3)
-        grasps = GraspPoses(backed_off(a["grasp_centres"][rows].astype(float), R, a["grasp_depths"][rows]), R,
-                            a["grasp_widths"][rows].astype(float))
+        stable = stable_pose(a, k)
+        grasps = trialled_grasps(a, rows)
         contacts = (a["grasp_contacts1"][rows].astype(float), a["grasp_contacts2"][rows].astype(float))
         with TrialWorld() as world:
             world.load_object(model)

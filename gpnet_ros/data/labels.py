@@ -28,11 +28,17 @@ import logging
 import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gpnet_ros.core.atomic_io import atomic_write_bytes
+from gpnet_ros.core.grasp_frame import GraspPoses, backed_off
+from gpnet_ros.core.rotations import quat_xyzw_to_rotation_batch
 from gpnet_ros.data.storage import GRASP_KEYS, DatasetError, canonical_json, read_manifest, read_record, sha256_file
+
+if TYPE_CHECKING:  # the simulator only where a pose is built (stable_pose)
+    from gpnet_ros.sim.world import StablePose
 
 LABELS_FORMAT = "gpnet_ros.labels"
 LABELS_VERSION = 1
@@ -276,6 +282,27 @@ def load_shard(root: Path, shard: str, manifest: dict | None = None) -> dict[str
     if list(arrays["names"]) != names or int(arrays["offsets"][-1]) != len(arrays["grasp_labels"]):
         raise LabelError(f"label file {path} does not hold the objects its manifest lists")
     return arrays
+
+
+def object_rows(arrays: dict[str, np.ndarray], k: int) -> slice:
+    """The grasp rows of object ``k`` of a shard's arrays (:func:`load_shard`)."""
+    return slice(int(arrays["offsets"][k]), int(arrays["offsets"][k + 1]))
+
+
+def stable_pose(arrays: dict[str, np.ndarray], k: int) -> "StablePose":
+    """Object ``k``'s resting pose as labelled (its settle seed from the record's meta)."""
+    from gpnet_ros.sim.world import StablePose
+
+    seed = int(json.loads(str(arrays["meta"][k]))["seed"])
+    return StablePose(str(arrays["names"][k]), seed, arrays["T_world_model"][k], arrays["T_world_object"][k])
+
+
+def trialled_grasps(arrays: dict[str, np.ndarray], rows: slice) -> GraspPoses:
+    """The grasps of ``rows`` as their trials placed the gripper (OBJECT frame): the stored
+    centres backed off by each trial's depth along the approach, their rotations and widths."""
+    R = quat_xyzw_to_rotation_batch(arrays["grasp_quats_xyzw"][rows].astype(float)).reshape(-1, 3, 3)
+    centres = backed_off(arrays["grasp_centres"][rows].astype(float), R, arrays["grasp_depths"][rows])
+    return GraspPoses(centres, R, arrays["grasp_widths"][rows].astype(float))
 
 
 def verify_labels(root: Path) -> list[str]:

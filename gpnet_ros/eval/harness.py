@@ -14,7 +14,6 @@ so every planner scores 0 there; the paper's test objects all have positives).
 """
 from __future__ import annotations
 
-import json
 import logging
 import statistics
 import time
@@ -109,7 +108,14 @@ def label_objects(labels: Path, objects: Path, split: str = "val", views: int = 
     fixed by seed (:data:`LABEL_VIEW_SEED` and the object's name), rendered on first use and
     cached in ``objects/<shard>/views/``: noise-free, or through ``camera`` (a
     gpnet_ros.sim.depth_camera.CameraModel; cached under its name)."""
-    from gpnet_ros.data.labels import load_shard, read_label_manifest, rebuild_objects
+    from gpnet_ros.data.labels import (
+        load_shard,
+        object_rows,
+        read_label_manifest,
+        rebuild_objects,
+        stable_pose,
+        trialled_grasps,
+    )
     from gpnet_ros.objects.model import read_object
     from gpnet_ros.sim.views import cached_views
 
@@ -121,19 +127,15 @@ def label_objects(labels: Path, objects: Path, split: str = "val", views: int = 
         for k, name in enumerate(map(str, a["names"])):
             if a["splits"][k] != split:
                 continue
-            rows = slice(int(a["offsets"][k]), int(a["offsets"][k + 1]))
+            rows = object_rows(a, k)
             model = read_object(folder / f"{name}.json")
-            meta = json.loads(str(a["meta"][k]))
-            stable = StablePose(name, int(meta["seed"]), a["T_world_model"][k], a["T_world_object"][k])
+            stable = stable_pose(a, k)
             suffix = f"_{camera.name}" if camera is not None else ""
             clouds, eyes = cached_views(folder / "views" / f"{name}_{views}{suffix}.npz", name, LABEL_VIEW_SEED,
                                         model.mesh_path, stable.T_world_model, stable.T_world_object, views,
                                         sensor=camera)
-            pos = a["grasp_labels"][rows] == TrialLabel.SUCCESS
-            rotations = quat_xyzw_to_rotation_batch(a["grasp_quats_xyzw"][rows][pos].astype(float)).reshape(-1, 3, 3)
-            centres = backed_off(a["grasp_centres"][rows][pos].astype(float), rotations,
-                                 a["grasp_depths"][rows][pos])
-            out.append(EvalObject(name, model.category, model, stable, clouds, centres, rotations,
+            positives = trialled_grasps(a, rows).subset(np.flatnonzero(a["grasp_labels"][rows] == TrialLabel.SUCCESS))
+            out.append(EvalObject(name, model.category, model, stable, clouds, positives.centres, positives.rotations,
                                   source=f"{labels}:{shard['recipe']['name']}", viewpoints=eyes))
     if not out:
         raise ValueError(f"label set {labels} has no objects in split '{split}'")
