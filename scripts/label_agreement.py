@@ -22,22 +22,15 @@ import numpy as np
 def agreement(labels: Path, shard: str, every: int = 10, settle: bool = False) -> dict:
     """Counts over the re-trialled grasps: trials, agree, to_success, from_success."""
     from gpnet_ros.core.trial_label import TrialLabel
+    from gpnet_ros.data import labels as label_set
     from gpnet_ros.data.generate import GenerateConfig
-    from gpnet_ros.data.labels import (
-        load_shard,
-        object_rows,
-        read_label_manifest,
-        rebuild_objects,
-        stable_pose,
-        trialled_grasps,
-    )
     from gpnet_ros.objects.model import read_object
     from gpnet_ros.sim.trial import TrialConfig, run_trials
     from gpnet_ros.sim.world import TrialWorld
 
-    manifest = read_label_manifest(labels)
-    folder = rebuild_objects(labels, shard, Path("data/objects") / labels.name / shard, manifest)
-    a = load_shard(labels, shard, manifest)
+    manifest = label_set.read_label_manifest(labels)
+    folder = label_set.rebuild_objects(labels, shard, Path("data/objects") / labels.name / shard, manifest)
+    a = label_set.load_shard(labels, shard, manifest)
     gen = manifest["generator"]
     config = GenerateConfig(trial=TrialConfig(**gen["trial"]),
                              open_width_by_category=gen.get("open_width_by_category") or {})
@@ -47,10 +40,10 @@ def agreement(labels: Path, shard: str, every: int = 10, settle: bool = False) -
         if a["splits"][k] != "train":
             continue
         name = str(a["names"][k])
-        rows = object_rows(a, k)
+        rows = label_set.object_rows(a, k)
         model = read_object(folder / f"{name}.json")
-        stable = stable_pose(a, k)
-        grasps = trialled_grasps(a, rows)
+        stable = label_set.stable_pose(a, k)
+        grasps = label_set.trialled_grasps(a, rows)
         contacts = (a["grasp_contacts1"][rows].astype(float), a["grasp_contacts2"][rows].astype(float))
         with TrialWorld() as world:
             world.load_object(model)
