@@ -289,8 +289,16 @@ def test_a_config_file_changes_only_the_backbone_fields_it_names():
     assert model_config.backbone.npoints == (128, 32, 8, 2) and model_config.num_points == 512
     assert model_config.backbone.sa_mlps == GPNetConfig().backbone.sa_mlps
     v2, _ = load_model(root / "models" / "gpnet.pt")
-    want = {k: tuple(v.shape) for k, v in v2.state_dict().items()}
-    assert {k: tuple(v.shape) for k, v in GPNet(model_config).state_dict().items()} == want
+    # the shipped file's contact head is left out by --init (it ranks contacts for its own weights)
+    want = {k: tuple(v.shape) for k, v in v2.state_dict().items() if not k.startswith("contact_head.")}
+    assert v2.contact_head is not None and len(want) < len(v2.state_dict())
+    model = GPNet(model_config)
+    assert {k: tuple(v.shape) for k, v in model.state_dict().items()} == want
+    from gpnet_ros.training.checkpointing import _initialise
+
+    record = _initialise(model, root / "models" / "gpnet.pt", model_config, torch.device("cpu"))
+    assert torch.equal(model.backbone.sa[0].mlps[0][0].weight, v2.backbone.sa[0].mlps[0][0].weight)
+    assert record["config"]["contact_head"] == v2.config.contact_head
 
 
 def test_v2s_config_is_the_v2_network():
@@ -320,16 +328,17 @@ def test_derive_model_changes_only_the_contacts(tmp_path):
     a, _ = load_model(src)
     other = "fps" if a.config.contact_sampling == "random" else "random"
     r = subprocess.run([sys.executable, str(root / "scripts" / "derive_model.py"), str(src), str(out),
-                        "--contacts", "32", "--contact-sampling", other, "--why", "a test"],
+                        "--contacts", "32", "--contact-sampling", other, "--contact-keep", "8", "--why", "a test"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     b, payload = load_model(out)
     assert b.config.contacts == 32 and a.config.contacts != 32
-    assert b.config.contact_sampling == other
+    assert b.config.contact_sampling == other and b.config.contact_keep == 8 != a.config.contact_keep
     assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True))
     assert payload["derived_from"]["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
     assert payload["derived_from"]["changed"] == {"contacts": [a.config.contacts, 32],
-                                                  "contact_sampling": [a.config.contact_sampling, other]}
+                                                  "contact_sampling": [a.config.contact_sampling, other],
+                                                  "contact_keep": [a.config.contact_keep, 8]}
 
 
 TRAINING_FILES = sorted(p for p in (Path(__file__).resolve().parents[1] / "config").glob("*.yaml")

@@ -47,19 +47,23 @@ PROTOCOL6 = ("v4/protocol6_even", "v4/protocol6_odd")
 CLUTTER = {0: "v4/clutter_s0", 7: "v4/clutter_s7", 3: "v4/clutter_s3"}
 ROS10_EVEN, ROS10_ODD = "v4/seeded/demo_ros10_even", "v4/seeded/demo_ros10_odd"
 ROS30 = ("v4/seeded/demo_ros30_even", "v4/seeded/demo_ros30_odd")
-#: the shipped model, and the model the older runs measured (the same weights at 256 random
-#: contacts; models/README.md): tables name the model of each GPNet figure
-SHIPPED, V2 = "v2.1", "v2"
+#: the shipped model, the one before it (the same weights without the contact head), and the model
+#: the older runs measured (the same weights at 256 random contacts; models/README.md): tables
+#: name the model of each GPNet figure
+SHIPPED, V21, V2 = "v2.2", "v2.1", "v2"
 #: the camera runs (scripts/eval_cameras.sh): (the camera and what the pipeline does, folder, model)
 CAMERAS = (
-    ("`ideal` (the cell's camera before the presets)", "v7/cameras/ideal", SHIPPED),
+    ("`ideal` (the cell's camera before the presets)", "v9/cameras/ideal", SHIPPED),
+    ("`ideal` (the cell's camera before the presets)", "v7/cameras/ideal", V21),
     ("`ideal` (the cell's camera before the presets)", "v6/cameras/ideal", V2),
     ("`d435`", "v6/cameras/d435", V2),
     ("`d435` + 3 mm / 0.5 deg, calibrated", "v6/cameras/d435_3mm_05deg", V2),
-    ("`d435` + 10 mm / 1 deg, calibrated", "v7/cameras/d435_10mm_1deg", SHIPPED),
+    ("`d435` + 10 mm / 1 deg, calibrated", "v9/cameras/d435_10mm_1deg", SHIPPED),
+    ("`d435` + 10 mm / 1 deg, calibrated", "v7/cameras/d435_10mm_1deg", V21),
     ("`d435` + 10 mm / 1 deg, calibrated", "v6/cameras/d435_10mm_1deg", V2),
     ("`d435`, calibrated (no hand-eye error; the calibration's depth scale)", "v6/cameras/d435_calibrated", V2),
-    ("`dex`", "v7/cameras/dex", SHIPPED),
+    ("`dex`", "v9/cameras/dex", SHIPPED),
+    ("`dex`", "v7/cameras/dex", V21),
     ("`dex`", "v6/cameras/dex", V2),
     ("`d435`, no level-table correction", "v6/cameras/d435_uncorrected", V2),
     ("`d435` + 3 mm / 0.5 deg, level table only", "v6/cameras/d435_3mm_05deg_level_only", V2),
@@ -68,22 +72,23 @@ CAMERAS = (
     ("`dex`, no level-table correction", "v6/cameras/dex_uncorrected", V2),
 )
 #: clutter and the ROS demo under d435 + 10 mm / 1 deg: (folder, model), newest first
-CAMERA_CLUTTER = (("v7/cameras/clutter_d435_10mm_1deg", SHIPPED), ("v6/cameras/clutter_d435_10mm_1deg", V2))
-CAMERA_DEMO = (("v7/cameras/demo_d435_10mm_1deg", SHIPPED), ("v6/cameras/demo_d435_10mm_1deg", V2))
-CAMERA_HEADLINE = ("v7/cameras/d435_10mm_1deg", SHIPPED)
+CAMERA_CLUTTER = (("v9/cameras/clutter_d435_10mm_1deg", SHIPPED), ("v7/cameras/clutter_d435_10mm_1deg", V21),
+                  ("v6/cameras/clutter_d435_10mm_1deg", V2))
+CAMERA_DEMO = (("v9/cameras/demo_d435_10mm_1deg", SHIPPED), ("v7/cameras/demo_d435_10mm_1deg", V21),
+               ("v6/cameras/demo_d435_10mm_1deg", V2))
+CAMERA_HEADLINE = ("v9/cameras/d435_10mm_1deg", SHIPPED)
 #: `make demo`: (folder, model)
-MAKE_DEMO = ("v7/make_demo", SHIPPED)
-#: evaluation sets: (label, folder, name of the model in that run, model)
-EVAL_SETS = (("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v8/val_real", "gpnet", SHIPPED),
-             ("validation real shapes: random_urdfs 300-399, 60 objects x 4 views", "v8/val_real", "gpnet_v2", V2),
-             ("pybullet_data's 8 named objects x 4 views", "v8/named", "gpnet", SHIPPED),
-             ("pybullet_data's 8 named objects x 4 views", "v8/named", "gpnet_v2", V2),
-             ("the procedural test split: 240 objects of 16 categories x 4 views", "v8/test_proc", "gpnet", SHIPPED),
-             ("the procedural test split: 240 objects of 16 categories x 4 views", "v8/test_proc", "gpnet_v2", V2),
-             ("the test split of shape version 3 (labels/gpnet_v4_categories): 64 objects of 8 categories x 4 views",
-              "v8/test_v4cat", "gpnet", SHIPPED),
-             ("the test split of shape version 3 (labels/gpnet_v4_categories): 64 objects of 8 categories x 4 views",
-              "v8/test_v4cat", "gpnet_v2", V2))
+MAKE_DEMO = ("v9/make_demo", SHIPPED)
+#: evaluation sets: (label, folder, name of the model in that run, model, the folder of antipodal's
+#: run of the same views: a new model is evaluated alone and paired with the baseline's run)
+_VAL_REAL = "validation real shapes: random_urdfs 300-399, 60 objects x 4 views"
+_NAMED = "pybullet_data's 8 named objects x 4 views"
+_TEST = "the procedural test split: 240 objects of 16 categories x 4 views"
+_TEST3 = "the test split of shape version 3 (labels/gpnet_v4_categories): 64 objects of 8 categories x 4 views"
+EVAL_SETS = tuple((label, f"v{v}/{folder}", name, model, f"v8/{folder}")
+                  for label, folder in ((_VAL_REAL, "val_real"), (_NAMED, "named"), (_TEST, "test_proc"),
+                                        (_TEST3, "test_v4cat"))
+                  for v, name, model in ((9, "gpnet", SHIPPED), (8, "gpnet", V21), (8, "gpnet_v2", V2)))
 NO_GRASPS = "the planner returned no grasps"
 
 
@@ -275,9 +280,9 @@ def camera_table(runs: Runs) -> list[str]:
 
 def eval_table(runs: Runs) -> list[str]:
     rows = []
-    for label, folder, name, model in EVAL_SETS:
-        cells = _cells(f"{runs.sim_success(folder, name):.3f}", f"{runs.sim_success(folder, 'antipodal'):.3f}")
-        rows.append([label, model, *cells, _where(folder)])
+    for label, folder, name, model, base in EVAL_SETS:
+        cells = _cells(f"{runs.sim_success(folder, name):.3f}", f"{runs.sim_success(base, 'antipodal'):.3f}")
+        rows.append([label, model, *cells, _where(*dict.fromkeys((folder, base)))])
     return _table(("set (simulated success@10%)", "gpnet model", "gpnet", "antipodal", "run folder"), rows)
 
 
@@ -302,9 +307,9 @@ def headline_table(runs: Runs) -> list[str]:
                  *_cells(rate(g["successes"], g["attempts"]), rate(a["successes"], a["attempts"])), V2])
     rows.append(["the same: objects cleared",
                  *_cells(rate(g["removed"], g["placed"]), rate(a["removed"], a["placed"])), V2])
-    label, folder, name, model = EVAL_SETS[0]
+    label, folder, name, model, base = EVAL_SETS[0]
     rows.append([f"simulated success@10%, {label.split(':')[0]}",
-                 *_cells(f"{runs.sim_success(folder, name):.3f}", f"{runs.sim_success(folder, 'antipodal'):.3f}"),
+                 *_cells(f"{runs.sim_success(folder, name):.3f}", f"{runs.sim_success(base, 'antipodal'):.3f}"),
                  model])
     return _table(("what", "gpnet", "antipodal baseline", "gpnet model"), rows)
 

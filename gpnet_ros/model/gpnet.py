@@ -21,6 +21,10 @@ Pipeline for one object-frame cloud (metres; origin on the table under the objec
      cannot give), classification of the REGRESSED grasp from the neighbourhood recomputed with
      the predicted centre in place of the anchor: [pooled'; x^; cos phi^, sin phi^].
 A predicted grasp is (c1 = p_i, c2 = 2 x^ - p_i, phi^), see gpnet_ros.core.grasp_frame.
+  5. Optional contact head (not in the paper; ``contact_head`` > 0): an MLP on a point's backbone
+     features, trained after the rest (gpnet_ros.training.contact_head) to rank contacts by the
+     best product score of the grasps steps 2-4 propose there, so that inference can run steps
+     2-4 on the best ``contact_keep`` of the sampled contacts only.
 """
 from __future__ import annotations
 
@@ -62,11 +66,20 @@ class GPNetConfig:
     local_dim: int = 128
     head_hidden: int = 128
     naive: bool = False             # GPNet-Naive: no anchor coordinates in proposal features
+    contact_head: int = 0           # hidden width of the contact head (0: none): one logit per point from its
+                                    # backbone features, how good the best grasp proposed at that contact is
+    contact_keep: int = 0           # at inference, the contacts kept of those sampled, best by the contact
+                                    # head (0: all); the proposals, heads and checks scale with it
     proposals: ProposalConfig = field(default_factory=ProposalConfig)
     backbone: PointNet2Config = field(default_factory=cpu_backbone)
 
     def __post_init__(self) -> None:
         check_contact_sampling(self.contact_sampling)
+        if self.contact_head < 0 or self.contact_keep < 0:
+            raise ValueError(f"contact_head and contact_keep must be >= 0, "
+                             f"got {self.contact_head}, {self.contact_keep}")
+        if self.contact_keep and not self.contact_head:
+            raise ValueError("contact_keep needs a contact head (contact_head > 0) to choose the contacts")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -83,7 +96,8 @@ class GPNetConfig:
 
 #: Fields newer than the first checkpoints, with the behaviour those had (every nearest point,
 #: eq. (7) per proposal, 256 contacts at inference); today's defaults may differ.
-LEGACY = {"neighbour_stride": 1, "direction_bins": 0, "contacts": 256, "contact_sampling": "random"}
+LEGACY = {"neighbour_stride": 1, "direction_bins": 0, "contacts": 256, "contact_sampling": "random",
+          "contact_head": 0, "contact_keep": 0}
 
 #: GPNetConfig.contact_sampling values.
 CONTACT_SAMPLING = ("random", "fps")
@@ -147,6 +161,7 @@ class GPNet(nn.Module):
         self.ap_head = _mlp([L + anchor_dim, H, H // 2, 1])
         self.reg_head = _mlp([L + anchor_dim, H, H // 2, 5])
         self.cls_head = _mlp([L + 8, H, H // 2, 1])
+        self.contact_head = _mlp([f, config.contact_head, 1]) if config.contact_head else None
         self.register_buffer("scale", torch.tensor(SCALE, dtype=torch.float32), persistent=False)
         dirs = hemisphere_directions(max(config.direction_bins, 1))
         self.register_buffer("directions", torch.tensor(dirs, dtype=torch.float32), persistent=False)
@@ -159,6 +174,13 @@ class GPNet(nn.Module):
     def encode(self, xyz: torch.Tensor) -> torch.Tensor:
         """(B,N,3) object-frame metres -> (B,N,F) per-point features."""
         return self.backbone(xyz / self.scale)
+
+    def contact_logits(self, feats: torch.Tensor) -> torch.Tensor:
+        """(C,F) backbone features of contact points -> (C,) contact-head logits (the model must
+        have a contact head): higher where the best grasp proposed at that contact scores higher."""
+        if self.contact_head is None:
+            raise ValueError("this model has no contact head (contact_head = 0)")
+        return self.contact_head(feats).squeeze(1)
 
     def local_context(self, xyz: torch.Tensor, feats: torch.Tensor, contact_idx: torch.Tensor) -> LocalContext:
         """One cloud: xyz (N,3), feats (N,F), contact_idx (C,) -> LocalContext."""

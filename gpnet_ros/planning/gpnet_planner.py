@@ -50,7 +50,9 @@ class GPNetPlanner:
     num_contacts: contact points sampled from the cloud (None: the model's ``contacts``, the
     number it was validated with); contact_sampling: how they are drawn (None: the model's;
     "random": uniformly without replacement; "fps": farthest point sampling from a random
-    first point, which spreads few contacts over the whole visible surface); ap_threshold: keep proposals whose
+    first point, which spreads few contacts over the whole visible surface); contact_keep: how
+    many of them the model's contact head keeps, the best by its logit (None: the model's
+    ``contact_keep``; 0: all; ignored by a model without a contact head); ap_threshold: keep proposals whose
     antipodal probability exceeds it (paper: 0.5); score_threshold: keep regressed grasps whose
     classification score reaches it (official code: 0.5); min_keep: when fewer pass a
     threshold, the best min_keep by that score are kept instead, so that enough candidates
@@ -81,6 +83,7 @@ class GPNetPlanner:
     model: GPNet
     num_contacts: int | None = None
     contact_sampling: str | None = None
+    contact_keep: int | None = None
     ap_threshold: float = 0.5
     score_threshold: float = 0.5
     min_keep: int = 150
@@ -99,6 +102,8 @@ class GPNetPlanner:
             raise ValueError(f"rank must be 'product' or 'score', got {self.rank!r}")
         if self.contact_sampling is not None:
             check_contact_sampling(self.contact_sampling)
+        if self.contact_keep is not None and self.contact_keep < 0:
+            raise ValueError(f"contact_keep must be >= 0, got {self.contact_keep}")
         if self.checks not in CHECKS:
             raise ValueError(f"checks must be one of {', '.join(CHECKS)}, got {self.checks!r}")
 
@@ -148,7 +153,8 @@ class GPNetPlanner:
 
     def _inputs(self, points: np.ndarray, rng: np.random.Generator) -> "_Inputs | GraspSet":
         """The network's inputs for one object-frame cloud (its rng's draws: the resampling,
-        then the contacts), or an empty result when the cloud gives no proposal."""
+        then the contacts), or an empty result when the cloud gives no proposal. With a contact
+        head choosing among the contacts, the proposals wait for its choice (:meth:`_finish`)."""
         cfg = self.model.config
         stats = {"proposals_evaluated": 0}
         pts = crop(np.asarray(points, dtype=float))
@@ -160,35 +166,62 @@ class GPNetPlanner:
         contact_idx = _contacts(pts, min(contacts, len(pts)), sampling, rng)
         anchors = anchor_grid(cfg.proposals)
         anchors = anchors[prune_anchors(anchors, pts, cfg.proposals.bbox_margin)]
-        pc, pa = proposal_pairs(pts[contact_idx], anchors, cfg.proposals.pair_max_distance)
-        if len(pc) == 0:
-            return GraspSet.empty().with_stats(stats)
-        return _Inputs(pts, contact_idx, anchors, pc, pa)
+        x = _Inputs(pts, contact_idx, anchors)
+        if self._kept_contacts(len(contact_idx)) < len(contact_idx):
+            return x
+        x = x.with_pairs(cfg.proposals.pair_max_distance)
+        return x if len(x.pc) else GraspSet.empty().with_stats(stats)
+
+    def _kept_contacts(self, sampled: int) -> int:
+        """How many of ``sampled`` contacts go on to the proposals: ``contact_keep`` (this
+        planner's, else the model's) where the model has a contact head to choose them."""
+        keep = self.model.config.contact_keep if self.contact_keep is None else self.contact_keep
+        return min(keep, sampled) if keep > 0 and self.model.contact_head is not None else sampled
 
     def _finish(self, x: "_Inputs", xyz: torch.Tensor, feats: torch.Tensor, backbone_s: float, points: np.ndarray,
                 viewpoint: np.ndarray | None, selection: GraspSelection | None) -> GraspSet:
-        """Proposals, heads and checks of one cloud from its backbone features ``feats`` (N, F)."""
+        """Proposals, heads and checks of one cloud from its backbone features ``feats`` (N, F).
+
+        With a contact head choosing (``x`` without pairs yet): the best contacts by the head
+        first; when none of their grasps is left (after the checks), every sampled contact, which
+        is what the model plans without the head (stats ``contacts_fallback`` 1)."""
+        pmd = self.model.config.proposals.pair_max_distance
+        if x.pc is not None:
+            return self._grasps(x, xyz, feats, backbone_s, points, viewpoint, selection)
+        logits = self.model.contact_logits(feats[torch.as_tensor(x.contact_idx, device=xyz.device)])
+        best = torch.sort(logits.topk(self._kept_contacts(len(x.contact_idx))).indices).values.cpu().numpy()
+        kept = _Inputs(x.pts, x.contact_idx[best], x.anchors).with_pairs(pmd)
+        grasps = self._grasps(kept, xyz, feats, backbone_s, points, viewpoint, selection)
+        if len(grasps):
+            return grasps
+        every = x.with_pairs(pmd)
+        if len(every.pc) == 0:
+            return grasps
+        again = self._grasps(every, xyz, feats, backbone_s, points, viewpoint, selection)
+        stats = {**again.stats, "contacts_fallback": 1}
+        for stage in ("proposals", "classification", "checks", "checked"):   # both passes' time and work
+            if stage in grasps.stats:
+                stats[stage] = stats.get(stage, 0) + grasps.stats[stage]
+        return again.with_stats(stats)
+
+    def _grasps(self, x: "_Inputs", xyz: torch.Tensor, feats: torch.Tensor, backbone_s: float, points: np.ndarray,
+                viewpoint: np.ndarray | None, selection: GraspSelection | None) -> GraspSet:
+        """The grasps of the proposals of ``x`` (its pairs made), checked and ranked."""
         dev = xyz.device
         t1 = time.perf_counter()
-        stats = {"backbone": backbone_s, "proposals_evaluated": len(x.pc)}
+        stats = {"backbone": backbone_s, "proposals_evaluated": len(x.pc), "contacts": len(x.contact_idx)}
+        if len(x.pc) == 0:
+            return GraspSet.empty().with_stats(stats)
         ctx = self.model.local_context(xyz, feats, torch.as_tensor(x.contact_idx, device=dev))
         pc_t = torch.as_tensor(x.pc, device=dev)
         anchor_t = torch.as_tensor(x.anchors[x.pa], dtype=torch.float32, device=dev)
         # antipodal head on every proposal, regression only on those it keeps
-        # in chunks: the head's (proposals, 128) activations stay in cache (the same values)
-        chunks = range(0, len(pc_t), _HEAD_CHUNK)
-        ap = torch.sigmoid(torch.cat([self.model.antipodal_logits(ctx, pc_t[s:s + _HEAD_CHUNK],
-                                                                  anchor_t[s:s + _HEAD_CHUNK]) for s in chunks]))
+        ap = self._antipodal(ctx, pc_t, anchor_t)
         keep = _threshold_or_top(ap, self.ap_threshold, self.min_keep)
-        pc_t, anchor_t, ap = pc_t[keep], anchor_t[keep], ap[keep]
-        offset, pitch = self.model.regress(ctx, pc_t, anchor_t)
-        centre = self.model.centres(anchor_t, offset)
-        contact = ctx.contact_xyz[pc_t]
-        width = 2.0 * (centre - contact).norm(dim=1)
-        ok = (width > 0.002) & (width <= MAX_WIDTH)
-        if not ok.any():
+        regressed = self._regressed(ctx, pc_t[keep], anchor_t[keep], ap[keep])
+        if regressed is None:
             return GraspSet.empty().with_stats(stats)
-        pc_t, centre, contact, pitch, ap = pc_t[ok], centre[ok], contact[ok], pitch[ok], ap[ok]
+        pc_t, centre, contact, pitch, ap = regressed
         t2 = time.perf_counter()
         score = torch.sigmoid(self.model.classify(ctx, pc_t, centre, pitch))
         keep = _threshold_or_top(score, self.score_threshold, self.min_keep)
@@ -205,6 +238,52 @@ class GPNetPlanner:
             grasps = self.gripper_checks.table_free(grasps)
         stats.update(proposals=t2 - t1, classification=t3 - t2, checks=time.perf_counter() - t3)
         return grasps.with_stats(stats)
+
+    def _antipodal(self, ctx, pc_t: torch.Tensor, anchor_t: torch.Tensor) -> torch.Tensor:
+        """(P,) antipodal probabilities of the proposals (contact index, anchor (P, 3)), in chunks:
+        the head's (proposals, 128) activations stay in cache (the same values)."""
+        chunks = range(0, len(pc_t), _HEAD_CHUNK)
+        return torch.sigmoid(torch.cat([self.model.antipodal_logits(ctx, pc_t[s:s + _HEAD_CHUNK],
+                                                                    anchor_t[s:s + _HEAD_CHUNK]) for s in chunks]))
+
+    def _regressed(self, ctx, pc_t: torch.Tensor, anchor_t: torch.Tensor, ap: torch.Tensor):
+        """The proposals' regressed grasps whose width is valid: (contact index (G,), centre (G, 3),
+        contact (G, 3), pitch (G, 2) as (cos, sin), antipodal probability (G,)), or None."""
+        offset, pitch = self.model.regress(ctx, pc_t, anchor_t)
+        centre = self.model.centres(anchor_t, offset)
+        contact = ctx.contact_xyz[pc_t]
+        width = 2.0 * (centre - contact).norm(dim=1)
+        ok = (width > 0.002) & (width <= MAX_WIDTH)
+        if not ok.any():
+            return None
+        return pc_t[ok], centre[ok], contact[ok], pitch[ok], ap[ok]
+
+    @torch.no_grad()
+    def contact_scores(self, pts: np.ndarray, feats: torch.Tensor, contact_idx: np.ndarray) -> torch.Tensor:
+        """(C,) for contacts ``contact_idx`` of the network's input cloud ``pts`` (N, 3; its
+        backbone features ``feats`` (N, F)): the best ranking score (classification x antipodal
+        probability, as ``rank`` "product") of the grasps the heads regress at each contact from
+        the proposals above ``ap_threshold``; 0 where none has a valid width. What the contact
+        head learns to predict (gpnet_ros.training.contact_head); no checks."""
+        cfg = self.model.config
+        anchors = anchor_grid(cfg.proposals)
+        x = _Inputs(pts, contact_idx, anchors[prune_anchors(anchors, pts, cfg.proposals.bbox_margin)])
+        x = x.with_pairs(cfg.proposals.pair_max_distance)
+        out = torch.zeros(len(contact_idx))
+        if len(x.pc) == 0:
+            return out
+        xyz = torch.as_tensor(pts, dtype=torch.float32)
+        ctx = self.model.local_context(xyz, feats, torch.as_tensor(contact_idx))
+        pc_t = torch.as_tensor(x.pc)
+        anchor_t = torch.as_tensor(x.anchors[x.pa], dtype=torch.float32)
+        ap = self._antipodal(ctx, pc_t, anchor_t)
+        sel = torch.nonzero(ap > self.ap_threshold).flatten()
+        regressed = self._regressed(ctx, pc_t[sel], anchor_t[sel], ap[sel]) if len(sel) else None
+        if regressed is None:
+            return out
+        pc_t, centre, _, pitch, ap = regressed
+        score = torch.sigmoid(self.model.classify(ctx, pc_t, centre, pitch))
+        return out.scatter_reduce(0, pc_t, score * ap, reduce="amax")
 
     def _checked_best_first(self, points: np.ndarray, grasps: GraspSet, viewpoint: np.ndarray | None,
                             selection: GraspSelection | None = None, stats: dict | None = None) -> GraspSet:
@@ -250,16 +329,22 @@ class GPNetPlanner:
 @dataclass(frozen=True)
 class _Inputs:
     """One cloud's network inputs: resampled points (N, 3), contact indices (C,), pruned anchors
-    (A, 3) and the proposal pairs (contact, anchor) (P,) each, object frame."""
+    (A, 3) and the proposal pairs (contact, anchor) (P,) each, object frame (None until
+    :meth:`with_pairs`)."""
 
     pts: np.ndarray
     contact_idx: np.ndarray
     anchors: np.ndarray
-    pc: np.ndarray
-    pa: np.ndarray
+    pc: np.ndarray | None = None
+    pa: np.ndarray | None = None
+
+    def with_pairs(self, max_distance: float) -> "_Inputs":
+        """These inputs with every (contact, anchor) pair within ``max_distance``."""
+        pc, pa = proposal_pairs(self.pts[self.contact_idx], self.anchors, max_distance)
+        return _Inputs(self.pts, self.contact_idx, self.anchors, pc, pa)
 
 
-#: Proposals per call of the antipodal head at inference (about 25,000 per cloud).
+#: Proposals per call of the antipodal head at inference (about 25,000 per cloud at 128 contacts).
 _HEAD_CHUNK = 8192
 
 

@@ -57,8 +57,14 @@ def _initialise(model: GPNet, init: Path, model_config: GPNetConfig, dev: torch.
     """Weights from the ``--init`` checkpoint; returns the record the run's checkpoints keep of it."""
     payload = read_checkpoint(Path(init), map_location=dev)
     changed = _config_changes(payload["config"], model_config.to_dict())
-    _check_same_parameters(init, payload["state_dict"], model.state_dict())
-    model.load_state_dict(payload["state_dict"])
+    weights = payload["state_dict"]
+    if model.contact_head is None and any(k.startswith("contact_head.") for k in weights):
+        # the head ranks contacts for the init file's weights, which training changes: left out
+        # (a trained model gets its own: scripts/train_contact_head.py)
+        weights = {k: v for k, v in weights.items() if not k.startswith("contact_head.")}
+        log.info("--init %s: its contact head is left out", init)
+    _check_same_parameters(init, weights, model.state_dict())
+    model.load_state_dict(weights)
     init_info = {"path": str(init), "step": payload.get("step"), "metrics": payload.get("metrics", {}),
                  "dataset": payload.get("dataset", {}), "config": payload["config"]}
     log.info("initialised from %s (step %s)%s", init, payload.get("step"),
