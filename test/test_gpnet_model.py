@@ -452,6 +452,17 @@ def test_planner_bench_runs_named_checkpoints_beside_the_planners(capsys):
     assert "gpnet_v2 / antipodal, request by request (median [quartiles]): 1024 pts" in out
 
 
+def test_planner_bench_says_how_often_a_contact_head_fell_back(capsys):
+    from gpnet_ros.bench.planner_bench import print_planner_bench
+
+    print_planner_bench({"antipodal": {1024: {"median_s": 0.03, "runs": 6}},
+                         "gpnet": {1024: {"median_s": 0.04, "runs": 6, "fallbacks": 2}},
+                         "other": {1024: {"median_s": 0.05, "runs": 6, "fallbacks": 0}}})
+    out = capsys.readouterr().out
+    assert "gpnet        1024 pts: planned from every contact on 2 of 6 clouds" in out
+    assert "other        1024 pts: planned" not in out
+
+
 def test_paired_ratios_pair_the_runs_of_one_request():
     from gpnet_ros.bench.planner_bench import paired_ratios
 

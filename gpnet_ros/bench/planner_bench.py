@@ -72,7 +72,8 @@ def run_planner_bench(names: list[str] | None = None, sizes=(1024, 4096), repeat
                     times[name][n].append(time.perf_counter() - t0)
                     stages[name][n].append(result.planner_stats)
     return {name: {n: {"median_s": statistics.median(t), "runs": len(t), "times_s": t,
-                       "stages_s": _stage_medians(stages[name][n])}
+                       "stages_s": _stage_medians(stages[name][n]),
+                       "fallbacks": sum(int(s.get("contacts_fallback", 0)) for s in stages[name][n])}
                    for n, t in by_size.items()}
             for name, by_size in times.items()}
 
@@ -133,3 +134,5 @@ def print_planner_bench(result: dict, viewpoint: bool = True, baseline: str = "a
             if st:
                 print(f"  {name:12s} {n} pts stages (median ms): " + "  ".join(f"{k} {t * 1e3:.1f}"
                                                                             for k, t in st.items()))
+            if v.get("fallbacks"):   # a contact head's kept contacts gave nothing: every contact planned
+                print(f"  {name:12s} {n} pts: planned from every contact on {v['fallbacks']} of {v['runs']} clouds")
