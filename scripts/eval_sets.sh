@@ -12,11 +12,7 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 OUT=$1; shift
 PLANNERS=("$@"); [ ${#PLANNERS[@]} -eq 0 ] && PLANNERS=(--planner gpnet)
-source scripts/eval_common.sh   # PD, NAMED
-val=()
-for i in $(.venv/bin/python -c "import numpy as np; print(' '.join(str(v) for v in np.unique(np.linspace(300, 399, 60).round().astype(int))))"); do
-  [ -f "$PD/random_urdfs/$i/$i.urdf" ] && val+=(--object "pybullet_data/random_urdfs/$i/$i.urdf")
-done
+source scripts/eval_common.sh   # PD, NAMED, VAL_REAL
 one() {   # NAME TITLE ARGS...
   local name=$1 title=$2; shift 2
   if [ -f "$OUT/$name/results.json" ]; then echo "[eval_sets] $name: done already"; return 0; fi
@@ -25,7 +21,7 @@ one() {   # NAME TITLE ARGS...
   .venv/bin/gpnet eval "${PLANNERS[@]}" "$@" --views 4 --out "$OUT/$name" --title "$title" > "$OUT/$name.log" 2>&1
   tail -n 2 "$OUT/$name.log"
 }
-one val_real "Validation real shapes (random_urdfs 300-399)" "${val[@]}"
+one val_real "Validation real shapes (random_urdfs 300-399)" "${VAL_REAL[@]}"
 one named "pybullet_data named objects" "${NAMED[@]}"
 one test_proc "Procedural test split (labels/gpnet_v2)" --data labels/gpnet_v2 --split test
 one test_v4cat "Procedural test split, shape version 3 (labels/gpnet_v4_categories)" \

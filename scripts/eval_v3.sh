@@ -12,14 +12,10 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 MODEL="${1:-runs/gpnet_v3/best.pt}"; OUT="${2:-docs/results/v3}"
 GPNET=.venv/bin/gpnet
-source scripts/eval_common.sh   # PD, NAMED, PROTOCOL, named_and_protocol
+source scripts/eval_common.sh   # PD, NAMED, PROTOCOL, VAL_REAL, named_and_protocol
 PLANNERS=(--planner gpnet --planner antipodal --model "$MODEL" --checkpoint gpnet_v2=models/gpnet.pt)
 mkdir -p "$OUT"
-val=()
-for i in $(.venv/bin/python -c "import numpy as np; print(' '.join(str(v) for v in np.unique(np.linspace(300, 399, 60).round().astype(int))))"); do
-  [ -f "$PD/random_urdfs/$i/$i.urdf" ] && val+=(--object "pybullet_data/random_urdfs/$i/$i.urdf")
-done
-"$GPNET" eval "${PLANNERS[@]}" "${val[@]}" --views 4 --out "$OUT/val_real" \
+"$GPNET" eval "${PLANNERS[@]}" "${VAL_REAL[@]}" --views 4 --out "$OUT/val_real" \
   --title "Validation real shapes (random_urdfs 300-399)" > "$OUT/val_real.log" 2>&1
 "$GPNET" eval "${PLANNERS[@]}" --data labels/gpnet_v2 --split test --views 4 \
   --out "$OUT/test_proc" --title "Procedural test split (labels/gpnet_v2)" > "$OUT/test_proc.log" 2>&1

@@ -141,15 +141,26 @@ def make_sample(obj: ObjectData, view: int, num_points: int, num_contacts: int, 
     return sample_from_cloud(obj, obj.views[view], num_points, num_contacts, config, rng, augment, num_ap, num_reg)
 
 
-def sample_from_cloud(obj: ObjectData, cloud: np.ndarray, num_points: int, num_contacts: int,
-                      config: ProposalConfig, rng: np.random.Generator, augment: bool = True, num_ap: int = 600,
-                      num_reg: int = 256) -> CloudSample | None:
-    """A training sample from ``cloud`` (N, 3), a view of ``obj`` in its object frame, or None."""
+def input_points(cloud: np.ndarray, num_points: int,
+                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray] | None:
+    """The network's input from ``cloud`` (N, 3), a view in its object frame, as training prepares
+    it: the crop, exactly ``num_points`` points (drawn from ``rng``), and the translation (3,) to
+    the run-time frame (not yet applied); None when fewer than 32 points are left."""
     pts = crop(cloud)
     if len(pts) < 32:
         return None
     pts = resample(pts, num_points, rng)
-    t = centre_frame(pts)
+    return pts, centre_frame(pts)
+
+
+def sample_from_cloud(obj: ObjectData, cloud: np.ndarray, num_points: int, num_contacts: int,
+                      config: ProposalConfig, rng: np.random.Generator, augment: bool = True, num_ap: int = 600,
+                      num_reg: int = 256) -> CloudSample | None:
+    """A training sample from ``cloud`` (N, 3), a view of ``obj`` in its object frame, or None."""
+    prepared = input_points(cloud, num_points, rng)
+    if prepared is None:
+        return None
+    pts, t = prepared
     R = _rot_z(rng.uniform(-np.pi, np.pi)) if augment else np.eye(3)
     pts = (pts + t) @ R.T
     c1, c2, centres = ((x + t) @ R.T for x in (obj.c1, obj.c2, obj.centres))

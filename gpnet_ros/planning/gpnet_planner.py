@@ -164,13 +164,17 @@ class GPNetPlanner:
         contacts = cfg.contacts if self.num_contacts is None else self.num_contacts
         sampling = cfg.contact_sampling if self.contact_sampling is None else self.contact_sampling
         contact_idx = _contacts(pts, min(contacts, len(pts)), sampling, rng)
-        anchors = anchor_grid(cfg.proposals)
-        anchors = anchors[prune_anchors(anchors, pts, cfg.proposals.bbox_margin)]
-        x = _Inputs(pts, contact_idx, anchors)
+        x = _Inputs(pts, contact_idx, self._anchors(pts))
         if self._kept_contacts(len(contact_idx)) < len(contact_idx):
             return x
         x = x.with_pairs(cfg.proposals.pair_max_distance)
         return x if len(x.pc) else GraspSet.empty().with_stats(stats)
+
+    def _anchors(self, pts: np.ndarray) -> np.ndarray:
+        """(A, 3) the model's anchor grid pruned to the box around the cloud ``pts`` (N, 3)."""
+        proposals = self.model.config.proposals
+        anchors = anchor_grid(proposals)
+        return anchors[prune_anchors(anchors, pts, proposals.bbox_margin)]
 
     def _kept_contacts(self, sampled: int) -> int:
         """How many of ``sampled`` contacts go on to the proposals: ``contact_keep`` (this
@@ -207,14 +211,11 @@ class GPNetPlanner:
     def _grasps(self, x: "_Inputs", xyz: torch.Tensor, feats: torch.Tensor, backbone_s: float, points: np.ndarray,
                 viewpoint: np.ndarray | None, selection: GraspSelection | None) -> GraspSet:
         """The grasps of the proposals of ``x`` (its pairs made), checked and ranked."""
-        dev = xyz.device
         t1 = time.perf_counter()
         stats = {"backbone": backbone_s, "proposals_evaluated": len(x.pc), "contacts": len(x.contact_idx)}
         if len(x.pc) == 0:
             return GraspSet.empty().with_stats(stats)
-        ctx = self.model.local_context(xyz, feats, torch.as_tensor(x.contact_idx, device=dev))
-        pc_t = torch.as_tensor(x.pc, device=dev)
-        anchor_t = torch.as_tensor(x.anchors[x.pa], dtype=torch.float32, device=dev)
+        ctx, pc_t, anchor_t = self._proposal_tensors(x, xyz, feats)
         # antipodal head on every proposal, regression only on those it keeps
         ap = self._antipodal(ctx, pc_t, anchor_t)
         keep = _threshold_or_top(ap, self.ap_threshold, self.min_keep)
@@ -238,6 +239,14 @@ class GPNetPlanner:
             grasps = self.gripper_checks.table_free(grasps)
         stats.update(proposals=t2 - t1, classification=t3 - t2, checks=time.perf_counter() - t3)
         return grasps.with_stats(stats)
+
+    def _proposal_tensors(self, x: "_Inputs", xyz: torch.Tensor, feats: torch.Tensor):
+        """The local context of ``x``'s contacts (backbone features ``feats`` (N, F) of ``xyz``
+        (N, 3)), and its proposals as tensors on their device: contact index (P,), anchor (P, 3)."""
+        dev = xyz.device
+        ctx = self.model.local_context(xyz, feats, torch.as_tensor(x.contact_idx, device=dev))
+        pc_t = torch.as_tensor(x.pc, device=dev)
+        return ctx, pc_t, torch.as_tensor(x.anchors[x.pa], dtype=torch.float32, device=dev)
 
     def _antipodal(self, ctx, pc_t: torch.Tensor, anchor_t: torch.Tensor) -> torch.Tensor:
         """(P,) antipodal probabilities of the proposals (contact index, anchor (P, 3)), in chunks:
@@ -265,17 +274,11 @@ class GPNetPlanner:
         probability, as ``rank`` "product") of the grasps the heads regress at each contact from
         the proposals above ``ap_threshold``; 0 where none has a valid width. What the contact
         head learns to predict (gpnet_ros.training.contact_head); no checks."""
-        cfg = self.model.config
-        anchors = anchor_grid(cfg.proposals)
-        x = _Inputs(pts, contact_idx, anchors[prune_anchors(anchors, pts, cfg.proposals.bbox_margin)])
-        x = x.with_pairs(cfg.proposals.pair_max_distance)
+        x = _Inputs(pts, contact_idx, self._anchors(pts)).with_pairs(self.model.config.proposals.pair_max_distance)
         out = torch.zeros(len(contact_idx))
         if len(x.pc) == 0:
             return out
-        xyz = torch.as_tensor(pts, dtype=torch.float32)
-        ctx = self.model.local_context(xyz, feats, torch.as_tensor(contact_idx))
-        pc_t = torch.as_tensor(x.pc)
-        anchor_t = torch.as_tensor(x.anchors[x.pa], dtype=torch.float32)
+        ctx, pc_t, anchor_t = self._proposal_tensors(x, torch.as_tensor(pts, dtype=torch.float32), feats)
         ap = self._antipodal(ctx, pc_t, anchor_t)
         sel = torch.nonzero(ap > self.ap_threshold).flatten()
         regressed = self._regressed(ctx, pc_t[sel], anchor_t[sel], ap[sel]) if len(sel) else None

@@ -31,8 +31,7 @@ from torch.nn import functional as F
 
 from gpnet_ros.core.progress import Progress
 from gpnet_ros.model.gpnet import _mlp
-from gpnet_ros.model.preprocess import centre_frame, crop, resample
-from gpnet_ros.model.training_data import ObjectData
+from gpnet_ros.model.training_data import ObjectData, input_points
 from gpnet_ros.planning.gpnet_planner import GPNetPlanner, _contacts
 from gpnet_ros.training.online_views import OnlineViewConfig, _Renderers, render_cloud
 
@@ -74,13 +73,10 @@ class HeadData:
 
 
 def input_cloud(cloud: np.ndarray, num_points: int, rng: np.random.Generator) -> np.ndarray | None:
-    """The network's input (num_points, 3) from an object-frame view as training prepares it
-    (crop, resample, move to the run-time frame), or None when fewer than 32 points are left."""
-    pts = crop(cloud)
-    if len(pts) < 32:
-        return None
-    pts = resample(pts, num_points, rng)
-    return pts + centre_frame(pts)
+    """The network's input (num_points, 3) from an object-frame view, in the run-time frame, as
+    training prepares it (gpnet_ros.model.training_data.input_points), or None."""
+    prepared = input_points(cloud, num_points, rng)
+    return None if prepared is None else prepared[0] + prepared[1]
 
 
 def collect(planner: GPNetPlanner, objects: list[ObjectData], views_per_object: int, points_per_view: int,
@@ -169,15 +165,14 @@ def train_contact_head(teacher: Path, train_objects: list[ObjectData], val_objec
     sha256); everything else (weights, dataset, training record) is the teacher's."""
     from gpnet_ros.model.checkpoint import load_model, read_checkpoint
 
-    torch.set_grad_enabled(False)
     model, _ = load_model(teacher)
     payload = read_checkpoint(teacher)
     planner = GPNetPlanner(model)
-    data = collect(planner, train_objects, config.views_per_object, config.points_per_view, config.seed,
-                   progress=progress, desc="training contacts")
-    val = collect(planner, val_objects[:config.val_objects], 1, 0, config.seed + 1,
-                  fps_contacts=model.config.contacts, progress=progress, desc="validation contacts")
-    torch.set_grad_enabled(True)
+    with torch.no_grad():   # the teacher's features and scores; only the fit needs gradients
+        data = collect(planner, train_objects, config.views_per_object, config.points_per_view, config.seed,
+                       progress=progress, desc="training contacts")
+        val = collect(planner, val_objects[:config.val_objects], 1, 0, config.seed + 1,
+                      fps_contacts=model.config.contacts, progress=progress, desc="validation contacts")
     head, losses = fit(model.backbone.out_channels, data, config, progress)
     metrics = validate(head, val, config.keep, config.seed)
     log.info("contact head: validation %s", metrics)
